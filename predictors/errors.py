@@ -1,0 +1,19 @@
+"""The one error type that means "the user gave us something we cannot use"."""
+
+from __future__ import annotations
+
+import os
+
+
+class BadInput(Exception):
+    """Bad input from the user: the command line reports it in one line and exits with status 2.
+
+    Args:
+        where: the file (or option) that is wrong.
+        problem: what is wrong with it, in a few words.
+    """
+
+    def __init__(self, where: str | os.PathLike, problem: str) -> None:
+        self.where = os.fspath(where)
+        self.problem = problem
+        super().__init__(f"{self.where}: {problem}")

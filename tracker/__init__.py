@@ -1,0 +1,1 @@
+"""Tracking pushed objects in video, bootstrap learning, the viewer and the command line."""

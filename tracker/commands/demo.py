@@ -1,0 +1,58 @@
+"""``pushtrack demo``: the main job end to end on the built-in default scene."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from tracker.progress import Progress
+
+HELP = "the main job end to end on the built-in default scene"
+DEFAULT_TRIALS = 3
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "demo", help=HELP, description=(
+            "Record a small set of real-world box pushes with video (the built-in default scene) and print what"
+            " happened in each: how far the box travelled, turned and tilted."))
+    p.add_argument("--out", default="pushtrack-demo", metavar="DIR", help="where to write (default: ./pushtrack-demo)")
+    p.add_argument("--object", default="box", metavar="NAME", help="object (default: box)")
+    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N", help=f"trials (default: {DEFAULT_TRIALS})")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    return p
+
+
+def motion_summary(T: np.ndarray) -> tuple[float, float, float]:
+    """Travel (m), yaw change (deg) and final tilt (deg) of a trajectory, array, shape (T+1, 4, 4)."""
+    from predictors.se3 import rotation_angle, tilt_angle, invert_transform
+
+    travel = float(np.linalg.norm(T[-1, :3, 3] - T[0, :3, 3]))
+    turn = float(np.degrees(rotation_angle(invert_transform(T[0]) @ T[-1])))
+    tilt = float(np.degrees(tilt_angle(T[-1])))
+    return travel, turn, tilt
+
+
+def run(args: argparse.Namespace) -> int:
+    from predictors.errors import BadInput
+    from predictors.trial import load_trial
+    from sim.objects import load_object
+    from sim.record import record_set
+    from sim.scene import load_scene_config
+    from sim.worlds import load_world
+
+    if args.trials < 1:
+        raise BadInput("--trials", f"must be at least 1, got {args.trials}")
+    out = Path(args.out)
+    obj, world, cfg = load_object(args.object), load_world("real"), load_scene_config()
+    with Progress(args.trials, f"demo: record {obj.name} (real)") as bar:
+        paths = record_set(out / "trials", obj, world, cfg, trials=args.trials, seed=args.seed,
+                           on_trial=lambda i, p: bar.advance(note=p.name))
+    print(f"{'trial':<12} {'travel [m]':>10} {'turn [deg]':>10} {'tilt [deg]':>10}")
+    for path in paths:
+        travel, turn, tilt = motion_summary(load_trial(path).ground_truth())
+        print(f"{path.name:<12} {travel:>10.3f} {turn:>10.1f} {tilt:>10.1f}")
+    print(f"trials with video in {out / 'trials'}")
+    return 0
