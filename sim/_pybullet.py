@@ -1,4 +1,4 @@
-"""pybullet, imported without the banner it prints on stdout (stdout is for results)."""
+"""pybullet, imported without the build-time banner its C code prints (stderr is for one-line errors)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,17 @@ import sys
 
 def _import_quietly():
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
     try:
         with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
+            for fd in saved:
+                os.dup2(devnull.fileno(), fd)
             import pybullet
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
     return pybullet
 
 
