@@ -1,0 +1,36 @@
+# Constants of the minimum-energy (Boltzmann) expert, eq. 13-19 (predictors/physics.py).
+#
+# Units and normalisation (the paper's own footnote: "work functions ... do not even preserve physical
+# units"). Each term is normalised as the authors' early code did ("averaged over the points it counts"),
+# except penetration, which is a constraint and must not get weaker as N grows:
+#   E_a = C_a * | mean_i (q v_i - 2 v_i + v_i,prev) |         metres          (eq. 14, sum / N)
+#   E_g = -C_g * mean_i G . (q v_i - v_i),  |G| = gravity     m^2/s^2         (eq. 15, sum / N)
+#   E_f = C_f * mean_{i in V_f} |q v_i - v_i|_tangential       metres          (eq. 16, sum / |V_f|)
+#   E_r = C_r * sum_{i in V_r} d_i                             metres          (eq. 17, plain sum)
+# With G in m/s^2 and C_g = 1, E_g is the potential energy per kg; C_f = mu * gravity then makes E_f the
+# Coulomb work per kg of sliding on the table with friction coefficient mu.  How each value was set is in
+# docs/physics.md ("How the constants were set").
+n_particles: 256
+surface_fraction: 0.5    # this share of the particles lies on the mesh surface, the rest inside it
+gravity: 9.81            # |G|, m/s^2, pointing down (-z in the world)
+C_a: 1.0                 # REFERENCE.md: the authors' "momentum" constant 1
+C_g: 1.0                 # G already carries |g|: the potential energy per kg
+C_f: 4.0                 # = mu * gravity with a guessed table friction mu ~ 0.4 (the real mu is unknown to us)
+C_r: 1000.0              # REFERENCE.md: the authors' penetration constant 1000
+kT: 0.002                # Boltzmann temperature k*T, in the energy's units (eq. 18)
+finger_margin: 0.003     # m: the finger is inflated by this (particles are a sample, the surface lies beyond them)
+ground_contact: 0.002    # m: particles this close to the table count as in contact (V_f)
+ground_margin: 0.0       # m: particles below z = ground_margin penetrate the table
+friction_tangential: true  # eq. 16 on the displacement's horizontal part (Coulomb: no friction lifting off)
+de:                      # differential evolution (eq. 12), our own vectorised current-to-best/1/bin
+  population: 24
+  generations: 30
+  F: 0.6
+  CR: 0.9
+  tol: 1.0e-7            # stop when the population's energy spread falls below this
+  translation_window: 0.004   # m: search +- this (plus twice the finger's step) about the previous motion
+  rotation_window: 0.06       # rad: search +- this about the previous motion
+sampling:                # --samples K: importance resampling of motions around the minimum at each step
+  proposals: 48
+  translation_sigma: 0.0015   # m
+  rotation_sigma: 0.02        # rad

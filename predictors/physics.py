@@ -1,0 +1,583 @@
+"""The minimum-energy (Boltzmann) expert of section III: eq. 12-19.
+
+The object is a set of N particles drawn once in its own frame and rigidly attached to it. A candidate
+motion ``q`` (array, shape (6,): translation, rotation vector) is a rigid motion in the inertial (world)
+frame about the particles' current centroid c: a particle v moves to ``q v = R(q) (v - c) + c + t(q)``.
+Its work is E(q) = E_a + E_g + E_f + E_r (eq. 13) and its density is p(q) ∝ exp(−E(q)/kT) (eq. 18).
+
+Normalisation (see configs/predictors/physics.yaml): E_a and E_g are averaged over the N particles, as the
+authors' early code did; E_f is averaged over the particles in contact with the table; E_r is a plain sum
+over the penetrating particles (a constraint should not weaken as N grows). So, against the paper's sums:
+divide eq. 14 and 15 by N and eq. 16 by |V_f|.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+import yaml
+
+from configs import config_path
+from predictors.errors import BadInput
+from predictors.trial import FingerGeometry
+
+
+# -- configuration -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DEConfig:
+    """Differential evolution settings (eq. 12)."""
+
+    population: int = 24
+    generations: int = 30
+    F: float = 0.6
+    CR: float = 0.9
+    tol: float = 1e-7
+    translation_window: float = 0.004
+    rotation_window: float = 0.06
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """Importance resampling of motions around the minimum (``--samples K``)."""
+
+    proposals: int = 48
+    translation_sigma: float = 0.0015
+    rotation_sigma: float = 0.02
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """The expert's constants; see configs/predictors/physics.yaml for units and how they were set."""
+
+    n_particles: int = 256
+    surface_fraction: float = 0.5
+    gravity: float = 9.81
+    C_a: float = 1.0
+    C_g: float = 1.0
+    C_f: float = 4.0
+    C_r: float = 1000.0
+    kT: float = 0.002
+    finger_margin: float = 0.003
+    ground_contact: float = 0.002
+    ground_margin: float = 0.0
+    friction_tangential: bool = True
+    de: DEConfig = field(default_factory=DEConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+
+    def replace(self, **changes: Any) -> "PhysicsConfig":
+        """A copy with some top-level fields changed."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return PhysicsConfig(**values)
+
+
+def _section(cls: type, raw: Any, where: Path, prefix: str) -> Any:
+    if raw is None:
+        return cls()
+    if not isinstance(raw, dict):
+        raise BadInput(where, f"{prefix} must be a mapping")
+    known = {f.name: f for f in fields(cls)}
+    values = {}
+    for key, value in raw.items():
+        if key not in known:
+            raise BadInput(where, f"unknown key {prefix}{key}")
+        default = known[key].default
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise BadInput(where, f"{prefix}{key} must be true or false, got {value!r}")
+        elif isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise BadInput(where, f"{prefix}{key} must be a positive integer, got {value!r}")
+        else:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+                raise BadInput(where, f"{prefix}{key} must be a non-negative number, got {value!r}")
+            value = float(value)
+        values[key] = value
+    return cls(**values)
+
+
+def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
+    """Read the expert's constants.
+
+    Args:
+        path: a YAML file; configs/predictors/physics.yaml when None.
+
+    Raises:
+        BadInput: missing file, malformed YAML, unknown keys or invalid values.
+    """
+    where = Path(path) if path is not None else config_path("predictors", "physics.yaml")
+    if not where.is_file():
+        raise BadInput(where, "no such physics configuration")
+    try:
+        raw = yaml.safe_load(where.read_text())
+    except yaml.YAMLError as exc:
+        raise BadInput(where, f"malformed YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(raw, dict):
+        raise BadInput(where, "must be a mapping")
+    raw = dict(raw)
+    de = _section(DEConfig, raw.pop("de", None), where, "de.")
+    sampling = _section(SamplingConfig, raw.pop("sampling", None), where, "sampling.")
+    config = _section(PhysicsConfig, raw, where, "")
+    if config.kT <= 0:
+        raise BadInput(where, "kT must be positive")
+    if not 0.0 <= config.surface_fraction <= 1.0:
+        raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
+    return config.replace(de=de, sampling=sampling)
+
+
+# -- particles -----------------------------------------------------------------------------------------
+
+
+def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
+    """Points drawn uniformly inside a watertight mesh (rejection sampling in its bounding box).
+
+    Args:
+        mesh: the mesh.
+        n: how many.
+        rng: the random generator.
+
+    Returns:
+        array, shape (n, 3).
+    """
+    lo, hi = mesh.bounds
+    fill = max(float(mesh.volume) / float(np.prod(hi - lo)), 1e-3)
+    found: list[np.ndarray] = []
+    have = 0
+    for _ in range(100):
+        batch = int(1.5 * (n - have) / fill) + 16
+        p = rng.uniform(lo, hi, size=(batch, 3))
+        inside = p[mesh.contains(p)]
+        found.append(inside)
+        have += len(inside)
+        if have >= n:
+            return np.concatenate(found)[:n]
+    raise BadInput("object mesh", "could not draw points inside it (is it a closed volume?)")
+
+
+def sample_surface(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
+    """Points drawn uniformly (by area) on a mesh's surface, array, shape (n, 3)."""
+    areas = mesh.area_faces
+    face = rng.choice(len(areas), size=n, p=areas / areas.sum())
+    u, v = rng.uniform(size=(2, n))
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    tri = mesh.triangles[face]
+    return tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+
+
+# -- rigid motions about a centre ----------------------------------------------------------------------
+
+
+def rotation_from_rotvec(r: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula, vectorised and exact near zero.
+
+    Args:
+        r: array, shape (..., 3), rotation vectors.
+
+    Returns:
+        array, shape (..., 3, 3).
+    """
+    r = np.asarray(r, dtype=float)
+    theta2 = np.einsum("...i,...i->...", r, r)
+    theta = np.sqrt(theta2)
+    small = theta2 < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / np.where(small, 1.0, theta2))
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    K = np.zeros(r.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -z, y, -x
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = z, -y, x
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def motion_about_centre(q: np.ndarray, p_world_centre: np.ndarray) -> np.ndarray:
+    """The inertial-frame transform of a candidate motion about a centre: x ↦ R (x − c) + c + t.
+
+    Args:
+        q: array, shape (..., 6), translation and rotation vector.
+        p_world_centre: array, shape (..., 3), broadcastable against q's leading dims.
+
+    Returns:
+        array, shape (..., 4, 4).
+    """
+    q = np.asarray(q, dtype=float)
+    c = np.asarray(p_world_centre, dtype=float)
+    R = rotation_from_rotvec(q[..., 3:])
+    shape = np.broadcast_shapes(q.shape[:-1], c.shape[:-1])
+    M = np.zeros(shape + (4, 4))
+    M[..., :3, :3] = R
+    M[..., :3, 3] = c + q[..., :3] - np.einsum("...ij,...j->...i", R, c)
+    M[..., 3, 3] = 1.0
+    return M
+
+
+# -- the energy terms (eq. 14-17) ----------------------------------------------------------------------
+
+
+def acceleration_energy(p_world_next: np.ndarray, p_world: np.ndarray, p_world_prev: np.ndarray, *,
+                        C_a: float) -> np.ndarray:
+    """E_a (eq. 14) divided by N: ``C_a · |mean_i (q v_i − 2 v_i + v_i,prev)|``.
+
+    Only the particles' mean enters, so any set with the same centroids (e.g. the centroids alone,
+    shape (..., 1, 3)) gives the same value.
+
+    Args:
+        p_world_next: array, shape (..., N, 3), the particles after the candidate motion.
+        p_world: array, shape (..., N, 3), now.
+        p_world_prev: array, shape (..., N, 3), one step ago.
+
+    Returns:
+        array, shape (...).
+    """
+    a = p_world_next.mean(axis=-2) - 2.0 * p_world.mean(axis=-2) + p_world_prev.mean(axis=-2)
+    return C_a * np.sqrt(np.einsum("...i,...i->...", a, a))
+
+
+def gravity_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_g: float, gravity: float) -> np.ndarray:
+    """E_g (eq. 15) divided by N: ``−C_g · mean_i G·(q v_i − v_i)`` with G = (0, 0, −gravity).
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+
+    Returns:
+        array, shape (...): lower for downward motions.
+    """
+    dz = (p_world_next[..., 2] - p_world[..., 2]).mean(axis=-1)
+    return C_g * gravity * dz
+
+
+def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float, contact_distance: float,
+                    tangential: bool = True) -> np.ndarray:
+    """E_f (eq. 16) averaged over V_f: the sliding of the particles in contact with the table (z = 0).
+
+    V_f holds the particles within ``contact_distance`` of the table now *or* after the motion (so a motion
+    cannot escape friction by lifting and sliding in one step).
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+        C_f: the constant.
+        contact_distance: metres.
+        tangential: count only the horizontal part of each displacement (Coulomb friction).
+
+    Returns:
+        array, shape (...); 0 when no particle touches the table.
+    """
+    d = p_world_next - p_world
+    if tangential:
+        d = d[..., :2]
+    slide = np.sqrt(np.einsum("...i,...i->...", d, d))
+    contact = (p_world_next[..., 2] < contact_distance) | (p_world[..., 2] < contact_distance)
+    n = contact.sum(axis=-1)
+    return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
+
+
+def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                       margin: float = 0.0) -> np.ndarray:
+    """How deep each particle lies inside the finger (inflated by ``margin``), metres, 0 outside.
+
+    ``sphere_rod``: the union of the tip sphere and the rod (a capsule of the rod's radius from the tip's
+    centre along +z); the depth is the larger of the two. ``cylinder``: a vertical probe; the depth is the
+    smaller of the radial and the axial depth.
+
+    Args:
+        p_world: array, shape (..., N, 3).
+        T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
+        finger: the geometry.
+        margin: metres added to every radius (and half-length).
+
+    Returns:
+        array, shape (..., N).
+    """
+    T = np.asarray(T_world_finger, dtype=float)
+    rel = p_world - T[..., None, :3, 3]
+    # world → finger frame: R^T (x − o), written as a row-vector product
+    p = np.matmul(rel, T[..., :3, :3])
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    rho2 = x * x + y * y
+    if finger.shape == "sphere_rod":
+        sphere = finger.tip_radius + margin - np.sqrt(rho2 + z * z)
+        a = np.clip(z, 0.0, finger.rod_length)
+        rod = finger.rod_radius + margin - np.sqrt(rho2 + (z - a) ** 2)
+        depth = np.maximum(sphere, rod)
+    elif finger.shape == "cylinder":
+        radial = finger.radius + margin - np.sqrt(rho2)
+        axial = finger.length / 2.0 + margin - np.abs(z)
+        depth = np.minimum(radial, axial)
+    else:
+        raise BadInput("finger", f"unknown finger shape {finger.shape!r}")
+    return np.maximum(depth, 0.0)
+
+
+def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarray:
+    """How deep each particle lies below the table top (z = margin), metres, array, shape (..., N)."""
+    return np.maximum(margin - p_world[..., 2], 0.0)
+
+
+def penetration_energy(p_world_next: np.ndarray, T_world_finger_next: np.ndarray, finger: FingerGeometry, *,
+                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0) -> np.ndarray:
+    """E_r (eq. 17): ``C_r · Σ_{i∈V_r} d_i`` over penetration into the finger and into the table.
+
+    Args:
+        p_world_next: array, shape (..., N, 3), the particles after the motion.
+        T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
+        finger: its geometry.
+
+    Returns:
+        array, shape (...).
+    """
+    d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
+    d = d + ground_penetration(p_world_next, margin=ground_margin)
+    return C_r * d.sum(axis=-1)
+
+
+# -- the expert ----------------------------------------------------------------------------------------
+
+
+class PhysicsExpert:
+    """The minimum-energy expert for one object and one finger.
+
+    Args:
+        mesh: the object's watertight mesh in its own frame.
+        finger: the finger's geometry.
+        config: the constants; configs/predictors/physics.yaml when None.
+        rng: draws the particles (once).
+        n_particles: overrides ``config.n_particles``.
+
+    Attributes:
+        p_object_particles: array, shape (N, 3), the particles in the object frame.
+        p_object_centroid: array, shape (3,), their mean: the centre of every candidate motion.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, finger: FingerGeometry, *, config: PhysicsConfig | None = None,
+                 rng: np.random.Generator, n_particles: int | None = None) -> None:
+        self.config = config if config is not None else load_physics_config()
+        self.finger = finger
+        self.mesh = mesh
+        n = int(n_particles if n_particles is not None else self.config.n_particles)
+        if n < 1:
+            raise BadInput("--particles", f"must be at least 1, got {n}")
+        n_surface = int(round(self.config.surface_fraction * n))
+        # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so the
+        # finger and the table would sink into the object by that much; half on the surface fixes the contact
+        # geometry while the rest keeps the mass spread through the volume.
+        parts = [sample_volume(mesh, n - n_surface, rng=rng)] if n > n_surface else []
+        if n_surface:
+            parts.append(sample_surface(mesh, n_surface, rng=rng))
+        self.p_object_particles = np.concatenate(parts)
+        self.p_object_centroid = self.p_object_particles.mean(axis=0)
+        self._p_object_offsets = self.p_object_particles - self.p_object_centroid
+        self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
+
+    @property
+    def n_particles(self) -> int:
+        return len(self.p_object_particles)
+
+    # -- geometry --------------------------------------------------------------------------------------
+
+    def centroid(self, T_world_object: np.ndarray) -> np.ndarray:
+        """The particles' centroid in the world, array, shape (..., 3)."""
+        T = np.asarray(T_world_object, dtype=float)
+        return T[..., :3, :3] @ self.p_object_centroid + T[..., :3, 3]
+
+    def particles(self, T_world_object: np.ndarray) -> np.ndarray:
+        """The particles in the world at a pose, array, shape (..., N, 3)."""
+        T = np.asarray(T_world_object, dtype=float)
+        return np.matmul(self.p_object_particles, np.swapaxes(T[..., :3, :3], -1, -2)) + T[..., None, :3, 3]
+
+    def apply_motion(self, T_world_object: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Apply candidate motions about the particles' centroid.
+
+        Args:
+            T_world_object: array, shape (..., 4, 4).
+            q: array, shape (..., 6), broadcastable against the poses' leading dims.
+
+        Returns:
+            array, shape (..., 4, 4): ``M(q, c) · T_world_object``.
+        """
+        T = np.asarray(T_world_object, dtype=float)
+        return motion_about_centre(q, self.centroid(T)) @ T
+
+    def motion_from_poses(self, T_world_object: np.ndarray, T_world_object_next: np.ndarray) -> np.ndarray:
+        """The candidate motion q that takes one pose to the next (inverse of :meth:`apply_motion`).
+
+        Args:
+            T_world_object, T_world_object_next: array, shape (..., 4, 4).
+
+        Returns:
+            array, shape (..., 6).
+        """
+        from scipy.spatial.transform import Rotation
+
+        T0 = np.asarray(T_world_object, dtype=float)
+        T1 = np.asarray(T_world_object_next, dtype=float)
+        R = T1[..., :3, :3] @ np.swapaxes(T0[..., :3, :3], -1, -2)
+        rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+        t = self.centroid(T1) - self.centroid(T0)
+        return np.concatenate([t, rv], axis=-1)
+
+    # -- the energy and the density --------------------------------------------------------------------
+
+    def energy(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray, T_world_finger_next: np.ndarray,
+               q: np.ndarray, *, subset: np.ndarray | None = None) -> np.ndarray:
+        """E(q) (eq. 13) of candidate motions.
+
+        Args:
+            T_world_object: array, shape (..., 4, 4), the object now (t).
+            T_world_object_prev: array, shape (..., 4, 4), at t−1 (gives v_{t−2} of eq. 14).
+            T_world_finger_next: array, shape (4, 4) or (..., 4, 4), the finger at t+1.
+            q: array, shape (..., S, 6), candidate motions about the particles' current centroid.
+            subset: indices of the particles that can touch the finger or the table (a speed-up for one
+                pose; the centroid terms do not depend on it). All particles when None.
+
+        Returns:
+            array, shape (..., S).
+        """
+        cfg = self.config
+        T = np.asarray(T_world_object, dtype=float)
+        T_prev = np.asarray(T_world_object_prev, dtype=float)
+        q = np.asarray(q, dtype=float)
+        Tf = np.asarray(T_world_finger_next, dtype=float)
+        c = self.centroid(T)[..., None, None, :]  # (..., 1, 1, 3)
+        c_prev = self.centroid(T_prev)[..., None, None, :]
+        t = q[..., :, None, :3]  # (..., S, 1, 3)
+        c_next = c + t
+        E = acceleration_energy(c_next, c, c_prev, C_a=cfg.C_a)
+        E = E + gravity_energy(c_next, c, C_g=cfg.C_g, gravity=cfg.gravity)
+        offsets = self._p_object_offsets if subset is None else self._p_object_offsets[subset]
+        if len(offsets) == 0:
+            return np.broadcast_to(E, np.broadcast_shapes(E.shape, q.shape[:-1])).copy()
+        D = np.matmul(offsets, np.swapaxes(T[..., :3, :3], -1, -2))  # (..., n, 3), world orientation
+        R = rotation_from_rotvec(q[..., 3:])  # (..., S, 3, 3)
+        p_now = D[..., None, :, :] + c  # (..., 1, n, 3)
+        p_next = np.matmul(D[..., None, :, :], np.swapaxes(R, -1, -2)) + c_next  # (..., S, n, 3)
+        E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
+                                tangential=cfg.friction_tangential)
+        E = E + penetration_energy(p_next, Tf[..., None, :, :], self.finger, C_r=cfg.C_r,
+                                   finger_margin=cfg.finger_margin, ground_margin=cfg.ground_margin)
+        return E
+
+    def log_density(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                    T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The unnormalised log Boltzmann density −E(q)/kT (eq. 18; Z of eq. 19 is left out).
+
+        Args:
+            T_world_object: array, shape (..., 4, 4), the object now.
+            T_world_object_prev: array, shape (..., 4, 4), one step ago.
+            T_world_finger_next: array, shape (4, 4) or (..., 4, 4), the finger at t+1.
+            q: array, shape (..., S, 6), candidate motions in the world frame about the particles' centroid.
+
+        Returns:
+            array, shape (..., S).
+        """
+        return -self.energy(T_world_object, T_world_object_prev, T_world_finger_next, q) / self.config.kT
+
+    def relevant_particles(self, T_world_object: np.ndarray, T_world_finger_next: np.ndarray, *,
+                           reach: float) -> np.ndarray:
+        """Indices of the particles that a motion moving no particle farther than ``reach`` could bring
+        into contact with the table or the finger (for one pose).
+
+        Args:
+            T_world_object: array, shape (4, 4).
+            T_world_finger_next: array, shape (4, 4).
+            reach: metres.
+
+        Returns:
+            array of int, shape (n,).
+        """
+        cfg = self.config
+        p = self.particles(T_world_object)
+        near_ground = p[:, 2] < max(cfg.ground_contact, cfg.ground_margin) + reach
+        near_finger = finger_penetration(p, T_world_finger_next, self.finger, margin=cfg.finger_margin + reach) > 0
+        return np.flatnonzero(near_ground | near_finger)
+
+    # -- the most likely motion (eq. 12) --------------------------------------------------------------
+
+    def search_window(self, T_world_finger: np.ndarray | None, T_world_finger_next: np.ndarray | None
+                      ) -> np.ndarray:
+        """Half-widths of the DE search box about the previous motion, array, shape (6,)."""
+        de = self.config.de
+        step = 0.0
+        if T_world_finger is not None and T_world_finger_next is not None:
+            step = float(np.linalg.norm(np.asarray(T_world_finger_next)[:3, 3] - np.asarray(T_world_finger)[:3, 3]))
+        return np.array([de.translation_window + 2.0 * step] * 3 + [de.rotation_window] * 3)
+
+    def most_likely_motion(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                           T_world_finger_next: np.ndarray, *, rng: np.random.Generator,
+                           q_start: np.ndarray | None = None, T_world_finger: np.ndarray | None = None
+                           ) -> np.ndarray:
+        """Minimise E(q) by differential evolution (eq. 12), vectorised over the population.
+
+        The search box is centred on ``q_start`` (default: the previous motion, which warm-starts the
+        population); zero motion and ``q_start`` are always in the first population, and the answer is
+        never worse than either.
+
+        Args:
+            T_world_object: array, shape (4, 4).
+            T_world_object_prev: array, shape (4, 4).
+            T_world_finger_next: array, shape (4, 4).
+            rng: the random generator.
+            q_start: array, shape (6,), where to centre the search.
+            T_world_finger: array, shape (4, 4), the finger now (widens the window by its step).
+
+        Returns:
+            array, shape (6,).
+        """
+        q, _ = self._minimise(np.asarray(T_world_object, float), np.asarray(T_world_object_prev, float),
+                              np.asarray(T_world_finger_next, float), rng=rng, q_start=q_start,
+                              T_world_finger=T_world_finger)
+        return q
+
+    def _minimise(self, T: np.ndarray, T_prev: np.ndarray, Tf_next: np.ndarray, *, rng: np.random.Generator,
+                  q_start: np.ndarray | None, T_world_finger: np.ndarray | None) -> tuple[np.ndarray, float]:
+        de = self.config.de
+        if q_start is None:
+            q_start = self.motion_from_poses(T_prev, T)
+        q_start = np.asarray(q_start, dtype=float)
+        half = self.search_window(T_world_finger, Tf_next)
+        lo, hi = q_start - half, q_start + half
+        reach = float(np.linalg.norm(np.abs(q_start[:3]) + half[:3])
+                      + (np.linalg.norm(np.abs(q_start[3:]) + half[3:])) * self.radius)
+        subset = self.relevant_particles(T, Tf_next, reach=reach)
+
+        def f(X: np.ndarray) -> np.ndarray:
+            return self.energy(T, T_prev, Tf_next, X, subset=subset)
+
+        P = de.population
+        X = rng.uniform(lo, hi, size=(P, 6))
+        X[0] = 0.0
+        X[1] = q_start
+        # half of the rest near the warm start: the motion rarely changes much in 1/15 s
+        k = P // 2
+        X[2:k] = q_start + rng.normal(scale=0.15, size=(k - 2, 6)) * half
+        X = np.clip(X, lo, hi)
+        X[0] = 0.0  # zero motion may lie outside the box; it is a candidate all the same
+        fx = f(X)
+        rows = np.arange(P)
+        for _ in range(de.generations):
+            best = X[np.argmin(fx)]
+            # two distinct partners per member, both different from it
+            r1 = (rows + rng.integers(1, P, size=P)) % P
+            r2 = (r1 + rng.integers(1, P - 1, size=P)) % P
+            r2 = np.where(r2 == rows, (r2 + 1) % P, r2)
+            r2 = np.where(r2 == r1, (r2 + 1) % P, r2)
+            V = X + de.F * (best - X) + de.F * (X[r1] - X[r2])
+            cross = rng.uniform(size=(P, 6)) < de.CR
+            cross[rows, rng.integers(0, 6, size=P)] = True
+            U = np.clip(np.where(cross, V, X), lo, hi)
+            fu = f(U)
+            better = fu <= fx
+            X[better], fx[better] = U[better], fu[better]
+            if fx.max() - fx.min() < de.tol:
+                break
+        i = int(np.argmin(fx))
+        return X[i].copy(), float(fx[i])
