@@ -1,0 +1,90 @@
+"""The ``engine`` baseline: replay the trial's finger motion in a pybullet scene of the **virtual** world.
+
+This is the paper's "PhysX" role: a physics engine set up as well as a user could without the real
+object's parameters (configs/worlds/virtual.yaml: guessed friction, centre of mass at the geometric
+centre, masses weighed heavy, some bounce). The predictor reads only what DESIGN.md allows: meta.json
+(object name and mass, finger, arm base), object.obj, finger.txt and the initial object pose.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from predictors.errors import BadInput
+from predictors.predictor import Prediction
+from predictors.trial import Trial
+from sim import katana
+from sim.objects import ObjectSpec, builtin_object_names, load_object
+from sim.scene import PushScene, load_scene_config
+from sim.worlds import WorldProfile, load_world
+
+
+def object_for_trial(trial: Trial) -> ObjectSpec:
+    """The simulator's object: the built-in spec (its collision primitives) when the name is one, else the
+    trial's mesh (as its convex hull) with the mass from meta.json."""
+    obj = trial.meta["object"]
+    mass = obj.get("mass")
+    if not isinstance(mass, (int, float)) or not np.isfinite(mass) or mass <= 0:
+        raise BadInput(trial.path / "meta.json", f"object.mass must be a positive number for the engine, got {mass!r}")
+    name = obj.get("name")
+    if name in builtin_object_names():
+        spec = load_object(name, mass=float(mass))
+        if spec.mesh.vertices.shape == trial.mesh.vertices.shape and np.allclose(spec.mesh.vertices, trial.mesh.vertices):
+            return spec
+    return ObjectSpec(str(name or "object"), trial.mesh, float(mass), (0.9, 0.45, 0.05), "mesh", source=str(trial.path))
+
+
+def finger_pitch(T_world_finger: np.ndarray) -> np.ndarray:
+    """The forearm's elevation from finger poses (the rod runs along the finger's +z towards the flange).
+
+    Args:
+        T_world_finger: array, shape (..., 4, 4).
+
+    Returns:
+        array, shape (...): −π/2 when the finger points straight down.
+    """
+    z = np.asarray(T_world_finger)[..., :3, 2]
+    return np.arctan2(-z[..., 2], np.hypot(z[..., 0], z[..., 1]))
+
+
+class EnginePredictor:
+    """Open-loop prediction by physics simulation in the virtual world.
+
+    Args:
+        world: the world profile; ``virtual`` when None.
+        scene_cfg: configs/scene.yaml as a dict; the shipped one when None.
+    """
+
+    name = "engine"
+
+    def __init__(self, *, world: WorldProfile | None = None, scene_cfg: dict | None = None) -> None:
+        self.world = world or load_world("virtual")
+        self.cfg = scene_cfg or load_scene_config()
+
+    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+        if trial.finger.shape != "sphere_rod":
+            raise BadInput(trial.path / "meta.json", "the engine baseline needs the Katana's sphere_rod finger")
+        obj = object_for_trial(trial)
+        finger = katana.FingerSpec(tip_radius=trial.finger.tip_radius, rod_radius=trial.finger.rod_radius,
+                                   rod_length=trial.finger.rod_length)
+        base = np.asarray(trial.meta.get("arm", {}).get("base_xyz", self.cfg["arm"]["base_xyz"]), dtype=float)
+        hz = self.world.physics_hz
+        per_sample = int(round(hz * trial.dt))
+        n = trial.steps + 1
+        # the tip between samples: linear in position, the pitch of the nearer sample
+        s = np.arange(per_sample * (n - 1) + 1) / per_sample
+        k = np.minimum(np.floor(s).astype(int), n - 2)
+        a = (s - k)[:, None]
+        p_tip = (1 - a) * trial.T_world_finger[k, :3, 3] + a * trial.T_world_finger[k + 1, :3, 3]
+        pitch = finger_pitch(trial.T_world_finger)[np.rint(s).astype(int)]
+        q_plan, _ = katana.joints_from_tip(p_tip - base, pitch, finger)
+        T = np.empty((n, 4, 4))
+        T[0] = trial.T_world_object_initial
+        with PushScene(self.world, obj, self.cfg, finger=finger) as scene:
+            scene.build(trial.T_world_object_initial, q_plan[0])
+            for step in range(1, n):
+                for i in range(per_sample * (step - 1) + 1, per_sample * step + 1):
+                    scene.command_joints(q_plan[i])
+                    scene.step()
+                T[step] = scene.object_pose()
+        return Prediction(T, np.repeat(T[None], samples, axis=0) if samples > 0 else None)
