@@ -352,6 +352,7 @@ class PhysicsExpert:
         config: the constants; configs/predictors/physics.yaml when None.
         rng: draws the particles (once).
         n_particles: overrides ``config.n_particles``.
+        p_object_particles: array, shape (N, 3): use these particles (object frame) instead of drawing them.
 
     Attributes:
         p_object_particles: array, shape (N, 3), the particles in the object frame.
@@ -359,21 +360,25 @@ class PhysicsExpert:
     """
 
     def __init__(self, mesh: trimesh.Trimesh, finger: FingerGeometry, *, config: PhysicsConfig | None = None,
-                 rng: np.random.Generator, n_particles: int | None = None) -> None:
+                 rng: np.random.Generator, n_particles: int | None = None,
+                 p_object_particles: np.ndarray | None = None) -> None:
         self.config = config if config is not None else load_physics_config()
         self.finger = finger
         self.mesh = mesh
-        n = int(n_particles if n_particles is not None else self.config.n_particles)
-        if n < 1:
-            raise BadInput("--particles", f"must be at least 1, got {n}")
-        n_surface = int(round(self.config.surface_fraction * n))
-        # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so the
-        # finger and the table would sink into the object by that much; half on the surface fixes the contact
-        # geometry while the rest keeps the mass spread through the volume.
-        parts = [sample_volume(mesh, n - n_surface, rng=rng)] if n > n_surface else []
-        if n_surface:
-            parts.append(sample_surface(mesh, n_surface, rng=rng))
-        self.p_object_particles = np.concatenate(parts)
+        if p_object_particles is not None:
+            self.p_object_particles = np.array(p_object_particles, dtype=float).reshape(-1, 3)
+        else:
+            n = int(n_particles if n_particles is not None else self.config.n_particles)
+            if n < 1:
+                raise BadInput("--particles", f"must be at least 1, got {n}")
+            n_surface = int(round(self.config.surface_fraction * n))
+            # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so
+            # the finger and the table would sink into the object by that much; a share on the surface fixes
+            # the contact geometry while the rest keeps the mass spread through the volume.
+            parts = [sample_volume(mesh, n - n_surface, rng=rng)] if n > n_surface else []
+            if n_surface:
+                parts.append(sample_surface(mesh, n_surface, rng=rng))
+            self.p_object_particles = np.concatenate(parts)
         self.p_object_centroid = self.p_object_particles.mean(axis=0)
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())

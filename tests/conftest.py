@@ -1,0 +1,54 @@
+"""Shared fixtures: one short real-world box trial recorded once per test session."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+def truncate_trial(src: Path, dst: Path, steps: int) -> Path:
+    """Copy a trial keeping only its first ``steps`` + 1 poses (meta.json's ``steps`` is updated)."""
+    shutil.copytree(src, dst)
+    meta = json.loads((dst / "meta.json").read_text())
+    meta["steps"] = steps
+    meta.pop("video", None)
+    meta.pop("camera", None)
+    (dst / "meta.json").write_text(json.dumps(meta))
+    for name in ("finger.txt", "object.txt", "joints.txt"):
+        path = dst / name
+        if path.exists():
+            lines = path.read_text().splitlines()
+            comments = [l for l in lines if l.startswith("#")]
+            data = [l for l in lines if l and not l.startswith("#")]
+            path.write_text("\n".join(comments + data[: steps + 1]) + "\n")
+    (dst / "video.mp4").unlink(missing_ok=True)
+    return dst
+
+
+@pytest.fixture(scope="session")
+def box_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A full 150-step real-world box trial without video (seed 1)."""
+    from sim.objects import load_object
+    from sim.record import record_set
+    from sim.scene import load_scene_config
+    from sim.worlds import load_world
+
+    out = tmp_path_factory.mktemp("box_set")
+    [path] = record_set(out, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=1,
+                        video=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def short_trial(box_trial: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The box trial cut to its first 45 steps (3 s: the finger meets the box and pushes it a little)."""
+    return truncate_trial(box_trial, tmp_path_factory.mktemp("short") / "trial_short", 45)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
