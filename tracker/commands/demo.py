@@ -16,8 +16,9 @@ DEFAULT_TRIALS = 3
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "demo", help=HELP, description=(
-            "Record a small set of real-world box pushes with video (the built-in default scene) and print what"
-            " happened in each: how far the box travelled, turned and tilted."))
+            "Record a small set of real-world box pushes with video (the built-in default scene), print what"
+            " happened in each (how far the box travelled, turned and tilted), then predict every trial open loop"
+            " with the physics, engine and static predictors and print their E_av and E_f (eq. 23, 24)."))
     p.add_argument("--out", default="pushtrack-demo", metavar="DIR", help="where to write (default: ./pushtrack-demo)")
     p.add_argument("--object", default="box", metavar="NAME", help="object (default: box)")
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N", help=f"trials (default: {DEFAULT_TRIALS})")
@@ -55,4 +56,21 @@ def run(args: argparse.Namespace) -> int:
         travel, turn, tilt = motion_summary(load_trial(path).ground_truth())
         print(f"{path.name:<12} {travel:>10.3f} {turn:>10.1f} {tilt:>10.1f}")
     print(f"trials with video in {out / 'trials'}")
+    print_prediction_table(paths, seed=args.seed)
     return 0
+
+
+def print_prediction_table(paths: list[Path], *, seed: int) -> None:
+    """Evaluate physics, engine and static on the trials and print E_av / E_f side by side."""
+    from predictors.registry import make_predictor
+    from tracker.commands.evaluate import evaluate_trials
+
+    rows = []
+    for name in ("physics", "engine", "static"):
+        rows.append(evaluate_trials(paths, make_predictor(name), seed=seed, progress_label=f"demo: predict ({name})"))
+    fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
+    print(f"{'predictor':<10} {'E_av':>7} {'E_f':>7} {'s/trial':>8} {'scored':>6}")
+    for r in rows:
+        print(f"{r['predictor']:<10} {fmt(r['E_av']):>7} {fmt(r['E_f']):>7} {r['seconds_per_trial']:>8.2f}"
+              f" {r['n_scored']:>3}/{r['n_trials']}")
+    print("(open loop, 150 steps; steps with R_t < 1 mm left out of E_av; static scores 1 by construction)")
