@@ -68,6 +68,8 @@ class PhysicsConfig:
     ground_contact: float = 0.002
     ground_margin: float = 0.0
     friction_tangential: bool = True
+    C_ff: float = 0.0
+    finger_contact: float = 0.002
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -281,9 +283,9 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
     return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
 
 
-def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
-                       margin: float = 0.0) -> np.ndarray:
-    """How deep each particle lies inside the finger (inflated by ``margin``), metres, 0 outside.
+def finger_depth(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                 margin: float = 0.0, normals: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """Signed depth of each particle inside the finger (inflated by ``margin``): positive inside, metres.
 
     ``sphere_rod``: the union of the tip sphere and the rod (a capsule of the rod's radius from the tip's
     centre along +z); the depth is the larger of the two. ``cylinder``: a vertical probe; the depth is the
@@ -294,28 +296,56 @@ def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: 
         T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
         finger: the geometry.
         margin: metres added to every radius (and half-length).
+        normals: also return the outward unit normals of the nearest finger surface, in the world.
 
     Returns:
-        array, shape (..., N).
+        depth: array, shape (..., N). normal: array, shape (..., N, 3), or None.
     """
     T = np.asarray(T_world_finger, dtype=float)
-    rel = p_world - T[..., None, :3, 3]
+    R = T[..., :3, :3]
     # world → finger frame: R^T (x − o), written as a row-vector product
-    p = np.matmul(rel, T[..., :3, :3])
+    p = np.matmul(p_world - T[..., None, :3, 3], R)
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     rho2 = x * x + y * y
+    n = None
     if finger.shape == "sphere_rod":
-        sphere = finger.tip_radius + margin - np.sqrt(rho2 + z * z)
+        r_sphere = np.sqrt(rho2 + z * z)
         a = np.clip(z, 0.0, finger.rod_length)
-        rod = finger.rod_radius + margin - np.sqrt(rho2 + (z - a) ** 2)
+        r_rod = np.sqrt(rho2 + (z - a) ** 2)
+        sphere = finger.tip_radius + margin - r_sphere
+        rod = finger.rod_radius + margin - r_rod
         depth = np.maximum(sphere, rod)
+        if normals:
+            n = p.copy()
+            n[..., 2] = np.where(rod > sphere, z - a, z)
     elif finger.shape == "cylinder":
         radial = finger.radius + margin - np.sqrt(rho2)
         axial = finger.length / 2.0 + margin - np.abs(z)
         depth = np.minimum(radial, axial)
+        if normals:
+            n = p * np.array([1.0, 1.0, 0.0])
     else:
         raise BadInput("finger", f"unknown finger shape {finger.shape!r}")
-    return np.maximum(depth, 0.0)
+    if n is not None:
+        n = n / np.maximum(np.sqrt(np.einsum("...i,...i->...", n, n))[..., None], 1e-12)
+        n = np.matmul(n, np.swapaxes(R, -1, -2))
+    return depth, n
+
+
+def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                       margin: float = 0.0) -> np.ndarray:
+    """How deep each particle lies inside the finger (inflated by ``margin``), metres, 0 outside.
+
+    Args:
+        p_world: array, shape (..., N, 3).
+        T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
+        finger: the geometry.
+        margin: metres added to every radius (and half-length).
+
+    Returns:
+        array, shape (..., N).
+    """
+    return np.maximum(finger_depth(p_world, T_world_finger, finger, margin=margin)[0], 0.0)
 
 
 def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarray:
@@ -323,19 +353,55 @@ def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarra
     return np.maximum(margin - p_world[..., 2], 0.0)
 
 
+def finger_friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, T_world_finger_next: np.ndarray,
+                           T_world_finger: np.ndarray, finger: FingerGeometry, *, C_ff: float,
+                           contact_distance: float, margin: float = 0.0,
+                           depth_normal: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Friction with the finger (the "two objects in contact moving in tangential direction" of section
+    III-A, which eq. 16 writes for the table only): the mean tangential slide, relative to the finger's
+    translation, of the particles within ``contact_distance`` of the (inflated) finger after the motion.
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+        T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
+        T_world_finger: array, shape (..., 4, 4), the finger at t.
+        finger: its geometry.
+        depth_normal: :func:`finger_depth` of ``p_world_next`` with normals, if already computed.
+
+    Returns:
+        array, shape (...); 0 when no particle touches the finger.
+    """
+    Tn = np.asarray(T_world_finger_next, dtype=float)
+    To = np.asarray(T_world_finger, dtype=float)
+    depth, n = depth_normal if depth_normal is not None else finger_depth(p_world_next, Tn, finger, margin=margin,
+                                                                          normals=True)
+    contact = depth > -contact_distance
+    rel = (p_world_next - p_world) - (Tn[..., None, :3, 3] - To[..., None, :3, 3])
+    tangential = rel - np.einsum("...i,...i->...", rel, n)[..., None] * n
+    slide = np.sqrt(np.einsum("...i,...i->...", tangential, tangential))
+    count = contact.sum(axis=-1)
+    return C_ff * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(count, 1)
+
+
 def penetration_energy(p_world_next: np.ndarray, T_world_finger_next: np.ndarray, finger: FingerGeometry, *,
-                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0) -> np.ndarray:
+                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0,
+                       finger_depth_next: np.ndarray | None = None) -> np.ndarray:
     """E_r (eq. 17): ``C_r · Σ_{i∈V_r} d_i`` over penetration into the finger and into the table.
 
     Args:
         p_world_next: array, shape (..., N, 3), the particles after the motion.
         T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
         finger: its geometry.
+        finger_depth_next: :func:`finger_depth` of ``p_world_next``, if already computed.
 
     Returns:
         array, shape (...).
     """
-    d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
+    if finger_depth_next is None:
+        d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
+    else:
+        d = np.maximum(finger_depth_next, 0.0)
     d = d + ground_penetration(p_world_next, margin=ground_margin)
     return C_r * d.sum(axis=-1)
 
@@ -433,7 +499,8 @@ class PhysicsExpert:
     # -- the energy and the density --------------------------------------------------------------------
 
     def energy(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray, T_world_finger_next: np.ndarray,
-               q: np.ndarray, *, subset: np.ndarray | None = None) -> np.ndarray:
+               q: np.ndarray, *, subset: np.ndarray | None = None,
+               T_world_finger: np.ndarray | None = None) -> np.ndarray:
         """E(q) (eq. 13) of candidate motions.
 
         Args:
@@ -442,7 +509,10 @@ class PhysicsExpert:
             T_world_finger_next: array, shape (4, 4) or (..., 4, 4), the finger at t+1.
             q: array, shape (..., S, 6), candidate motions about the particles' current centroid.
             subset: indices of the particles that can touch the finger or the table (a speed-up for one
-                pose; the centroid terms do not depend on it). All particles when None.
+                pose; the centroid terms do not depend on it), or a pair (near the table, near the finger).
+                All particles when None.
+            T_world_finger: array, shape (4, 4) or (..., 4, 4), the finger at t: needed for friction with
+                the finger (``C_ff``); that term is left out when None.
 
         Returns:
             array, shape (..., S).
@@ -458,21 +528,44 @@ class PhysicsExpert:
         c_next = c + t
         E = acceleration_energy(c_next, c, c_prev, C_a=cfg.C_a)
         E = E + gravity_energy(c_next, c, C_g=cfg.C_g, gravity=cfg.gravity)
-        offsets = self._p_object_offsets if subset is None else self._p_object_offsets[subset]
-        if len(offsets) == 0:
-            return np.broadcast_to(E, np.broadcast_shapes(E.shape, q.shape[:-1])).copy()
-        D = np.matmul(offsets, np.swapaxes(T[..., :3, :3], -1, -2))  # (..., n, 3), world orientation
+        if subset is None or not isinstance(subset, tuple):
+            ground_idx = finger_idx = subset
+        else:
+            ground_idx, finger_idx = subset
         R = rotation_from_rotvec(q[..., 3:])  # (..., S, 3, 3)
-        p_now = D[..., None, :, :] + c  # (..., 1, n, 3)
-        p_next = np.matmul(D[..., None, :, :], np.swapaxes(R, -1, -2)) + c_next  # (..., S, n, 3)
-        E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
-                                tangential=cfg.friction_tangential)
-        E = E + penetration_energy(p_next, Tf[..., None, :, :], self.finger, C_r=cfg.C_r,
-                                   finger_margin=cfg.finger_margin, ground_margin=cfg.ground_margin)
+        Rt = np.swapaxes(R, -1, -2)
+        R_now_t = np.swapaxes(T[..., :3, :3], -1, -2)
+
+        def moved(index: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+            offsets = self._p_object_offsets if index is None else self._p_object_offsets[index]
+            if len(offsets) == 0:
+                return None
+            D = np.matmul(offsets, R_now_t)[..., None, :, :]  # (..., 1, n, 3), world orientation
+            return D + c, np.matmul(D, Rt) + c_next  # now (..., 1, n, 3), next (..., S, n, 3)
+
+        ground = moved(ground_idx)
+        if ground is not None:
+            p_now, p_next = ground
+            E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
+                                    tangential=cfg.friction_tangential)
+            E = E + cfg.C_r * ground_penetration(p_next, margin=cfg.ground_margin).sum(axis=-1)  # eq. 17, table
+        near = ground if finger_idx is ground_idx else moved(finger_idx)
+        if near is not None:
+            p_now, p_next = near
+            with_friction = T_world_finger is not None and cfg.C_ff > 0
+            depth, normal = finger_depth(p_next, Tf[..., None, :, :], self.finger, margin=cfg.finger_margin,
+                                         normals=with_friction)
+            if with_friction:
+                To = np.asarray(T_world_finger, dtype=float)
+                E = E + finger_friction_energy(p_next, p_now, Tf[..., None, :, :], To[..., None, :, :],
+                                               self.finger, C_ff=cfg.C_ff, contact_distance=cfg.finger_contact,
+                                               margin=cfg.finger_margin, depth_normal=(depth, normal))
+            E = E + cfg.C_r * np.maximum(depth, 0.0).sum(axis=-1)  # eq. 17, finger
         return E
 
     def log_density(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
-                    T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
+                    T_world_finger_next: np.ndarray, q: np.ndarray, *,
+                    T_world_finger: np.ndarray | None = None) -> np.ndarray:
         """The unnormalised log Boltzmann density −E(q)/kT (eq. 18; Z of eq. 19 is left out).
 
         Args:
@@ -480,14 +573,17 @@ class PhysicsExpert:
             T_world_object_prev: array, shape (..., 4, 4), one step ago.
             T_world_finger_next: array, shape (4, 4) or (..., 4, 4), the finger at t+1.
             q: array, shape (..., S, 6), candidate motions in the world frame about the particles' centroid.
+            T_world_finger: array, shape (4, 4) or (..., 4, 4), the finger at t (optional): adds friction
+                with the finger when ``C_ff`` > 0.
 
         Returns:
             array, shape (..., S).
         """
-        return -self.energy(T_world_object, T_world_object_prev, T_world_finger_next, q) / self.config.kT
+        return -self.energy(T_world_object, T_world_object_prev, T_world_finger_next, q,
+                            T_world_finger=T_world_finger) / self.config.kT
 
     def relevant_particles(self, T_world_object: np.ndarray, T_world_finger_next: np.ndarray, *,
-                           reach: float) -> np.ndarray:
+                           reach: float) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the particles that a motion moving no particle farther than ``reach`` could bring
         into contact with the table or the finger (for one pose).
 
@@ -497,13 +593,14 @@ class PhysicsExpert:
             reach: metres.
 
         Returns:
-            array of int, shape (n,).
+            Indices near the table and indices near the finger: arrays of int.
         """
         cfg = self.config
         p = self.particles(T_world_object)
         near_ground = p[:, 2] < max(cfg.ground_contact, cfg.ground_margin) + reach
-        near_finger = finger_penetration(p, T_world_finger_next, self.finger, margin=cfg.finger_margin + reach) > 0
-        return np.flatnonzero(near_ground | near_finger)
+        near_finger = finger_penetration(p, T_world_finger_next, self.finger,
+                                         margin=cfg.finger_margin + cfg.finger_contact + reach) > 0
+        return np.flatnonzero(near_ground), np.flatnonzero(near_finger)
 
     # -- the most likely motion (eq. 12) --------------------------------------------------------------
 
@@ -555,7 +652,7 @@ class PhysicsExpert:
         subset = self.relevant_particles(T, Tf_next, reach=reach)
 
         def f(X: np.ndarray) -> np.ndarray:
-            return self.energy(T, T_prev, Tf_next, X, subset=subset)
+            return self.energy(T, T_prev, Tf_next, X, subset=subset, T_world_finger=T_world_finger)
 
         P = de.population
         X = rng.uniform(lo, hi, size=(P, 6))

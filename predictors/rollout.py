@@ -79,7 +79,7 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         Q[:, 0] = q_most_likely[t]
         Q[:, 1] = q_own
         log_q = np.logaddexp(_gaussian_logpdf(Q, centres[:, :1], sigma), _gaussian_logpdf(Q, centres[:, 1:], sigma))
-        log_w = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q) - log_q
+        log_w = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t]) - log_q
         log_w -= log_w.max(axis=1, keepdims=True)
         w = np.exp(log_w)
         w /= w.sum(axis=1, keepdims=True)
