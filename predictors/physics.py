@@ -35,7 +35,7 @@ class DEConfig:
     """Differential evolution settings (eq. 12)."""
 
     population: int = 24
-    generations: int = 30
+    generations: int = 20
     F: float = 0.6
     CR: float = 0.9
     tol: float = 1e-7
@@ -68,8 +68,9 @@ class PhysicsConfig:
     ground_contact: float = 0.002
     ground_margin: float = 0.0
     friction_tangential: bool = True
-    C_ff: float = 0.0
+    C_ff: float = 1.0
     finger_contact: float = 0.002
+    acceleration: str = "rms"
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -91,7 +92,10 @@ def _section(cls: type, raw: Any, where: Path, prefix: str) -> Any:
         if key not in known:
             raise BadInput(where, f"unknown key {prefix}{key}")
         default = known[key].default
-        if isinstance(default, bool):
+        if isinstance(default, str):
+            if not isinstance(value, str):
+                raise BadInput(where, f"{prefix}{key} must be a string, got {value!r}")
+        elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise BadInput(where, f"{prefix}{key} must be true or false, got {value!r}")
         elif isinstance(default, int):
@@ -129,6 +133,8 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
     config = _section(PhysicsConfig, raw, where, "")
     if config.kT <= 0:
         raise BadInput(where, "kT must be positive")
+    if config.acceleration not in ("sum", "rms"):
+        raise BadInput(where, f"acceleration must be 'sum' (eq. 14) or 'rms', got {config.acceleration!r}")
     if not 0.0 <= config.surface_fraction <= 1.0:
         raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
     return config.replace(de=de, sampling=sampling)
@@ -448,6 +454,7 @@ class PhysicsExpert:
         self.p_object_centroid = self.p_object_particles.mean(axis=0)
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
+        self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
 
     @property
     def n_particles(self) -> int:
@@ -526,7 +533,10 @@ class PhysicsExpert:
         c_prev = self.centroid(T_prev)[..., None, None, :]
         t = q[..., :, None, :3]  # (..., S, 1, 3)
         c_next = c + t
-        E = acceleration_energy(c_next, c, c_prev, C_a=cfg.C_a)
+        if cfg.acceleration == "rms":
+            E = self._rms_acceleration_energy(T, T_prev, q)
+        else:
+            E = acceleration_energy(c_next, c, c_prev, C_a=cfg.C_a)
         E = E + gravity_energy(c_next, c, C_g=cfg.C_g, gravity=cfg.gravity)
         if subset is None or not isinstance(subset, tuple):
             ground_idx = finger_idx = subset
@@ -562,6 +572,18 @@ class PhysicsExpert:
                                                margin=cfg.finger_margin, depth_normal=(depth, normal))
             E = E + cfg.C_r * np.maximum(depth, 0.0).sum(axis=-1)  # eq. 17, finger
         return E
+
+    def _rms_acceleration_energy(self, T: np.ndarray, T_prev: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``C_a · sqrt(mean_i |q v_i − 2 v_i + v_i,prev|²)``: eq. 14 per particle, so that a change of
+        spin costs too (with the paper's |Σ ·| only the centroid's acceleration does). Exact from the
+        particles' second moment: with a_i = B D_i + e and mean D_i = 0, mean |a_i|² = tr(B Σ Bᵀ) + |e|²."""
+        R_now = T[..., :3, :3]
+        A = T_prev[..., :3, :3] @ np.swapaxes(R_now, -1, -2)  # orientation now → one step ago
+        Sigma = R_now @ self._second_moment @ np.swapaxes(R_now, -1, -2)
+        B = rotation_from_rotvec(q[..., 3:]) - 2.0 * np.eye(3) + A[..., None, :, :]
+        e = q[..., :3] - (self.centroid(T) - self.centroid(T_prev))[..., None, :]
+        tr = np.einsum("...ij,...jk,...ik->...", B, Sigma[..., None, :, :], B)
+        return self.config.C_a * np.sqrt(np.maximum(tr + np.einsum("...i,...i->...", e, e), 0.0))
 
     def log_density(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                     T_world_finger_next: np.ndarray, q: np.ndarray, *,

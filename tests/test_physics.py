@@ -9,8 +9,8 @@ import trimesh
 
 from predictors.errors import BadInput
 from predictors.metrics import metric_points, score_trial
-from predictors.physics import (PhysicsConfig, PhysicsExpert, acceleration_energy, finger_penetration,
-                                friction_energy, gravity_energy, load_physics_config, penetration_energy,
+from predictors.physics import (PhysicsConfig, PhysicsExpert, acceleration_energy, finger_friction_energy,
+                                finger_penetration, friction_energy, gravity_energy, load_physics_config, penetration_energy,
                                 rotation_from_rotvec)
 from predictors.se3 import transform_from_exp, transform_from_rotation_translation
 from predictors.trial import FingerGeometry, load_trial
@@ -91,6 +91,39 @@ def test_acceleration_energy_is_zero_at_constant_velocity():
     assert acceleration_energy(p + v, p, p - v, C_a=1.0) == pytest.approx(0.0, abs=1e-15)
     # eq. 14 / N: |mean of (q v - 2 v + v_prev)|
     assert acceleration_energy(p + 2 * v, p, p - v, C_a=3.0) == pytest.approx(3.0 * np.linalg.norm(v))
+
+
+def test_friction_with_the_finger_counts_tangential_slide_relative_to_the_finger():
+    T_f = finger_at([0.0, 0.0, 0.05])
+    T_f_next = finger_at([0.002, 0.0, 0.05])  # the finger moves 2 mm along +x
+    p = np.array([[0.015 + 0.001, 0.0, 0.05],  # just outside the tip sphere, on its +x side
+                  [0.2, 0.0, 0.05]])  # far away: not in contact
+    with_finger = p + [0.002, 0.0, 0.0]
+    kw = dict(C_ff=1.5, contact_distance=0.002)
+    assert finger_friction_energy(with_finger, p, T_f_next, T_f, KATANA, **kw) == pytest.approx(0.0, abs=1e-15)
+    # along the probe's axis the normal stays radial: dragged 3 mm along z while the probe moves 2 mm along +x
+    p_probe = np.array([[0.005 + 0.001, 0.0, 0.05]])
+    along = p_probe + [0.002, 0.0, 0.003]
+    assert finger_friction_energy(along, p_probe, T_f_next, T_f, PROBE, **kw) == pytest.approx(1.5 * 0.003)
+    # pushed further along the normal than the finger moved: separating, no slide
+    away = p + [0.004, 0.0, 0.0]
+    assert finger_friction_energy(away, p, T_f_next, T_f, KATANA, **kw) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_rms_acceleration_matches_the_particles():
+    cfg = load_physics_config().replace(acceleration="rms", C_a=2.0)
+    ex = PhysicsExpert(BOX, KATANA, config=cfg, rng=np.random.default_rng(0), n_particles=64)
+    rng = np.random.default_rng(1)
+    T = transform_from_exp(np.r_[0.3, 0.0, 0.025, 0.1, 0.2, 0.3])
+    T_prev = transform_from_exp(np.r_[0.299, 0.001, 0.025, 0.1, 0.2, 0.25])
+    q = rng.normal(scale=0.01, size=(5, 6))
+    far = finger_at([5.0, 5.0, 5.0])
+    T_air, T_air_prev = T.copy(), T_prev.copy()
+    T_air[2, 3] += 1.0
+    T_air_prev[2, 3] += 1.0  # in the air, far from the finger: only E_a and E_g
+    E = ex.energy(T_air, T_air_prev, far, q) - cfg.C_g * cfg.gravity * q[:, 2]
+    a = ex.particles(ex.apply_motion(T_air[None], q)) - 2 * ex.particles(T_air) + ex.particles(T_air_prev)
+    np.testing.assert_allclose(E, 2.0 * np.sqrt((np.linalg.norm(a, axis=-1) ** 2).mean(-1)), rtol=1e-9)
 
 
 def test_rotation_from_rotvec_matches_scipy():

@@ -22,9 +22,12 @@ finger_margin: 0.003     # m: the finger is inflated by this (particles are a sa
 ground_contact: 0.002    # m: particles this close to the table count as in contact (V_f)
 ground_margin: 0.0       # m: particles below z = ground_margin penetrate the table
 friction_tangential: true  # eq. 16 on the displacement's horizontal part (Coulomb: no friction lifting off)
+C_ff: 1.0                # friction with the finger (section III-A's "two objects in contact"): ~ mu_finger * C_f
+finger_contact: 0.002    # m: particles this close to the (inflated) finger slide against it
+acceleration: rms        # eq. 14 per particle, sqrt(mean |a_i|^2), so spin changes cost too; "sum": the paper's |sum a_i|
 de:                      # differential evolution (eq. 12), our own vectorised current-to-best/1/bin
   population: 24
-  generations: 30
+  generations: 20
   F: 0.6
   CR: 0.9
   tol: 1.0e-7            # stop when the population's energy spread falls below this
