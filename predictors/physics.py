@@ -143,6 +143,20 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
 # -- particles -----------------------------------------------------------------------------------------
 
 
+_RAY = np.array([0.4395064455, 0.617598629942, 0.652231566745])  # trimesh's default, fixed
+
+
+def _contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Inside test that is reproducible: a convex mesh by its face planes; otherwise ray parity along one
+    fixed direction (``mesh.contains`` retries ambiguous rays in a random direction from a global RNG)."""
+    if mesh.is_convex:
+        d = np.einsum("fi,nfi->nf", mesh.face_normals, points[:, None, :] - mesh.triangles[None, :, 0, :])
+        return np.all(d <= 1e-12, axis=1)
+    from trimesh.ray.ray_util import contains_points
+
+    return np.asarray(contains_points(mesh.ray, points, check_direction=_RAY), dtype=bool)
+
+
 def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
     """Points drawn uniformly inside a watertight mesh (rejection sampling in its bounding box).
 
@@ -161,7 +175,7 @@ def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) ->
     for _ in range(100):
         batch = int(1.5 * (n - have) / fill) + 16
         p = rng.uniform(lo, hi, size=(batch, 3))
-        inside = p[mesh.contains(p)]
+        inside = p[_contains(mesh, p)]
         found.append(inside)
         have += len(inside)
         if have >= n:
