@@ -63,7 +63,7 @@ class PhysicsConfig:
     C_g: float = 1.0
     C_f: float = 4.0
     C_r: float = 1000.0
-    kT: float = 0.002
+    kT: float = 0.01
     finger_margin: float = 0.003
     ground_contact: float = 0.002
     ground_margin: float = 0.0

@@ -17,7 +17,7 @@ C_a: 1.0                 # REFERENCE.md: the authors' "momentum" constant 1
 C_g: 1.0                 # G already carries |g|: the potential energy per kg
 C_f: 4.0                 # = mu * gravity with a guessed table friction mu ~ 0.4 (the real mu is unknown to us)
 C_r: 1000.0              # REFERENCE.md: the authors' penetration constant 1000
-kT: 0.002                # Boltzmann temperature k*T, in the energy's units (eq. 18)
+kT: 0.01                 # Boltzmann temperature k*T (eq. 18): set so that --samples spread about as far as physics errs on seed-7 trials
 finger_margin: 0.003     # m: the finger is inflated by this (particles are a sample, the surface lies beyond them)
 ground_contact: 0.002    # m: particles this close to the table count as in contact (V_f)
 ground_margin: 0.0       # m: particles below z = ground_margin penetrate the table
