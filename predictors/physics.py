@@ -143,6 +143,7 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
 # -- particles -----------------------------------------------------------------------------------------
 
 
+_CHUNK_ELEMENTS = 2_000_000  # candidates x particles per energy call in log_density (memory bound)
 _RAY = np.array([0.4395064455, 0.617598629942, 0.652231566745])  # trimesh's default, fixed
 
 
@@ -615,8 +616,30 @@ class PhysicsExpert:
         Returns:
             array, shape (..., S).
         """
-        return -self.energy(T_world_object, T_world_object_prev, T_world_finger_next, q,
-                            T_world_finger=T_world_finger) / self.config.kT
+        T = np.asarray(T_world_object, dtype=float)
+        T_prev = np.asarray(T_world_object_prev, dtype=float)
+        Tf = np.asarray(T_world_finger_next, dtype=float)
+        q = np.asarray(q, dtype=float)
+        To = None if T_world_finger is None else np.asarray(T_world_finger, dtype=float)
+        lead = np.broadcast_shapes(T.shape[:-2], T_prev.shape[:-2], Tf.shape[:-2], q.shape[:-2],
+                                   () if To is None else To.shape[:-2])
+        n_lead = int(np.prod(lead)) if lead else 1
+        per_pose = q.shape[-2] * self.n_particles
+        if n_lead <= 1 or n_lead * per_pose <= _CHUNK_ELEMENTS:
+            return -self.energy(T, T_prev, Tf, q, T_world_finger=To) / self.config.kT
+        # many poses at once (a particle filter): bound the (poses, S, N, 3) temporaries by chunking the poses
+        def flat(a: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
+            return np.broadcast_to(a, lead + tail).reshape((n_lead,) + tail)
+
+        T, T_prev, Tf = flat(T, (4, 4)), flat(T_prev, (4, 4)), flat(Tf, (4, 4))
+        q = flat(q, q.shape[-2:])
+        To = None if To is None else flat(To, (4, 4))
+        step = max(1, _CHUNK_ELEMENTS // per_pose)
+        out = np.empty((n_lead, q.shape[-2]))
+        for i in range(0, n_lead, step):
+            j = slice(i, i + step)
+            out[j] = self.energy(T[j], T_prev[j], Tf[j], q[j], T_world_finger=None if To is None else To[j])
+        return (-out / self.config.kT).reshape(lead + (q.shape[-2],))
 
     def relevant_particles(self, T_world_object: np.ndarray, T_world_finger_next: np.ndarray, *,
                            reach: float) -> tuple[np.ndarray, np.ndarray]:

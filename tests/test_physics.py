@@ -176,6 +176,15 @@ def test_log_density_broadcasts_over_poses_and_candidates(expert, rng):
     np.testing.assert_allclose(expert.log_density(poses, poses, fingers, q), batch, rtol=1e-12, atol=1e-9)
     shared = expert.log_density(poses, poses, T_f, q[0])
     assert shared.shape == (5, 7)
+    # many poses at once are chunked internally and give the same values
+    import predictors.physics as physics
+
+    old, physics._CHUNK_ELEMENTS = physics._CHUNK_ELEMENTS, 7 * 128 * 2
+    try:
+        np.testing.assert_allclose(expert.log_density(poses, poses, T_f, q), batch, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(expert.log_density(poses, poses, T_f, q[0]), shared, rtol=1e-12, atol=1e-9)
+    finally:
+        physics._CHUNK_ELEMENTS = old
     # the particle subset used by the optimiser does not change the energy of reachable motions
     subset = expert.relevant_particles(poses[0], T_f, reach=0.02)
     np.testing.assert_allclose(expert.energy(poses[0], poses[0], T_f, q[0], subset=subset),
