@@ -39,12 +39,12 @@ def main() -> None:
             rows[obj, name] = json.loads(report.read_text())
     fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
     print(f"Real-world trials, seed {args.seed}, {args.trials} per object; E_av / E_f (lower is better)\n")
-    print("| object | " + " | ".join(f"{p} E_av | {p} E_f" for p in PREDICTORS) + " | scored | physics s/trial |")
-    print("| --- | " + " | ".join("---: | ---:" for _ in PREDICTORS) + " | ---: | ---: |")
+    print("| object | " + " | ".join(f"{p} E_av | {p} E_f" for p in PREDICTORS) + " | scored |")
+    print("| --- | " + " | ".join("---: | ---:" for _ in PREDICTORS) + " | ---: |")
     for obj in OBJECTS:
         cells = " | ".join(f"{fmt(rows[obj, p]['E_av'])} | {fmt(rows[obj, p]['E_f'])}" for p in PREDICTORS)
         r = rows[obj, "physics"]
-        print(f"| {obj} | {cells} | {r['n_scored']}/{r['n_trials']} | {r['seconds_per_trial']:.2f} |")
+        print(f"| {obj} | {cells} | {r['n_scored']}/{r['n_trials']} |")
 
 
 if __name__ == "__main__":

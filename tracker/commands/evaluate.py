@@ -35,7 +35,8 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
         progress_label: draw a progress bar on stderr with this label (None: no bar).
 
     Returns:
-        ``{"predictor", "n_trials", "n_scored", "n_unmoved", "E_av", "E_f", "seconds_per_trial", "per_trial"}``.
+        ``{"predictor", "n_trials", "n_scored", "n_unmoved", "E_av", "E_f", "seconds_per_trial"`` (wall clock),
+        ``"cpu_seconds_per_trial", "per_trial"}``.
     """
     import time
 
@@ -48,13 +49,14 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
     trials = [load_trial(p) for p in paths]  # validate everything before the long work
     for trial in trials:
         trial.ground_truth()
-    scores, per_trial, seconds = [], [], 0.0
+    scores, per_trial, seconds, cpu = [], [], 0.0, 0.0
     bar = Progress(len(trials), progress_label) if progress_label else None
     try:
         for i, trial in enumerate(trials):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             prediction = predictor.predict(trial, rng=np.random.default_rng([seed, i]))
             seconds += time.perf_counter() - start
+            cpu += time.process_time() - start_cpu
             score = score_trial(prediction.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
             scores.append(score)
             per_trial.append({"trial": str(trial.path), "E_av": score.E_av, "E_f": score.E_f,
@@ -68,6 +70,7 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
     return {"predictor": predictor.name, "n_trials": total.n_trials, "n_scored": total.n_scored,
             "n_unmoved": total.n_unmoved, "E_av": total.E_av, "E_f": total.E_f,
             "seconds_per_trial": seconds / max(len(trials), 1),
+            "cpu_seconds_per_trial": cpu / max(len(trials), 1),
             "note": "steps with R_t < 1 mm are left out of E_av; trials that never move 1 mm are left out and"
                     " counted in n_unmoved",
             "per_trial": per_trial}
