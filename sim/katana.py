@@ -170,15 +170,92 @@ def _inertial(m: float, xyz: tuple[float, float, float], ixyz: tuple[float, floa
             f'<inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/></inertial>')
 
 
-def _shape(geometry: str, xyz: tuple[float, float, float], rpy: tuple[float, float, float] = (0, 0, 0),
-           material: str = "housing") -> str:
+# the URDF's materials, RGBA in [0, 1]
+MATERIALS = {"housing": (0.22, 0.23, 0.26, 1.0), "flange": (0.55, 0.56, 0.58, 1.0), "finger": (0.78, 0.78, 0.74, 1.0)}
+
+
+@dataclass(frozen=True)
+class LinkVisual:
+    """One primitive shape of a link, placed in the link's frame (a URDF ``<visual>``; the collision is the same).
+
+    Attributes:
+        kind: ``"box"``, ``"cylinder"`` (about its z axis, centred) or ``"sphere"``.
+        size: box ``(x, y, z)``; cylinder ``(radius, length)``; sphere ``(radius,)``, metres.
+        xyz: the shape's origin in the link frame.
+        rpy: the shape's roll, pitch, yaw in the link frame (URDF convention).
+        material: a key of :data:`MATERIALS`.
+        digits: decimals the URDF prints the size with, or None for Python's shortest repr.
+    """
+
+    kind: str
+    size: tuple[float, ...]
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    material: str = "housing"
+    digits: int | None = 3
+
+    @property
+    def rgba(self) -> tuple[float, float, float, float]:
+        return MATERIALS[self.material]
+
+    @property
+    def T_link_visual(self) -> np.ndarray:
+        """The shape's pose in the link frame, array, shape (4, 4) (URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll))."""
+        r, p, y = self.rpy
+        return transform_from_rotation_translation(_rot_z(y) @ _rot_y(p) @ _rot_x(r), np.asarray(self.xyz, float))
+
+
+def link_visuals(finger: FingerSpec = FingerSpec()) -> dict[str, list[LinkVisual]]:
+    """The primitive shapes of every link of our URDF, from katana.md: the one source for the URDF and the viewer.
+
+    Args:
+        finger: the finger on the flange.
+
+    Returns:
+        link name (as in :func:`link_poses_from_joints`) → its shapes in the link frame.
+    """
+    rod = finger.rod_length
+    return {
+        "base": [LinkVisual("cylinder", (0.055, 0.138), (0, 0, 0.069))],
+        "link1": [LinkVisual("box", (0.092, 0.135, 0.115), (0, 0, -0.011))],
+        "link2": [LinkVisual("box", (0.230, 0.050, 0.119), (UPPER_ARM / 2, 0, 0))],
+        "link3": [LinkVisual("box", (0.196, 0.076, 0.163), (FOREARM / 2, 0, 0))],
+        "link4": [LinkVisual("box", (0.160, 0.076, 0.150), (J4_TO_J5 / 2, 0, 0))],
+        "link5": [LinkVisual("cylinder", (0.025, ROLL_LINK), (ROLL_LINK / 2, 0, 0), (0, np.pi / 2, 0), "flange")],
+        # the finger's sizes are the user's numbers: printed as given
+        "finger": [LinkVisual("sphere", (finger.tip_radius,), (0, 0, 0), material="finger", digits=None),
+                   LinkVisual("cylinder", (finger.rod_radius, rod), (0, 0, rod / 2), material="finger", digits=None)],
+    }
+
+
+def _geometry_xml(visual: LinkVisual) -> str:
+    f = (lambda v: f"{v}") if visual.digits is None else (lambda v: f"{v:.{visual.digits}f}")
+    if visual.kind == "box":
+        return f'<box size="{" ".join(f(v) for v in visual.size)}"/>'
+    if visual.kind == "cylinder":
+        return f'<cylinder radius="{f(visual.size[0])}" length="{f(visual.size[1])}"/>'
+    return f'<sphere radius="{f(visual.size[0])}"/>'
+
+
+def _shape(visual: LinkVisual) -> str:
+    xyz, rpy = visual.xyz, visual.rpy
     origin = f'<origin xyz="{xyz[0]:.5f} {xyz[1]:.5f} {xyz[2]:.5f}" rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>'
-    return (f"<visual>{origin}<geometry>{geometry}</geometry><material name=\"{material}\"/></visual>"
+    geometry = _geometry_xml(visual)
+    return (f"<visual>{origin}<geometry>{geometry}</geometry><material name=\"{visual.material}\"/></visual>"
             f"<collision>{origin}<geometry>{geometry}</geometry></collision>")
 
 
+def _link_inertial(name: str, shapes: list[LinkVisual], finger: FingerSpec) -> str:
+    if name == "finger":  # a light rod: the tip sphere's mass is negligible
+        rod = finger.rod_length
+        return _inertial(0.02, (0, 0, rod / 2), _inertia_cylinder(0.02, finger.rod_radius, rod))
+    shape, m = shapes[0], LINK_MASS[name]
+    ixyz = _inertia_box(m, *shape.size) if shape.kind == "box" else _inertia_cylinder(m, *shape.size)
+    return _inertial(m, shape.xyz, ixyz)
+
+
 def urdf_from_katana(finger: FingerSpec = FingerSpec()) -> str:
-    """Our URDF of the Katana 6M180 with one rigid finger, written from katana.md.
+    """Our URDF of the Katana 6M180 with one rigid finger, written from katana.md (shapes: :func:`link_visuals`).
 
     Args:
         finger: the finger on the flange.
@@ -187,24 +264,8 @@ def urdf_from_katana(finger: FingerSpec = FingerSpec()) -> str:
         The URDF text.
     """
     half_pi = np.pi / 2
-    rod = finger.rod_length
-    links = {
-        "base": (_shape('<cylinder radius="0.055" length="0.138"/>', (0, 0, 0.069))
-                 + _inertial(LINK_MASS["base"], (0, 0, 0.069), _inertia_cylinder(LINK_MASS["base"], 0.055, 0.138))),
-        "link1": (_shape('<box size="0.092 0.135 0.115"/>', (0, 0, -0.011))
-                  + _inertial(LINK_MASS["link1"], (0, 0, -0.011), _inertia_box(LINK_MASS["link1"], 0.092, 0.135, 0.115))),
-        "link2": (_shape('<box size="0.230 0.050 0.119"/>', (UPPER_ARM / 2, 0, 0))
-                  + _inertial(LINK_MASS["link2"], (UPPER_ARM / 2, 0, 0), _inertia_box(LINK_MASS["link2"], 0.23, 0.05, 0.119))),
-        "link3": (_shape('<box size="0.196 0.076 0.163"/>', (FOREARM / 2, 0, 0))
-                  + _inertial(LINK_MASS["link3"], (FOREARM / 2, 0, 0), _inertia_box(LINK_MASS["link3"], 0.196, 0.076, 0.163))),
-        "link4": (_shape('<box size="0.160 0.076 0.150"/>', (J4_TO_J5 / 2, 0, 0))
-                  + _inertial(LINK_MASS["link4"], (J4_TO_J5 / 2, 0, 0), _inertia_box(LINK_MASS["link4"], 0.16, 0.076, 0.15))),
-        "link5": (_shape('<cylinder radius="0.025" length="0.066"/>', (ROLL_LINK / 2, 0, 0), (0, half_pi, 0), "flange")
-                  + _inertial(LINK_MASS["link5"], (ROLL_LINK / 2, 0, 0), _inertia_cylinder(LINK_MASS["link5"], 0.025, 0.066))),
-        "finger": (_shape(f'<sphere radius="{finger.tip_radius}"/>', (0, 0, 0), material="finger")
-                   + _shape(f'<cylinder radius="{finger.rod_radius}" length="{rod}"/>', (0, 0, rod / 2), material="finger")
-                   + _inertial(0.02, (0, 0, rod / 2), _inertia_cylinder(0.02, finger.rod_radius, rod))),
-    }
+    links = {name: "".join(_shape(v) for v in shapes) + _link_inertial(name, shapes, finger)
+             for name, shapes in link_visuals(finger).items()}
     joints = [
         ("j1_pan", "base", "link1", (0, 0, J2_HEIGHT), (0, 0, 0), (0, 0, 1)),
         ("j2_shoulder", "link1", "link2", (0, 0, 0), (0, 0, 0), (0, -1, 0)),
@@ -212,10 +273,9 @@ def urdf_from_katana(finger: FingerSpec = FingerSpec()) -> str:
         ("j4_wrist_pitch", "link3", "link4", (FOREARM, 0, 0), (0, 0, 0), (0, 1, 0)),
         ("j5_wrist_roll", "link4", "link5", (J4_TO_J5, 0, 0), (0, 0, 0), (-1, 0, 0)),
     ]
-    parts = ['<?xml version="1.0"?>', '<robot name="katana_6m180_finger">',
-             '<material name="housing"><color rgba="0.22 0.23 0.26 1"/></material>',
-             '<material name="flange"><color rgba="0.55 0.56 0.58 1"/></material>',
-             '<material name="finger"><color rgba="0.78 0.78 0.74 1"/></material>']
+    parts = ['<?xml version="1.0"?>', '<robot name="katana_6m180_finger">']
+    parts += [f'<material name="{name}"><color rgba="{" ".join(f"{c:g}" for c in rgba)}"/></material>'
+              for name, rgba in MATERIALS.items()]
     for name, body in links.items():
         parts.append(f'<link name="{name}">{body}</link>')
     for i, (name, parent, child, xyz, rpy, axis) in enumerate(joints):
