@@ -1,0 +1,166 @@
+"""The viewer in a real headless Chromium: the object is drawn where it is, and the timeline moves it.
+
+Needs Debian's ``chromium`` (``.ci/install-browser``). Without it the test fails, unless
+PUSHTRACK_SKIP_BROWSER=1. Screenshots are kept in $PUSHTRACK_ARTIFACTS (default: the test's tmp_path).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from _chromium import Chromium, chromium_path
+from _viewer_data import record_trial, shifted_prediction
+from predictors.se3 import transform_points
+from tracker.viewer_scene import GROUND_TRUTH_COLOR, build_viewer_scene
+
+
+def _require_chromium() -> None:
+    if chromium_path() is None:
+        if os.environ.get("PUSHTRACK_SKIP_BROWSER") == "1":
+            pytest.skip("PUSHTRACK_SKIP_BROWSER=1 and chromium is not installed")
+        pytest.fail("chromium is not installed: run .ci/install-browser (apt-get install chromium), "
+                    "or set PUSHTRACK_SKIP_BROWSER=1 to skip the browser tests", pytrace=False)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory) -> Path:
+    return record_trial(tmp_path_factory.mktemp("viewer-browser") / "set")
+
+
+@pytest.fixture
+def artifacts(tmp_path) -> Path:
+    out = Path(os.environ.get("PUSHTRACK_ARTIFACTS") or tmp_path) / "viewer"
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def pixels_from_view(p_world: np.ndarray, camera, rect: tuple[float, float, float, float], dpr: float) -> np.ndarray:
+    """Project points through the browser's view camera (position, look_at, up, vertical fov) into screenshot pixels.
+
+    Args:
+        p_world: array, shape (N, 3).
+        camera: viser's initial camera config (the page has not been touched since it loaded).
+        rect: the canvas in CSS pixels, (x, y, width, height).
+        dpr: device pixels per CSS pixel.
+
+    Returns:
+        array, shape (N, 2).
+    """
+    position, look_at, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
+    z = look_at - position
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)  # OpenCV: x right, y down, z forward
+    p = (p_world - position) @ np.stack([x, y, z]).T
+    left, top, width, height = rect
+    f = (height / 2) / np.tan(camera.fov / 2)
+    u = left + width / 2 + f * p[:, 0] / p[:, 2]
+    v = top + height / 2 + f * p[:, 1] / p[:, 2]
+    return np.stack([u, v], axis=1) * dpr
+
+
+def orange_mask(rgb: np.ndarray) -> np.ndarray:
+    """Pixels of the ground truth's orange under any shading (hue about 33 degrees, saturated)."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # OpenCV hue is degrees / 2
+    hue = cv2.cvtColor(np.uint8([[GROUND_TRUTH_COLOR]]), cv2.COLOR_RGB2HSV)[0, 0, 0]
+    return (np.abs(hsv[..., 0].astype(int) - int(hue)) <= 6) & (hsv[..., 1] > 90) & (hsv[..., 2] > 60)
+
+
+def silhouette(mesh, T_world_object, camera, rect, dpr, shape) -> np.ndarray:
+    uv = pixels_from_view(transform_points(T_world_object, np.asarray(mesh.vertices)), camera, rect, dpr)
+    mask = np.zeros(shape[:2], np.uint8)
+    cv2.fillConvexPoly(mask, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
+    return mask.astype(bool)
+
+
+def wait_for(browser: Chromium, predicate, *, timeout: float = 90.0) -> np.ndarray:
+    """Screenshot until ``predicate(image)`` holds; returns the last screenshot."""
+    deadline = time.monotonic() + timeout
+    while True:
+        image = browser.screenshot()
+        if predicate(image) or time.monotonic() > deadline:
+            return image
+        time.sleep(0.5)
+
+
+@pytest.mark.slow
+def test_browser_draws_the_object_and_follows_the_timeline(trial, artifacts, tmp_path):
+    _require_chromium()
+    import viser
+
+    from tracker.viewer import SceneViewer
+
+    scene = build_viewer_scene(trial, prediction=shifted_prediction(trial, tmp_path / "p.txt"))
+    truth = scene.trajectory("ground truth").T_world_object
+    last = scene.steps
+    assert np.linalg.norm(truth[last, :3, 3] - truth[0, :3, 3]) > 0.03, "the test needs a trial where the box moves"
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        viewer = SceneViewer(server, scene)
+        # only the ground truth may be orange on screen: hide its path, and the prediction and the video that
+        # would stand in front of it
+        for name in ("prediction", "paths of the centres", "camera"):
+            viewer.toggles[name].value = False
+        with Chromium(f"http://127.0.0.1:{server.get_port()}/", width=1000, height=700) as browser:
+            deadline = time.monotonic() + 60
+            while not server.get_clients() and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert len(server.get_clients()) == 1, "the page did not connect to the viewer"
+            # viser's notices (e.g. "software WebGL") have an orange bar: keep them off the screenshots
+            browser.evaluate("document.head.insertAdjacentHTML('beforeend', "
+                             "'<style>[class*=mantine-Notification] { display: none !important; }</style>')")
+            image = wait_for(browser, lambda im: orange_mask(im).sum() > 200)
+            cv2.imwrite(str(artifacts / "viewer_step0.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+            rect = browser.evaluate(
+                "(() => { const c = [...document.querySelectorAll('canvas')]"
+                ".sort((a, b) => b.width * b.height - a.width * a.height)[0];"
+                " const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()")
+            dpr = browser.evaluate("window.devicePixelRatio")
+            assert rect[2] >= 900 and rect[3] >= 600, f"the 3-D canvas should fill the window, got {rect}"
+
+            # the canvas is not blank: many pixels differ from the most common (background) colour
+            x0, y0, w, h = (int(round(v * dpr)) for v in rect)
+            canvas = image[y0:y0 + h, x0:x0 + w].reshape(-1, 3)
+            colours, counts = np.unique(canvas // 8, axis=0, return_counts=True)
+            assert len(colours) > 50 and counts.max() < 0.9 * len(canvas), "the canvas looks blank"
+
+            def check(image: np.ndarray, k: int) -> np.ndarray:
+                orange = orange_mask(image)
+                expected = silhouette(scene.trial.mesh, truth[k], server.initial_camera, rect, dpr, image.shape)
+                near = cv2.dilate(expected.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+                assert orange.sum() > 200, f"step {k}: hardly any orange on screen ({orange.sum()} pixels)"
+                inside = (orange & near).sum() / orange.sum()
+                covered = (orange & expected).sum() / expected.sum()
+                assert inside > 0.9, f"step {k}: only {inside:.0%} of the orange pixels are where the object is"
+                assert covered > 0.5, f"step {k}: the object's silhouette is only {covered:.0%} orange"
+                return np.argwhere(orange).mean(axis=0)
+
+            centre0 = check(image, 0)
+
+            # the timeline, moved on the server, moves the object's handle ...
+            viewer.step_slider.value = last
+            np.testing.assert_allclose(viewer.objects["ground truth"].position, truth[last, :3, 3], atol=1e-6)
+            # ... and the browser draws it there
+            expected_last = silhouette(scene.trial.mesh, truth[last], server.initial_camera, rect, dpr, image.shape)
+            image = wait_for(browser, lambda im: (orange_mask(im) & expected_last).sum() > 0.5 * expected_last.sum())
+            cv2.imwrite(str(artifacts / f"viewer_step{last}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+            centre_last = check(image, last)
+            assert np.linalg.norm(centre_last - centre0) > 20, "the object did not move on screen"
+            print(f"screenshots in {artifacts}")
+    finally:
+        server.stop()
