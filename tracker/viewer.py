@@ -180,7 +180,7 @@ class SceneViewer:
         wxyz, p = viser_pose(camera.T_world_camera)  # viser's frustums use the OpenCV camera convention too
         image = None if self.scene.frames is None else self.scene.frames[0]
         self.frustum = self.server.scene.add_camera_frustum("/camera", fov=fov, aspect=aspect, scale=0.08,
-                                                            image=image, color=(60, 60, 60), wxyz=wxyz, position=p)
+                                                            thickness=0.002, image=image, color=(60, 60, 60), wxyz=wxyz, position=p)
 
     # --- the controls -------------------------------------------------------------------------------------------
     def _add_gui(self) -> None:

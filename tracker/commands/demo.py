@@ -22,6 +22,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--object", default="box", metavar="NAME", help="object (default: box)")
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N", help=f"trials (default: {DEFAULT_TRIALS})")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--view", action="store_true", help="then open the browser viewer on the first trial (Ctrl-C stops)")
+    p.add_argument("--port", type=int, default=8080, help="the viewer's port with --view (default: 8080)")
     return p
 
 
@@ -54,5 +56,13 @@ def run(args: argparse.Namespace) -> int:
     for path in paths:
         travel, turn, tilt = motion_summary(load_trial(path).ground_truth())
         print(f"{path.name:<12} {travel:>10.3f} {turn:>10.1f} {tilt:>10.1f}")
-    print(f"trials with video in {out / 'trials'}")
+    print(f"trials with video in {out / 'trials'}", flush=True)
+    if args.view:
+        from tracker.viewer import serve
+        from tracker.viewer_scene import build_viewer_scene
+
+        try:
+            serve(build_viewer_scene(paths[0]), host="127.0.0.1", port=args.port)
+        except KeyboardInterrupt:
+            print("pushtrack view: stopped", flush=True)
     return 0

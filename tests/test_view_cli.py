@@ -1,0 +1,123 @@
+"""``pushtrack view`` from outside: bad input, serving on 127.0.0.1 only, a headless screenshot, Ctrl-C."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from _chromium import FLAGS, chromium_path
+from _viewer_data import record_trial
+from predictors.tum import read_tum, write_tum
+from tracker.cli import main
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory) -> Path:
+    return record_trial(tmp_path_factory.mktemp("view-cli") / "set")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_missing_trial_is_exit_2(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"pushtrack view: error: {tmp_path / 'nope'}: no such trial directory"]
+
+
+def test_prediction_of_another_length_is_exit_2(trial, tmp_path, capsys):
+    t, T = read_tum(trial / "object.txt")
+    write_tum(tmp_path / "p.txt", t[:100], T[:100])
+    assert main(["view", str(trial), "--prediction", str(tmp_path / "p.txt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "p.txt: has 100 poses but the trial has 151" in err[0]
+
+
+def _listening_addresses(port: int) -> list[str]:
+    """Local addresses of the TCP sockets listening on ``port`` (from /proc/net/tcp{,6})."""
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if not os.path.exists(table):
+            continue
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            address, hex_port = local.rsplit(":", 1)
+            if state == "0A" and int(hex_port, 16) == port:  # 0A: LISTEN
+                found.append(address)
+    return found
+
+
+@pytest.mark.slow
+def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(trial, tmp_path):
+    port = free_port()
+    process = subprocess.Popen([sys.executable, "-m", "tracker.cli", "view", str(trial), "--port", str(port)],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while "serving" not in line and time.monotonic() < deadline and process.poll() is None:
+            line = process.stdout.readline()
+        assert f"http://127.0.0.1:{port}" in line, f"no URL printed (last line: {line!r})"
+        assert _listening_addresses(port) == ["0100007F"], "must listen on 127.0.0.1 and nowhere else"
+
+        if chromium_path() is None and os.environ.get("PUSHTRACK_SKIP_BROWSER") != "1":
+            pytest.fail("chromium is not installed: run .ci/install-browser, or set PUSHTRACK_SKIP_BROWSER=1",
+                        pytrace=False)
+        if chromium_path() is not None:
+            shot = tmp_path / "view.png"
+            subprocess.run([chromium_path(), *FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
+                            "--window-size=900,650", "--virtual-time-budget=15000", f"--screenshot={shot}",
+                            f"http://127.0.0.1:{port}/"], capture_output=True, timeout=120)
+            image = cv2.imread(str(shot))
+            assert image is not None, "chromium wrote no screenshot"
+            colours, counts = np.unique(image.reshape(-1, 3) // 8, axis=0, return_counts=True)
+            assert len(colours) > 50 and counts.max() < 0.9 * counts.sum(), "the page looks blank"
+            artifacts = os.environ.get("PUSHTRACK_ARTIFACTS")
+            if artifacts:
+                Path(artifacts, "viewer").mkdir(parents=True, exist_ok=True)
+                Path(artifacts, "viewer", "view_cli.png").write_bytes(shot.read_bytes())
+
+        process.send_signal(signal.SIGINT)  # Ctrl-C
+        out, _ = process.communicate(timeout=20)
+        assert process.returncode == 0, out
+        assert "stopped" in out and "Traceback" not in out
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
+@pytest.mark.slow
+def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
+    port = free_port()
+    process = subprocess.Popen([sys.executable, "-m", "tracker.cli", "demo", "--out", str(tmp_path / "demo"),
+                                "--trials", "1", "--view", "--port", str(port)],
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        line = ""
+        deadline = time.monotonic() + 120
+        while "serving" not in line and time.monotonic() < deadline and process.poll() is None:
+            line = process.stdout.readline()
+        assert f"{tmp_path / 'demo' / 'trials' / 'trial_0000'} at http://127.0.0.1:{port}" in line, line
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
+            assert page.status == 200 and b"<html" in page.read().lower()
+        process.send_signal(signal.SIGINT)
+        process.communicate(timeout=20)
+        assert process.returncode == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
