@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import time
 from pathlib import Path
 
 import numpy as np
@@ -170,4 +171,40 @@ def test_scene_without_joints_or_video_shows_the_finger_alone(trial, tmp_path):
         viewer.step_slider.value = 30
         np.testing.assert_allclose(viewer.links["finger"].position, scene.T_world_finger[30, :3, 3], atol=1e-6)
     finally:
+        server.stop()
+
+
+def test_play_advances_the_timeline_until_stopped(trial):
+    import threading
+
+    import viser
+
+    from tracker.viewer import SceneViewer
+
+    scene = build_viewer_scene(trial, video=False)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    stop = threading.Event()
+    try:
+        viewer = SceneViewer(server, scene)
+        viewer.speed.value = "4"
+        thread = threading.Thread(target=viewer.play_loop, args=(stop,))
+        thread.start()
+        time.sleep(0.3)
+        assert viewer.step == 0  # paused
+        viewer.play.value = True
+        deadline = time.monotonic() + 10
+        while viewer.step < 5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        viewer.play.value = False
+        assert viewer.step >= 5
+        held = viewer.step
+        time.sleep(0.3)
+        assert viewer.step in (held, held + 1)  # at most the tick already under way
+        stop.set()
+        thread.join(timeout=5)
+        assert not thread.is_alive()
+        np.testing.assert_allclose(viewer.objects["ground truth"].position,
+                                   scene.trajectory("ground truth").T_world_object[viewer.step, :3, 3], atol=1e-6)
+    finally:
+        stop.set()
         server.stop()
