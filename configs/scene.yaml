@@ -25,9 +25,11 @@ trial:
   rate_hz: 15                  # 15 samples a second ...
   steps: 150                   # ... for 10 s: 151 poses
   settle_s: 0.3                # the object settles on the table before step 0
+  solver_iterations: 20        # Bullet's default is 50; 20 moved final box positions by < 1 cm and runs 1.7x faster
 push:
   object_radius: [0.19, 0.27]  # distance of the object from the arm's base axis
   object_bearing_deg: [-40, 40]
+  min_radius: 0.16             # the tip's path and the object ahead of it stay this far from the base axis
   length: 0.25                 # straight push of about 0.25 m ...
   length_spread: 0.2           # ... +-20 %
   approach_gap: [0.02, 0.04]   # the push starts 2-4 cm before contact

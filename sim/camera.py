@@ -13,6 +13,8 @@ from predictors.trial import Camera
 
 # OpenGL's camera frame (x right, y up, z backward) from OpenCV's (x right, y down, z forward)
 _R_CV_GL = np.diag([1.0, -1.0, -1.0])
+# TinyRenderer leaves the z-buffer at (just under) 1 where it drew nothing; scenery is far nearer than that
+_EMPTY_DEPTH = 0.9999
 
 
 def camera_from_config(cfg: dict) -> Camera:
@@ -55,17 +57,28 @@ class PybulletCamera:
         self.projection = pb.computeProjectionMatrixFOV(fov_y, self.camera.width / self.camera.height,
                                                         self.near, self.far)
 
-    def render(self, client: int, *, segmentation: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    def render(self, client: int, *, segmentation: bool = False,
+               background: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Render with TinyRenderer.
+
+        Args:
+            client: the pybullet client.
+            segmentation: also return the segmentation mask.
+            background: array, shape (H, W, 3), uint8: drawn wherever nothing was (static scenery rendered
+                once, so that each frame pays only for what moves).
 
         Returns:
             rgb: array, shape (H, W, 3), uint8. seg: array, shape (H, W), int (body id, −1 background) or None.
         """
+        h, w = self.camera.height, self.camera.width
         flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
-        _, _, rgba, _, seg = pb.getCameraImage(self.camera.width, self.camera.height, self.view, self.projection,
-                                               renderer=pb.ER_TINY_RENDERER, flags=flags, physicsClientId=client)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.camera.height, self.camera.width, 4)[..., :3]
+        _, _, rgba, depth, seg = pb.getCameraImage(w, h, self.view, self.projection, renderer=pb.ER_TINY_RENDERER,
+                                                   flags=flags, physicsClientId=client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
+        if background is not None:
+            empty = np.asarray(depth, dtype=np.float32).reshape(h, w) > _EMPTY_DEPTH
+            rgb[empty] = background[empty]
         if not segmentation:
-            return rgb.copy(), None
-        seg = np.asarray(seg).reshape(self.camera.height, self.camera.width)
-        return rgb.copy(), np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
+            return rgb, None
+        seg = np.asarray(seg).reshape(h, w)
+        return rgb, np.where(seg >= 0, seg & ((1 << 24) - 1), -1)

@@ -100,6 +100,7 @@ def sample_push(rng: np.random.Generator, obj: ObjectSpec, cfg: dict, finger: ka
     high = max(low, top - push["height_margin"] - 0.25 * finger.tip_radius)
     pitches = [math.radians(p) for p in push["pitches_deg"]]
     samples = np.linspace(0.0, 1.0, 41)
+    reach_ahead = float(np.max(np.hypot(verts[:, 0], verts[:, 1]))) * 2
     for _ in range(int(push["max_draws"])):
         radius = rng.uniform(*push["object_radius"])
         bearing = math.radians(rng.uniform(*push["object_bearing_deg"]))
@@ -128,6 +129,10 @@ def sample_push(rng: np.random.Generator, obj: ObjectSpec, cfg: dict, finger: ka
         start = np.array([*start_xy, height])
         end = start + length * np.array([*direction, 0.0])
         path = start + np.outer(samples, end - start) - base_xyz
+        # keep the tip, and the object it drives ahead of it, clear of the arm's own base
+        ahead = end[:2] + direction * reach_ahead - base_xyz[:2]
+        if np.min(np.hypot(path[:, 0], path[:, 1])) < push["min_radius"] or np.hypot(*ahead) < push["min_radius"]:
+            continue
         for pitch in pitches:
             q, ok = katana.joints_from_tip(path, pitch, finger)
             if ok.all() and np.max(np.abs(np.diff(q, axis=0))) < 0.5:

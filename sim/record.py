@@ -42,8 +42,15 @@ class Recording:
     tracking_error: float
 
 
-def simulate_push(scene: PushScene, plan: PushPlan, *, video: bool) -> Recording | None:
+def simulate_push(scene: PushScene, plan: PushPlan, *, video: bool,
+                  on_sample: Callable[[int, PushScene], None] | None = None) -> Recording | None:
     """Run one push: settle the object, then drive the tip along the plan with joint position control.
+
+    Args:
+        scene: the scene (rebuilt for this push).
+        plan: the push.
+        video: render a frame at every sample.
+        on_sample: called with (step, scene) at every sample, e.g. to inspect the simulation.
 
     Returns:
         The recording, or None when the arm touches the object before the push (draw another plan).
@@ -78,6 +85,8 @@ def simulate_push(scene: PushScene, plan: PushPlan, *, video: bool) -> Recording
         T_finger[k], T_object[k], joints[k] = scene.finger_pose(), scene.object_pose(), scene.joint_angles()
         if frames is not None:
             frames.append(scene.render()[0])
+        if on_sample is not None:
+            on_sample(k, scene)
 
     sample(0)
     for k in range(1, steps + 1):
@@ -90,13 +99,22 @@ def simulate_push(scene: PushScene, plan: PushPlan, *, video: bool) -> Recording
     return Recording(t, T_finger, T_object, joints, frames, error)
 
 
-def _check_writable(out: Path) -> None:
+def check_output_dir(out: str | os.PathLike) -> Path:
+    """Make sure a set can be written to ``out`` (creating it), before any work starts.
+
+    Raises:
+        BadInput: ``out`` is a file or cannot be written.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(out, "exists and is not a directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out):
             pass
     except (PermissionError, FileExistsError, NotADirectoryError, OSError) as exc:
         raise BadInput(out, f"cannot write there: {exc.strerror or exc}") from None
+    return out
 
 
 def record_set(out: str | os.PathLike, obj: ObjectSpec, world: WorldProfile, cfg: dict, *, trials: int,
@@ -123,10 +141,7 @@ def record_set(out: str | os.PathLike, obj: ObjectSpec, world: WorldProfile, cfg
     """
     if trials < 1:
         raise BadInput("--trials", f"must be at least 1, got {trials}")
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise BadInput(out, "exists and is not a directory")
-    _check_writable(out)
+    out = check_output_dir(out)
     written = []
     with PushScene(world, obj, cfg) as scene:
         finger = FingerGeometry(shape="sphere_rod", tip_radius=scene.finger.tip_radius,

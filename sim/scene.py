@@ -14,6 +14,7 @@ from sim._pybullet import pb
 import yaml
 
 from configs import config_path
+from predictors.errors import BadInput
 from predictors.se3 import invert_transform, pq_from_transform, transform_from_pq
 from sim import katana
 from sim.camera import PybulletCamera, camera_from_config
@@ -21,9 +22,28 @@ from sim.objects import ObjectSpec
 from sim.worlds import WorldProfile
 
 
+SCENE_SECTIONS = ("table", "arm", "finger", "camera", "trial", "push")
+
+
 def load_scene_config(path: str | os.PathLike | None = None) -> dict:
-    """configs/scene.yaml (or another file of the same shape)."""
-    return yaml.safe_load(Path(path or config_path("scene.yaml")).read_text())
+    """configs/scene.yaml (or another file of the same shape).
+
+    Raises:
+        BadInput: the file is missing, is not YAML, or lacks a section.
+    """
+    path = Path(path or config_path("scene.yaml"))
+    try:
+        cfg = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise BadInput(path, "no such scene configuration") from None
+    except yaml.YAMLError as exc:
+        raise BadInput(path, f"malformed YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(cfg, dict):
+        raise BadInput(path, "a scene configuration must be a mapping")
+    for section in SCENE_SECTIONS:
+        if not isinstance(cfg.get(section), dict):
+            raise BadInput(path, f"missing section {section!r}")
+    return cfg
 
 
 def finger_from_config(cfg: dict) -> katana.FingerSpec:
@@ -58,6 +78,7 @@ class PushScene:
         self.p_object_com = obj.geometric_center + world.com_offset(obj.name)
         self.T_object_com = transform_from_pq(self.p_object_com, np.array([0.0, 0.0, 0.0, 1.0]))
         self.arm = self.table = self.body = -1
+        self.background = self._render_table()
 
     def close(self) -> None:
         if self.client >= 0:
@@ -83,18 +104,41 @@ class PushScene:
         c = self.client
         pb.resetSimulation(physicsClientId=c)
         pb.setGravity(0, 0, -self.world.gravity, physicsClientId=c)
-        pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / self.world.physics_hz, numSolverIterations=50,
+        pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / self.world.physics_hz,
+                                     numSolverIterations=int(self.cfg["trial"]["solver_iterations"]),
                                      deterministicOverlappingPairs=1, physicsClientId=c)
         self._build_table()
         self._build_arm(q_arm)
         self._build_object(T_world_object)
 
-    def _build_table(self) -> None:
-        c, t = self.client, self.cfg["table"]
+    def _table_geometry(self) -> tuple[list[float], list[float]]:
+        t = self.cfg["table"]
         half = [t["size"][0] / 2, t["size"][1] / 2, t["size"][2] / 2]
+        return half, [*t["center_xy"], -half[2]]
+
+    def _render_table(self) -> np.ndarray:
+        """The table seen by the camera, alone: it never moves, so it is drawn once and composited.
+
+        Filling the table costs TinyRenderer about half of each frame; compositing gives the same image but
+        for a few edge pixels (5 of 76800 in the frame we compared).
+        """
+        half, centre = self._table_geometry()
+        client = pb.connect(pb.DIRECT)
+        try:
+            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[*self.cfg["table"]["color"], 1],
+                                       physicsClientId=client)
+            pb.createMultiBody(0, -1, vis, basePosition=centre, physicsClientId=client)
+            return self.pb_camera.render(client)[0]
+        finally:
+            pb.disconnect(client)
+
+    def _build_table(self) -> None:
+        c = self.client
+        half, centre = self._table_geometry()
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[*t["color"], 1], physicsClientId=c)
-        self.table = pb.createMultiBody(0, col, vis, basePosition=[*t["center_xy"], -half[2]], physicsClientId=c)
+        self.table = pb.createMultiBody(0, col, -1, basePosition=centre, physicsClientId=c)
+        # invisible (pybullet would draw the collision box): the camera composites self.background instead
+        pb.changeVisualShape(self.table, -1, rgbaColor=[1, 1, 1, 0], physicsClientId=c)
         pb.changeDynamics(self.table, -1, lateralFriction=self.world.ground_friction,
                           restitution=self.world.restitution, rollingFriction=0.0, spinningFriction=0.0,
                           physicsClientId=c)
@@ -171,4 +215,5 @@ class PushScene:
         return len(pb.getClosestPoints(self.arm, self.body, 0.002, physicsClientId=self.client)) > 0
 
     def render(self, *, segmentation: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        return self.pb_camera.render(self.client, segmentation=segmentation)
+        """The camera's view: rgb, array, shape (H, W, 3), uint8, and optionally the segmentation mask."""
+        return self.pb_camera.render(self.client, segmentation=segmentation, background=self.background)

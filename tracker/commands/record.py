@@ -34,7 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     from predictors.errors import BadInput
     from sim.objects import load_object
-    from sim.record import record_set
+    from sim.record import check_output_dir, record_set
     from sim.scene import load_scene_config
     from sim.worlds import load_world
 
@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     obj = load_object(args.object, mass=args.mass)
     world = load_world(args.world)
     cfg = load_scene_config(args.scene)
+    check_output_dir(args.out)
     with Progress(args.trials, f"record {obj.name} ({world.name})") as bar:
         paths = record_set(args.out, obj, world, cfg, trials=args.trials, seed=args.seed, video=not args.no_video,
                            first_index=args.first_index, on_trial=lambda i, p: bar.advance(note=p.name))
