@@ -15,10 +15,10 @@ camera:
   width: 320
   height: 240
   fov_y_deg: 50.0
-  target: [0.26, 0.0, 0.0]     # the workspace's centre on the table
+  target: [0.22, 0.0, 0.0]     # the workspace's centre on the table
   distance: 0.65               # metres from the target
   elevation_deg: 45.0          # looking down at 45 degrees
-  azimuth_deg: -35.0           # seen from in front of the arm and to one side (0: on the +x axis)
+  azimuth_deg: -50.0           # seen from in front of the arm and to one side (0: on the +x axis)
   near: 0.05
   far: 3.0
 trial:

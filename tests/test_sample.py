@@ -1,0 +1,28 @@
+"""The committed sample set is what `pushtrack record` makes today."""
+
+from pathlib import Path
+
+import numpy as np
+
+from predictors.trial import load_trial, trial_dirs
+from sim.objects import load_object
+from sim.record import record_set
+from sim.scene import load_scene_config
+from sim.worlds import load_world
+
+SAMPLE = Path(__file__).resolve().parents[1] / "recordings" / "sample"
+
+
+def test_sample_is_three_real_box_trials_with_video():
+    trials = [load_trial(d) for d in trial_dirs(SAMPLE)]
+    assert len(trials) == 3
+    assert all(t.meta["world"] == "real" and t.meta["object"]["name"] == "box" and t.video for t in trials)
+    assert sum(f.stat().st_size for f in SAMPLE.rglob("*") if f.is_file()) < 5e6
+
+
+def test_sample_is_reproduced_by_record(tmp_path):
+    again = record_set(tmp_path, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=1,
+                       video=False)[0]
+    committed = load_trial(SAMPLE / "trial_0000")
+    np.testing.assert_allclose(load_trial(again).ground_truth(), committed.ground_truth(), atol=1e-6)
+    np.testing.assert_allclose(load_trial(again).T_world_finger, committed.T_world_finger, atol=1e-6)
