@@ -1,4 +1,4 @@
-"""Test data for the viewer's tests: one recorded real-world box trial with video, and files made from it."""
+"""Test data for the viewer's tests: a recorded real-world box trial with video, and files made from it."""
 
 from __future__ import annotations
 
@@ -9,14 +9,15 @@ import numpy as np
 from predictors.tum import read_tum, write_tum
 
 
-def record_trial(out: Path) -> Path:
-    """One box trial with video (about 3 s)."""
-    from sim.objects import load_object
-    from sim.record import record_set
-    from sim.scene import load_scene_config
-    from sim.worlds import load_world
+def farthest_pushed_trial(set_path: Path) -> Path:
+    """The trial of a set whose object travels farthest (the viewer's tests want to see it move)."""
+    from predictors.trial import trial_dirs
 
-    return record_set(out, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=3)[0]
+    def travel(trial: Path) -> float:
+        _, T = read_tum(trial / "object.txt")
+        return float(np.linalg.norm(T[-1, :3, 3] - T[0, :3, 3]))
+
+    return max(trial_dirs(set_path), key=travel)
 
 
 def shifted_prediction(trial: Path, out: Path, *, drift: float = 0.03) -> Path:

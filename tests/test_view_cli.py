@@ -15,15 +15,16 @@ import cv2
 import numpy as np
 import pytest
 
-from _chromium import FLAGS, chromium_path
-from _viewer_data import record_trial
+from tests._chromium import FLAGS, chromium_path
+from tests._viewer_data import farthest_pushed_trial
 from predictors.tum import read_tum, write_tum
 from tracker.cli import main
 
 
 @pytest.fixture(scope="module")
-def trial(tmp_path_factory) -> Path:
-    return record_trial(tmp_path_factory.mktemp("view-cli") / "set")
+def trial(box_video_set) -> Path:
+    """A real-world box trial with video and joints (conftest's session set)."""
+    return farthest_pushed_trial(box_video_set)
 
 
 def free_port() -> int:

@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 import pytest
 
-from _chromium import Chromium, chromium_path
-from _viewer_data import record_trial, shifted_prediction
+from tests._chromium import Chromium, chromium_path
+from tests._viewer_data import farthest_pushed_trial, shifted_prediction
 from predictors.se3 import transform_points
 from tracker.viewer_scene import GROUND_TRUTH_COLOR, build_viewer_scene
 
@@ -36,8 +36,9 @@ def free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def trial(tmp_path_factory) -> Path:
-    return record_trial(tmp_path_factory.mktemp("viewer-browser") / "set")
+def trial(box_video_set) -> Path:
+    """A real-world box trial with video and joints (conftest's session set)."""
+    return farthest_pushed_trial(box_video_set)
 
 
 @pytest.fixture

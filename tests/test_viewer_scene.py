@@ -9,17 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _viewer_data import record_trial, shifted_prediction
+from tests._viewer_data import farthest_pushed_trial, shifted_prediction
 from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
 from predictors.tum import read_tum, write_tum
-from tracker.pose_error import error_per_step, points_in_volume
+from predictors.metrics import errors_and_ranges
 from tracker.viewer_scene import build_viewer_scene
 
 
 @pytest.fixture(scope="module")
-def trial(tmp_path_factory) -> Path:
-    return record_trial(tmp_path_factory.mktemp("viewer-scene") / "set")
+def trial(box_video_set) -> Path:
+    """A real-world box trial with video and joints (conftest's session set)."""
+    return farthest_pushed_trial(box_video_set)
 
 
 @pytest.fixture(scope="module")
@@ -58,19 +59,8 @@ def test_viser_pose_reorders_quaternions_to_wxyz():
     np.testing.assert_allclose(p[0], [1, 2, 3])
 
 
-def test_points_in_volume_are_inside_and_reproducible(trial):
-    from predictors.trial import load_trial
-
-    mesh = load_trial(trial).mesh
-    p = points_in_volume(mesh, 500, rng=np.random.default_rng(1))
-    assert p.shape == (500, 3) and mesh.contains(p).all()
-    np.testing.assert_array_equal(p, points_in_volume(mesh, 500, rng=np.random.default_rng(1)))
-    # uniform: the mean is the box's centre, each coordinate's spread that of a uniform on the edge
-    np.testing.assert_allclose(p.mean(axis=0), mesh.bounds.mean(axis=0), atol=0.004)
-    np.testing.assert_allclose(p.std(axis=0), np.ptp(mesh.bounds, axis=0) / np.sqrt(12), rtol=0.1)
-
-
-def test_error_per_step_of_a_rotation_about_the_origin():
+def test_viewer_E_t_of_a_rotation_about_the_origin():
+    """The E_t the viewer plots (predictors.metrics) against a hand-computed case."""
     rng = np.random.default_rng(2)
     p = rng.uniform(-0.05, 0.05, (300, 3))
     angle = np.array([0.0, 0.1, 0.5])
@@ -80,7 +70,7 @@ def test_error_per_step_of_a_rotation_about_the_origin():
     T_estimate = transform_from_rotation_translation(R, np.zeros((3, 3)))
     T_truth = np.broadcast_to(np.eye(4), (3, 4, 4))
     expected = np.hypot(p[:, 0], p[:, 1]).mean() * 2 * np.sin(angle / 2)  # chord of each point's circle
-    np.testing.assert_allclose(error_per_step(T_estimate, T_truth, p), expected, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(errors_and_ranges(T_estimate, T_truth, p)[0], expected, rtol=1e-12, atol=1e-15)
 
 
 def test_scene_places_the_arm_and_measures_the_prediction(trial, files):

@@ -2,7 +2,8 @@
 
 :func:`build_viewer_scene` reads a trial and the optional prediction, samples, track and particle log,
 checks them against the trial (``BadInput`` naming the file), places the arm's links from joints.txt with
-the numpy kinematics (no pybullet), reads the video frames and computes E_t (eq. 21) where ground truth exists.
+the numpy kinematics (no pybullet), reads the video frames and computes E_t (eq. 21, predictors.metrics) where
+ground truth exists.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
 from predictors.trial import Camera, FingerGeometry, Trial, load_trial
 from predictors.tum import read_tum
-from tracker.pose_error import error_per_step, points_in_volume
+from predictors.metrics import POINTS_SEED, errors_and_ranges, metric_points
 
 # RGB 0-255
 GROUND_TRUTH_COLOR = (255, 140, 0)  # orange
@@ -219,7 +220,8 @@ def _arm(trial: Trial) -> tuple[dict[str, np.ndarray], list[ArmShape]]:
 
 def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os.PathLike | None = None,
                        samples: str | os.PathLike | None = None, track: str | os.PathLike | None = None,
-                       particles: str | os.PathLike | None = None, video: bool = True, seed: int = 0) -> ViewerScene:
+                       particles: str | os.PathLike | None = None, video: bool = True,
+                       seed: int = POINTS_SEED) -> ViewerScene:
     """Read a trial and what to show with it.
 
     Args:
@@ -229,7 +231,7 @@ def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os
         track: a TUM track with T+1 poses.
         particles: a particle log (:func:`read_particles`).
         video: read the video frames (when the trial has a video).
-        seed: seeds the object points E_t is measured on (DESIGN.md: drawn once, fixed seed).
+        seed: seeds the object points E_t is measured on (default: the evaluation's, predictors.metrics).
 
     Returns:
         The scene.
@@ -245,10 +247,10 @@ def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os
                         table_color=table_color, T_world_links=T_world_links, arm_shapes=arm_shapes,
                         T_world_finger=trial.T_world_finger)
     truth = trial.ground_truth() if trial.has_ground_truth else None  # the viewer is an evaluation tool
-    p_object_points = points_in_volume(trial.mesh, rng=np.random.default_rng(seed)) if truth is not None else None
+    p_object_points = metric_points(trial.mesh, seed=seed) if truth is not None else None
 
     def error(T: np.ndarray) -> np.ndarray | None:
-        return None if truth is None else error_per_step(T, truth, p_object_points)
+        return None if truth is None else errors_and_ranges(T, truth, p_object_points)[0]
 
     if truth is not None:
         scene.trajectories.append(Trajectory("ground truth", truth, GROUND_TRUTH_COLOR,

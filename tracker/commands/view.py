@@ -22,8 +22,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="the tracker's particles: 'positions' (T+1, N, 3) or 'poses' (T+1, N, 4, 4)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default: 8080)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the object points E_t is measured on (default: 0, as everywhere in pushtrack)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the 1000 object points E_t is measured on (default: the fixed seed of"
+                        " pushtrack evaluate, so the plot agrees with it)")
     return p
 
 
@@ -35,7 +36,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise BadInput("--port", f"must be 0-65535, got {args.port}")
     scene = build_viewer_scene(args.trial, prediction=args.prediction, samples=args.samples, track=args.track,
-                               particles=args.particles_log, seed=args.seed)
+                               particles=args.particles_log,
+                               **({} if args.seed is None else {"seed": args.seed}))
     try:
         serve(scene, host=args.host, port=args.port)
     except KeyboardInterrupt:
