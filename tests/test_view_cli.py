@@ -113,6 +113,10 @@ def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
         while "serving" not in line and time.monotonic() < deadline and process.poll() is None:
             line = process.stdout.readline()
         assert f"{tmp_path / 'demo' / 'trials' / 'trial_0000'} at http://127.0.0.1:{port}" in line, line
+        # the demo's result: the trial with its physics prediction and samples
+        prediction = tmp_path / "demo" / "predictions" / "trial_0000.physics.txt"
+        assert len(read_tum(prediction)[0]) == 151
+        assert np.load(prediction.with_name("trial_0000.physics.samples.npz"))["poses"].shape == (10, 151, 4, 4)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read().lower()
         process.send_signal(signal.SIGINT)

@@ -23,7 +23,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--object", default="box", metavar="NAME", help="object (default: box)")
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N", help=f"trials (default: {DEFAULT_TRIALS})")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--view", action="store_true", help="then open the browser viewer on the first trial (Ctrl-C stops)")
+    p.add_argument("--view", action="store_true", help="then open the browser viewer on the first trial and its physics prediction (Ctrl-C stops)")
     p.add_argument("--port", type=int, default=8080, help="the viewer's port with --view (default: 8080)")
     return p
 
@@ -60,14 +60,37 @@ def run(args: argparse.Namespace) -> int:
     print(f"trials with video in {out / 'trials'}")
     print_prediction_table(paths, seed=args.seed)
     if args.view:
-        from tracker.viewer import serve
-        from tracker.viewer_scene import build_viewer_scene
-
-        try:
-            serve(build_viewer_scene(paths[0]), host="127.0.0.1", port=args.port)
-        except KeyboardInterrupt:
-            print("pushtrack view: stopped", flush=True)
+        view_first_trial(paths[0], out / "predictions", seed=args.seed, port=args.port)
     return 0
+
+
+VIEW_SAMPLES = 10
+
+
+def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: int) -> None:
+    """Predict the first trial with physics (as the table did, plus samples), save it, and serve the viewer."""
+    from predictors.atomic import atomic_savez, atomic_write_text
+    from predictors.predictor import samples_path
+    from predictors.registry import make_predictor
+    from predictors.trial import load_trial
+    from predictors.tum import format_tum
+    from tracker.viewer import serve
+    from tracker.viewer_scene import build_viewer_scene
+
+    trial = load_trial(trial_path)
+    with Progress(1, f"demo: predict {trial.name} with {VIEW_SAMPLES} samples for the viewer") as bar:
+        prediction = make_predictor("physics").predict(trial, rng=np.random.default_rng([seed, 0]),
+                                                       samples=VIEW_SAMPLES)
+        bar.advance()
+    predictions.mkdir(parents=True, exist_ok=True)
+    out = predictions / f"{trial.name}.physics.txt"
+    atomic_savez(samples_path(out), poses=prediction.samples)
+    atomic_write_text(out, format_tum(trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics"))
+    print(f"wrote {out} and {samples_path(out)}", flush=True)
+    try:
+        serve(build_viewer_scene(trial, prediction=out, samples=samples_path(out)), host="127.0.0.1", port=port)
+    except KeyboardInterrupt:
+        print("pushtrack view: stopped", flush=True)
 
 
 def print_prediction_table(paths: list[Path], *, seed: int) -> None:
