@@ -92,6 +92,11 @@ class Chromium:
         result = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
         return result.get("result", {}).get("value")
 
+    def hide_notifications(self) -> None:
+        """Hide viser's notices (e.g. "software WebGL rendering"), which would stand over the scene."""
+        self.evaluate("document.getElementById('pushtrack-hide') || document.head.insertAdjacentHTML('beforeend',"
+                      " '<style id=pushtrack-hide>[class*=mantine-Notification] { display: none !important; }</style>')")
+
     def screenshot(self, path: str | os.PathLike | None = None) -> np.ndarray:
         """The page as RGB, array, shape (H, W, 3), uint8 (device pixels); saved as PNG when ``path`` is given."""
         import cv2

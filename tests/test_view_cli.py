@@ -11,11 +11,10 @@ import time
 import urllib.request
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
-from tests._chromium import FLAGS, chromium_path
+from tests._chromium import Chromium, chromium_path
 from tests._viewer_data import farthest_pushed_trial
 from predictors.tum import read_tum, write_tum
 from tracker.cli import main
@@ -78,18 +77,21 @@ def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(trial, tmp_path):
             pytest.fail("chromium is not installed: run .ci/install-browser, or set PUSHTRACK_SKIP_BROWSER=1",
                         pytrace=False)
         if chromium_path() is not None:
-            shot = tmp_path / "view.png"
-            subprocess.run([chromium_path(), *FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
-                            "--window-size=900,650", "--virtual-time-budget=15000", f"--screenshot={shot}",
-                            f"http://127.0.0.1:{port}/"], capture_output=True, timeout=120)
-            image = cv2.imread(str(shot))
-            assert image is not None, "chromium wrote no screenshot"
-            colours, counts = np.unique(image.reshape(-1, 3) // 8, axis=0, return_counts=True)
-            assert len(colours) > 50 and counts.max() < 0.9 * counts.sum(), "the page looks blank"
-            artifacts = os.environ.get("PUSHTRACK_ARTIFACTS")
-            if artifacts:
-                Path(artifacts, "viewer").mkdir(parents=True, exist_ok=True)
-                Path(artifacts, "viewer", "view_cli.png").write_bytes(shot.read_bytes())
+            artifacts = Path(os.environ.get("PUSHTRACK_ARTIFACTS") or tmp_path) / "viewer"
+            artifacts.mkdir(parents=True, exist_ok=True)
+            with Chromium(f"http://127.0.0.1:{port}/", width=900, height=650) as browser:
+                deadline = time.monotonic() + 90
+                while True:
+                    browser.hide_notifications()
+                    image = browser.screenshot(artifacts / "view_cli.png")
+                    # the left half of the window holds no control panel: only the 3-D canvas
+                    scene = image[:, : image.shape[1] // 2].reshape(-1, 3)
+                    colours, counts = np.unique(scene // 8, axis=0, return_counts=True)
+                    drawn = len(colours) > 50 and counts.max() < 0.8 * counts.sum()
+                    if drawn or time.monotonic() > deadline:
+                        break
+                    time.sleep(0.5)
+            assert drawn, "the page looks blank"
 
         process.send_signal(signal.SIGINT)  # Ctrl-C
         out, _ = process.communicate(timeout=20)

@@ -123,8 +123,7 @@ def test_browser_draws_the_object_and_follows_the_timeline(trial, artifacts, tmp
                 time.sleep(0.2)
             assert len(server.get_clients()) == 1, "the page did not connect to the viewer"
             # viser's notices (e.g. "software WebGL") have an orange bar: keep them off the screenshots
-            browser.evaluate("document.head.insertAdjacentHTML('beforeend', "
-                             "'<style>[class*=mantine-Notification] { display: none !important; }</style>')")
+            browser.hide_notifications()
             image = wait_for(browser, lambda im: orange_mask(im).sum() > 200)
             cv2.imwrite(str(artifacts / "viewer_step0.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             rect = browser.evaluate(

@@ -8,6 +8,7 @@ become viser's w, x, y, z.
 
 from __future__ import annotations
 
+import logging
 import threading
 
 import numpy as np
@@ -267,6 +268,11 @@ class SceneViewer:
             stop.wait(dt / float(self.speed.value))
 
 
+def _drop_aborted_handshakes(record: logging.LogRecord) -> bool:
+    # browsers open speculative connections and close them unused: websockets logs each with a traceback
+    return not record.getMessage().startswith("opening handshake failed")
+
+
 def serve(scene: ViewerScene, *, host: str = "127.0.0.1", port: int = 8080,
           stop: threading.Event | None = None, on_ready=None) -> None:
     """Serve a scene until Ctrl-C (or ``stop``), printing the URL.
@@ -278,6 +284,9 @@ def serve(scene: ViewerScene, *, host: str = "127.0.0.1", port: int = 8080,
         stop: set it to stop the server from another thread.
         on_ready: called with the :class:`SceneViewer` once the page is served.
     """
+    logger = logging.getLogger("websockets.server")
+    if _drop_aborted_handshakes not in logger.filters:
+        logger.addFilter(_drop_aborted_handshakes)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     stop = stop or threading.Event()
     try:
