@@ -291,6 +291,8 @@ def serve(scene: ViewerScene, *, host: str = "127.0.0.1", port: int = 8080,
     stop = stop or threading.Event()
     try:
         viewer = SceneViewer(server, scene)
+        if port and server.get_port() != port:
+            print(f"pushtrack view: port {port} is taken; using {server.get_port()}", flush=True)
         print(f"pushtrack view: serving {scene.trial.path} at http://{host}:{server.get_port()} (Ctrl-C stops)",
               flush=True)
         if on_ready is not None:
