@@ -60,10 +60,14 @@ def _listening_addresses(port: int) -> list[str]:
     return found
 
 
+SAMPLE_TRIAL = Path(__file__).resolve().parents[1] / "recordings" / "sample" / "trial_0000"
+
+
 @pytest.mark.slow
-def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(trial, tmp_path):
+def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
+    """From outside, on the committed sample: ``pushtrack view recordings/sample/trial_0000 --port P``."""
     port = free_port()
-    process = subprocess.Popen([sys.executable, "-m", "tracker.cli", "view", str(trial), "--port", str(port)],
+    process = subprocess.Popen([sys.executable, "-m", "tracker.cli", "view", str(SAMPLE_TRIAL), "--port", str(port)],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = ""

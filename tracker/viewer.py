@@ -20,6 +20,8 @@ from tracker.viewer_scene import PARTICLE_COLOR, PREDICTION_COLOR, ViewerScene
 
 SPEEDS = ("0.25", "0.5", "1", "2", "4")  # multiples of real time
 SAMPLE_GHOSTS = 20  # at most this many sampled objects drawn at the current step
+ESTIMATE_OPACITY = 0.75
+SAMPLE_COLOR = tuple(int(0.45 * c + 0.55 * 255) for c in PREDICTION_COLOR)  # a faint prediction green
 # the browser's first view: VIEW_DISTANCE metres from the object's start, VIEW_ELEVATION above the table,
 # turned VIEW_AZIMUTH_OFFSET from the recording camera about the vertical
 VIEW_DISTANCE, VIEW_ELEVATION, VIEW_AZIMUTH_OFFSET, VIEW_FOV = 1.0, np.radians(40.0), np.radians(45.0), np.radians(50.0)
@@ -142,8 +144,10 @@ class SceneViewer:
         self.objects: dict[str, viser.MeshHandle] = {}
         self.paths: dict[str, viser.LineSegmentsHandle] = {}
         for tr in self.scene.trajectories:
+            # estimates are a little transparent: where one coincides with the ground truth, both stay visible
             self.objects[tr.name] = self.server.scene.add_mesh_simple(
-                f"/objects/{_slug(tr.name)}", vertices, faces, color=tr.color, flat_shading=True)
+                f"/objects/{_slug(tr.name)}", vertices, faces, color=tr.color, flat_shading=True,
+                opacity=None if tr.name == "ground truth" else ESTIMATE_OPACITY)
             centres = tr.T_world_object[:, :3, 3].astype(np.float32)
             self.paths[tr.name] = self.server.scene.add_line_segments(
                 f"/paths/{_slug(tr.name)}", np.stack([centres[:-1], centres[1:]], axis=1), tr.color,
@@ -156,15 +160,15 @@ class SceneViewer:
             return
         centres = samples[:, :, :3, 3].astype(np.float32)  # (K, T+1, 3)
         segments = np.stack([centres[:, :-1], centres[:, 1:]], axis=2).reshape(-1, 2, 3)
-        faint = tuple(int(0.45 * c + 0.55 * 255) for c in PREDICTION_COLOR)
-        self.sample_paths = self.server.scene.add_line_segments("/samples/paths", segments, faint, thickness=1.0,
+        self.sample_paths = self.server.scene.add_line_segments("/samples/paths", segments, SAMPLE_COLOR, thickness=1.0,
                                                                 thickness_units="screen")
         mesh = self.scene.trial.mesh
         self._ghost_index = np.linspace(0, len(samples) - 1, min(SAMPLE_GHOSTS, len(samples))).round().astype(int)
         wxyz, p = viser_pose(samples[self._ghost_index, 0])
         self.sample_ghosts = self.server.scene.add_batched_meshes_simple(
             "/samples/ghosts", np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.uint32),
-            batched_wxyzs=wxyz, batched_positions=p, batched_colors=PREDICTION_COLOR, opacity=0.18)
+            batched_wxyzs=wxyz, batched_positions=p, batched_colors=PREDICTION_COLOR, wireframe=True,
+            opacity=0.5)  # wireframes: many coinciding ghosts must not hide the objects inside them
 
     def _add_particles(self) -> None:
         self.particles = None
@@ -221,7 +225,7 @@ class SceneViewer:
         s = self.scene
         curves = [(tr.name, tr.error, tr.color) for tr in s.trajectories if tr.error is not None]
         if s.sample_error is not None:
-            curves.append(("samples (mean)", s.sample_error.mean(axis=0), PREDICTION_COLOR))
+            curves.append(("samples (mean)", s.sample_error.mean(axis=0), SAMPLE_COLOR))
         self.error_plot = None
         if not curves:
             return
