@@ -164,3 +164,15 @@ def test_browser_draws_the_object_and_follows_the_timeline(trial, artifacts, tmp
             print(f"screenshots in {artifacts}")
     finally:
         server.stop()
+
+
+def test_a_missing_chromium_fails_unless_skipping_is_asked_for(monkeypatch):
+    import tests.test_viewer_browser as this
+
+    monkeypatch.setattr(this, "chromium_path", lambda: None)
+    monkeypatch.delenv("PUSHTRACK_SKIP_BROWSER", raising=False)
+    with pytest.raises(pytest.fail.Exception, match="chromium is not installed: run .ci/install-browser"):
+        _require_chromium()
+    monkeypatch.setenv("PUSHTRACK_SKIP_BROWSER", "1")
+    with pytest.raises(pytest.skip.Exception):
+        _require_chromium()
