@@ -153,8 +153,12 @@ def test_scene_without_joints_or_video_shows_the_finger_alone(trial, tmp_path):
     bare = tmp_path / "bare"
     shutil.copytree(trial, bare)
     (bare / "joints.txt").unlink()
+    # a video with no ground truth beyond the initial pose
+    lines = (bare / "object.txt").read_text().splitlines()
+    (bare / "object.txt").write_text("\n".join([l for l in lines if l.startswith("#")] +
+                                               [next(l for l in lines if not l.startswith("#"))]) + "\n")
     scene = build_viewer_scene(bare, video=False)
-    assert scene.T_world_links == {} and scene.frames is None
+    assert scene.T_world_links == {} and scene.frames is None and scene.trajectories == []
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
         viewer = SceneViewer(server, scene)

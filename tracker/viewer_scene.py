@@ -218,6 +218,14 @@ def _arm(trial: Trial) -> tuple[dict[str, np.ndarray], list[ArmShape]]:
     return T_world_links, shapes
 
 
+def _ground_truth(trial: Trial) -> np.ndarray | None:
+    """The whole object.txt (the viewer is an evaluation tool), or None when it holds only the initial pose."""
+    if not trial.has_ground_truth:
+        return None
+    _, T = read_tum(trial.path / "object.txt")
+    return None if len(T) == 1 else trial.ground_truth()
+
+
 def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os.PathLike | None = None,
                        samples: str | os.PathLike | None = None, track: str | os.PathLike | None = None,
                        particles: str | os.PathLike | None = None, video: bool = True,
@@ -246,7 +254,7 @@ def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os
     scene = ViewerScene(trial=trial, t=trial.t, table_size=table_size, T_world_table=T_world_table,
                         table_color=table_color, T_world_links=T_world_links, arm_shapes=arm_shapes,
                         T_world_finger=trial.T_world_finger)
-    truth = trial.ground_truth() if trial.has_ground_truth else None  # the viewer is an evaluation tool
+    truth = _ground_truth(trial)
     p_object_points = metric_points(trial.mesh, seed=seed) if truth is not None else None
 
     def error(T: np.ndarray) -> np.ndarray | None:
