@@ -65,3 +65,16 @@ def test_bad_trials_are_named(tmp_path, damage, match):
 def test_empty_set_is_bad_input(tmp_path):
     with pytest.raises(BadInput, match="holds no trials"):
         trial_dirs(tmp_path)
+
+
+def test_progress_logs_tenths_when_not_a_terminal():
+    import io
+
+    from tracker.progress import Progress
+
+    stream = io.StringIO()
+    with Progress(20, "work", stream=stream) as bar:
+        for _ in range(20):
+            bar.advance()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 10 and lines[-1].startswith("work [") and "20/20" in lines[-1]

@@ -8,7 +8,7 @@ from typing import TextIO
 
 
 class Progress:
-    """Counts work done and redraws one line on stderr.
+    """Counts work done and redraws one line on stderr (on a terminal; elsewhere, a line per tenth done).
 
     Args:
         total: how much work there is.
@@ -20,6 +20,8 @@ class Progress:
         self.total, self.label, self.done = max(int(total), 1), label, 0
         self.stream = stream or sys.stderr
         self.start = time.monotonic()
+        self.live = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._logged_tenths = -1
         self._draw()
 
     def advance(self, n: int = 1, note: str = "") -> None:
@@ -27,8 +29,9 @@ class Progress:
         self._draw(note)
 
     def close(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+        if self.live:
+            self.stream.write("\n")
+            self.stream.flush()
 
     def _draw(self, note: str = "") -> None:
         width = 24
@@ -36,8 +39,16 @@ class Progress:
         elapsed = time.monotonic() - self.start
         eta = elapsed / self.done * (self.total - self.done) if self.done else float("nan")
         eta_text = f"{eta:5.0f}s left" if self.done else "         "
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total}"
-                          f" {elapsed:5.1f}s {eta_text} {note}")
+        line = (f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total}"
+                f" {elapsed:5.1f}s {eta_text} {note}")
+        if self.live:
+            self.stream.write(f"\r{line}\x1b[K")
+        else:  # a log file: one line per tenth of the work, not a carriage-return storm
+            tenths = 10 * self.done // self.total
+            if tenths == self._logged_tenths or not self.done:
+                return
+            self._logged_tenths = tenths
+            self.stream.write(line.rstrip() + "\n")
         self.stream.flush()
 
     def __enter__(self) -> "Progress":
