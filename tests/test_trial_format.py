@@ -77,4 +77,5 @@ def test_progress_logs_tenths_when_not_a_terminal():
         for _ in range(20):
             bar.advance()
     lines = stream.getvalue().splitlines()
-    assert len(lines) == 10 and lines[-1].startswith("work [") and "20/20" in lines[-1]
+    # the first item done, then each tenth
+    assert len(lines) == 11 and lines[-1].startswith("work [") and "20/20" in lines[-1]
