@@ -11,7 +11,9 @@ import importlib
 import sys
 
 # subcommand → module in tracker.commands; each module has add_parser(subparsers) and run(args)
-COMMANDS = ["record", "demo"]
+COMMANDS = ["record", "demo", "import"]
+# commands whose module name differs from the command (``import`` is a Python keyword)
+MODULES = {"import": "import_"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -24,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         "Predict how a pushed object moves, as a probability distribution, and track it in video."))
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
-        module = importlib.import_module(f"tracker.commands.{name}")
+        module = importlib.import_module(f"tracker.commands.{MODULES.get(name, name)}")
         module.add_parser(sub).set_defaults(_run=module.run)
     return parser
 
