@@ -219,3 +219,21 @@ def test_malformed_tables(tmp_path, capsys, rows, match):
     (tmp_path / "b.json").write_text(json.dumps(raw))
     assert_bad(capsys, tmp_path, tmp_path / "t", match, "mitpush", tmp_path / "b.json", "--shape", "hex",
                "--out", tmp_path / "t")
+
+
+@pytest.mark.parametrize("rate, steps", [(15, 12), (50, 40)])
+def test_predict_and_evaluate_run_on_imported_trials(tmp_path, capsys, rate, steps):
+    out = tmp_path / "t"
+    assert run_cli("mitpush", SAMPLE, "--shape", "hex", "--out", out, "--rate", rate) == 0
+    assert main(["predict", str(out), "--predictor", "physics", "--particles", "64", "--out",
+                 str(tmp_path / "p.txt")]) == 0
+    from predictors.tum import read_tum
+
+    t, T = read_tum(tmp_path / "p.txt")
+    assert len(T) == steps + 1 and t == pytest.approx(np.arange(steps + 1) / rate)
+    np.testing.assert_allclose(T[0], load_trial(out).T_world_object_initial, atol=1e-8)
+    assert main(["evaluate", str(out), "--predictor", "physics", "--particles", "64", "--json",
+                 str(tmp_path / "r.json")]) == 0
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["n_trials"] == 1 and report["n_scored"] == 1  # the hexagon moves 42 mm: it is scored
+    assert np.isfinite(report["E_av"]) and np.isfinite(report["E_f"])
