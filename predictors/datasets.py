@@ -254,7 +254,7 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
         with atomic_directory(out) as tmp:
             write_trial_files(tmp, meta=meta, t=t, T_world_finger=T_world_finger,
                               T_world_object=T_world_object, mesh=mesh)
-    except PermissionError as exc:
+    except OSError as exc:  # unwritable or missing parent, full disk: nothing is left behind either way
         raise BadInput(out, f"cannot write there: {exc.strerror or exc}") from None
     return out
 

@@ -237,3 +237,17 @@ def test_predict_and_evaluate_run_on_imported_trials(tmp_path, capsys, rate, ste
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["n_trials"] == 1 and report["n_scored"] == 1  # the hexagon moves 42 mm: it is scored
     assert np.isfinite(report["E_av"]) and np.isfinite(report["E_f"])
+
+
+@pytest.mark.parametrize("rate, match", [("0", "--rate: must be a positive number of Hz"),
+                                         ("1", "overlap for 0.8141 s, less than one step at 1 Hz")])
+def test_bad_rate(tmp_path, capsys, rate, match):
+    assert_bad(capsys, tmp_path, tmp_path / "t", match,
+               "mitpush", SAMPLE, "--shape", "hex", "--out", tmp_path / "t", "--rate", rate)
+
+
+def test_unwritable_out(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert run_cli("mitpush", SAMPLE, "--shape", "hex", "--out", blocker / "t") == 2
+    assert "cannot write there" in capsys.readouterr().err
