@@ -24,6 +24,7 @@ import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.geometry import inside_mesh
 from predictors.trial import FingerGeometry
 
 
@@ -138,6 +139,9 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
 def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
     """Points drawn uniformly inside a watertight mesh (rejection sampling in its bounding box).
 
+    The inside test is the winding number (predictors.geometry), not trimesh's ray-cast ``contains``, whose
+    answers near edges change from call to call: the same generator must give the same points.
+
     Args:
         mesh: the mesh.
         n: how many.
@@ -153,7 +157,7 @@ def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) ->
     for _ in range(100):
         batch = int(1.5 * (n - have) / fill) + 16
         p = rng.uniform(lo, hi, size=(batch, 3))
-        inside = p[mesh.contains(p)]
+        inside = p[inside_mesh(mesh, p)]
         found.append(inside)
         have += len(inside)
         if have >= n:

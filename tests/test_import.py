@@ -12,6 +12,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from predictors.geometry import inside_mesh
 from predictors.datasets import HEX_CIRCUMRADIUS, MITPUSH_THICKNESS, read_planar_push, shape_mesh
 from predictors.se3 import invert_transform, transform_points
 from predictors.trial import load_trial
@@ -75,7 +76,7 @@ def test_probe_stays_on_the_hexagon_boundary(hex_trial):
     p, force = probe_in_object_frame(hex_trial)
     mesh = load_trial(hex_trial).mesh
     _, distance, _ = trimesh.proximity.closest_point(mesh, p)
-    gap = np.where(mesh.contains(p), -distance, distance) - PROBE_RADIUS
+    gap = np.where(inside_mesh(mesh, p), -distance, distance) - PROBE_RADIUS
     # the probe's surface is within 1 mm of the hexagon's at every step: the mesh, its orientation and the
     # resampled poses agree with each other (a wrong yaw or a 30-degree-rotated hexagon is off by >= 8 mm)
     assert np.all(np.abs(gap) < 0.001)

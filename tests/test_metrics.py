@@ -20,7 +20,7 @@ def test_points_are_fixed_and_inside():
     a, b = metric_points(BOX), metric_points(BOX)
     assert a.shape == (1000, 3)
     np.testing.assert_array_equal(a, b)
-    assert BOX.contains(a).all()
+    assert np.all(np.abs(a) <= np.array([0.05, 0.035, 0.025]))
 
 
 def test_errors_and_ranges_of_a_translation():
