@@ -56,7 +56,7 @@ def test_engine_in_the_real_world_reproduces_the_recording(short_trial):
     real = EnginePredictor(world=load_world("real")).predict(trial, rng=np.random.default_rng(0)).T_world_object
     # the recording settled the box before step 0 and drove the arm from its plan, the replay from finger.txt;
     # contact with the off-centre box amplifies that sub-millimetre difference (4.0 mm here with the recorder's
-    # 20 solver iterations, 2.9 mm with Bullet's default 50), so this bounds the drift, it is no exact replay
+    # 20 solver iterations; under 3 mm with Bullet's default 50), so this bounds the drift, it is no exact replay
     assert np.abs(real[:, :3, 3] - truth).max() < 0.006
 
 
