@@ -58,11 +58,6 @@ def truncate_trial(src: Path, dst: Path, steps: int) -> Path:
 @pytest.fixture(scope="session")
 def box_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A full 150-step real-world box trial without video (seed 1)."""
-    from sim.objects import load_object
-    from sim.record import record_set
-    from sim.scene import load_scene_config
-    from sim.worlds import load_world
-
     out = tmp_path_factory.mktemp("box_set")
     [path] = record_set(out, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=1,
                         video=False)
