@@ -132,3 +132,18 @@ def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def test_the_viewer_never_loads_pybullet():
+    """The viewer places the arm with numpy kinematics: pybullet cannot be called from viser's threads."""
+    code = ("import socket, sys, viser\n"
+            "from tracker.viewer import SceneViewer\n"
+            "from tracker.viewer_scene import build_viewer_scene\n"
+            f"scene = build_viewer_scene({str(SAMPLE_TRIAL)!r})\n"
+            "s = socket.socket(); s.bind(('127.0.0.1', 0)); port = s.getsockname()[1]; s.close()\n"
+            "server = viser.ViserServer(host='127.0.0.1', port=port, verbose=False)\n"
+            "viewer = SceneViewer(server, scene); viewer.step_slider.value = 75; server.stop()\n"
+            "print(sorted(m for m in sys.modules if 'bullet' in m))\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines()[-1] == "[]"

@@ -13,7 +13,7 @@ from tests._viewer_data import farthest_pushed_trial, shifted_prediction
 from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
 from predictors.tum import read_tum, write_tum
-from predictors.metrics import errors_and_ranges
+from predictors.metrics import errors_and_ranges, metric_points
 from tracker.viewer_scene import build_viewer_scene
 
 
@@ -85,6 +85,11 @@ def test_scene_places_the_arm_and_measures_the_prediction(trial, files):
     np.testing.assert_allclose(scene.trajectory("prediction").error, np.linspace(0, 0.03, n), atol=1e-9)
     assert scene.trajectory("ground truth").error is None
     assert scene.sample_error.shape == (7, n) and scene.sample_error[:, 0].max() < 1e-12
+    p_object_points = metric_points(scene.trial.mesh)
+    truth = scene.trajectory("ground truth").T_world_object
+    for sample, error in zip(scene.samples, scene.sample_error):  # the faster E_t is the metrics' E_t
+        np.testing.assert_allclose(error, errors_and_ranges(sample, truth, p_object_points)[0], rtol=1e-9,
+                                   atol=1e-15)
     assert scene.particles.dtype == np.float32 and scene.particles.shape == (n, 40, 3)
     assert scene.frames.shape == (n, scene.camera.height, scene.camera.width, 3)
 
