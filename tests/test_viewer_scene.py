@@ -104,6 +104,11 @@ def test_bad_files_are_bad_input(trial, files, tmp_path):
     np.savez(tmp_path / "s.npz", poses=np.zeros((3, 10, 4, 4)))
     with pytest.raises(BadInput, match=r"'poses' must have shape \(K, 151, 4, 4\)"):
         build_viewer_scene(trial, samples=tmp_path / "s.npz", video=False)
+    poses = np.broadcast_to(np.eye(4), (151, 5, 4, 4)).copy()
+    poses[:, :, :3, 3] = np.random.default_rng(3).normal(size=(151, 5, 3))
+    np.savez(tmp_path / "poses.npz", poses=poses)
+    scene = build_viewer_scene(trial, particles=tmp_path / "poses.npz", video=False)
+    np.testing.assert_allclose(scene.particles, poses[:, :, :3, 3], rtol=1e-6)  # a log of poses works too
     np.savez(tmp_path / "q.npz", weights=np.zeros(3))
     with pytest.raises(BadInput, match="needs a 'positions' or 'poses' array"):
         build_viewer_scene(trial, particles=tmp_path / "q.npz", video=False)
