@@ -48,20 +48,28 @@ class Chromium:
             [exe, *FLAGS, f"--user-data-dir={self._profile}", f"--window-size={width},{height}",
              "--remote-debugging-port=0", url],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        port = self._devtools_port()
-        deadline = time.monotonic() + 20
-        while True:
-            pages = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=5).read())
-            pages = [p for p in pages if p.get("type") == "page"]
-            if pages or time.monotonic() > deadline:
-                break
-            time.sleep(0.2)
-        self._ws = connect(pages[0]["webSocketDebuggerUrl"], max_size=None, open_timeout=20)
-        self._id = 0
-        self.call("Page.enable")
-        self.call("Runtime.enable")
-        # the viewport exactly (--window-size includes the window's frame in headless mode)
-        self.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1, mobile=False)
+        self._ws = None
+        try:
+            port = self._devtools_port()
+            deadline = time.monotonic() + 20
+            while True:
+                pages = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=5).read())
+                pages = [p for p in pages if p.get("type") == "page"]
+                if pages:
+                    break
+                if time.monotonic() > deadline:
+                    raise RuntimeError("chromium opened no page")
+                time.sleep(0.2)
+            self._ws = connect(pages[0]["webSocketDebuggerUrl"], max_size=None, open_timeout=20)
+            self._id = 0
+            self.call("Page.enable")
+            self.call("Runtime.enable")
+            # the viewport exactly (--window-size includes the window's frame in headless mode)
+            self.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1,
+                      mobile=False)
+        except BaseException:
+            self.close()
+            raise
 
     def _devtools_port(self) -> int:
         deadline = time.monotonic() + 30
@@ -109,7 +117,8 @@ class Chromium:
 
     def close(self) -> None:
         try:
-            self._ws.close()
+            if self._ws is not None:
+                self._ws.close()
         finally:
             self.process.terminate()
             try:
