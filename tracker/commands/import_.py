@@ -18,6 +18,8 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="radius of the vertical cylindrical pusher, metres (default: the MIT probe's 0.004745)")
     p.add_argument("--mass", type=float, default=None, metavar="KG",
                    help="the object's mass (default: an estimate from the mesh's volume, for steel)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="taken by every pushtrack command; an import draws nothing random, so it changes nothing")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
