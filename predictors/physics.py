@@ -24,6 +24,7 @@ import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.geometry import inside_mesh
 from predictors.trial import FingerGeometry
 
 
@@ -144,22 +145,13 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
 
 
 _CHUNK_ELEMENTS = 2_000_000  # candidates x particles per energy call in log_density (memory bound)
-_RAY = np.array([0.4395064455, 0.617598629942, 0.652231566745])  # trimesh's default, fixed
-
-
-def _contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Inside test that is reproducible: a convex mesh by its face planes; otherwise ray parity along one
-    fixed direction (``mesh.contains`` retries ambiguous rays in a random direction from a global RNG)."""
-    if mesh.is_convex:
-        d = np.einsum("fi,nfi->nf", mesh.face_normals, points[:, None, :] - mesh.triangles[None, :, 0, :])
-        return np.all(d <= 1e-12, axis=1)
-    from trimesh.ray.ray_util import contains_points
-
-    return np.asarray(contains_points(mesh.ray, points, check_direction=_RAY), dtype=bool)
 
 
 def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
     """Points drawn uniformly inside a watertight mesh (rejection sampling in its bounding box).
+
+    The inside test is the winding number (predictors.geometry), not trimesh's ray-cast ``contains``, whose
+    answers near edges change from call to call: the same generator must give the same points.
 
     Args:
         mesh: the mesh.
@@ -176,7 +168,7 @@ def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) ->
     for _ in range(100):
         batch = int(1.5 * (n - have) / fill) + 16
         p = rng.uniform(lo, hi, size=(batch, 3))
-        inside = p[_contains(mesh, p)]
+        inside = p[inside_mesh(mesh, p)]
         found.append(inside)
         have += len(inside)
         if have >= n:
