@@ -1,4 +1,9 @@
-"""Object silhouettes rendered by projecting the mesh through the camera (OpenCV, no pybullet)."""
+"""Object silhouettes rendered by projecting the mesh through the camera (OpenCV, no pybullet).
+
+Convex meshes are drawn as one filled convex hull per pose; other meshes as their front-facing triangles
+(a watertight mesh's silhouette is the union of those). Projection and back-face culling are vectorised
+over all poses; only the cv2 fills loop in Python.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +13,9 @@ import trimesh
 
 from predictors.se3 import invert_transform, transform_points
 from predictors.trial import Camera
+
+SHIFT = 4  # sub-pixel bits for cv2's fill functions
+NEAR = 1e-3  # metres: poses with a vertex closer than this to the camera plane are not drawn
 
 
 def pixels_from_points(camera: Camera, p_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -22,6 +30,10 @@ def pixels_from_points(camera: Camera, p_world: np.ndarray) -> tuple[np.ndarray,
         depth along the optical axis (≤ 0 behind the camera).
     """
     p_camera = transform_points(invert_transform(camera.T_world_camera), p_world)
+    return _project(camera, p_camera)
+
+
+def _project(camera: Camera, p_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     z = p_camera[..., 2]
     safe = np.where(z > 1e-6, z, 1e-6)
     K = camera.K
@@ -38,16 +50,87 @@ class SilhouetteRenderer:
         camera: the camera.
     """
 
-    SHIFT = 4  # sub-pixel bits for cv2's fill functions
+    SHIFT = SHIFT
 
     def __init__(self, mesh: trimesh.Trimesh, camera: Camera) -> None:
         self.camera = camera
         self.convex = bool(mesh.is_convex)
         self.vertices = np.asarray(mesh.convex_hull.vertices if self.convex else mesh.vertices, dtype=float)
         self.faces = None if self.convex else np.asarray(mesh.faces)
+        self.T_camera_world = invert_transform(camera.T_world_camera)
+
+    def project(self, T_world_object: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh's vertices in the image for many poses.
+
+        Args:
+            T_world_object: array, shape (N, 4, 4).
+
+        Returns:
+            uv: array, shape (N, V, 2). p_camera: array, shape (N, V, 3), the vertices in the camera frame.
+        """
+        T_camera_object = self.T_camera_world @ T_world_object
+        p_camera = np.einsum("nij,vj->nvi", T_camera_object[:, :3, :3], self.vertices) + T_camera_object[:, None, :3, 3]
+        uv, _ = _project(self.camera, p_camera)
+        return uv, p_camera
+
+    def bounds(self, T_world_object: np.ndarray, *, margin: int = 2) -> tuple[int, int, int, int] | None:
+        """The image rectangle that holds every pose's silhouette, clipped to the image.
+
+        Args:
+            T_world_object: array, shape (N, 4, 4).
+            margin: pixels added on every side.
+
+        Returns:
+            ``(x0, y0, width, height)``, or None when nothing falls inside the image.
+        """
+        uv, p_camera = self.project(T_world_object)
+        ok = np.all(p_camera[..., 2] > NEAR, axis=1)
+        if not ok.any():
+            return None
+        uv = uv[ok].reshape(-1, 2)
+        x0 = max(int(np.floor(uv[:, 0].min())) - margin, 0)
+        y0 = max(int(np.floor(uv[:, 1].min())) - margin, 0)
+        x1 = min(int(np.ceil(uv[:, 0].max())) + margin + 1, self.camera.width)
+        y1 = min(int(np.ceil(uv[:, 1].max())) + margin + 1, self.camera.height)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return x0, y0, x1 - x0, y1 - y0
+
+    def render_batch(self, T_world_object: np.ndarray, roi: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """The silhouettes of many poses, cropped to a rectangle of the image.
+
+        Args:
+            T_world_object: array, shape (N, 4, 4).
+            roi: ``(x0, y0, width, height)``; the whole image when None.
+
+        Returns:
+            array, shape (N, height, width), uint8, 1 inside the silhouette.
+        """
+        T_world_object = np.asarray(T_world_object, dtype=float).reshape(-1, 4, 4)
+        x0, y0, w, h = roi if roi is not None else (0, 0, self.camera.width, self.camera.height)
+        out = np.zeros((len(T_world_object), h, w), np.uint8)
+        uv, p_camera = self.project(T_world_object)
+        drawable = np.all(p_camera[..., 2] > NEAR, axis=1)  # partly behind the camera: nothing sensible to draw
+        # coordinates far outside the crop overflow cv2's fixed point; clamping keeps the visible part exact
+        # enough because such vertices only occur for poses far off screen
+        uv = np.clip(uv - np.array([x0, y0]), -4 * (w + h), 4 * (w + h))
+        fixed = np.round(uv * (1 << SHIFT)).astype(np.int32)
+        if self.convex:
+            for i in np.flatnonzero(drawable):
+                cv2.fillConvexPoly(out[i], cv2.convexHull(fixed[i]), 1, lineType=cv2.LINE_8, shift=SHIFT)
+        else:
+            tri = p_camera[:, self.faces]  # (N, F, 3, 3)
+            normal = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+            front = np.einsum("nfi,nfi->nf", normal, tri[:, :, 0]) < 0  # faces towards the camera at the origin
+            tri_uv = fixed[:, self.faces]  # (N, F, 3, 2)
+            for i in np.flatnonzero(drawable):
+                image = out[i]
+                for t in tri_uv[i, front[i]]:
+                    cv2.fillConvexPoly(image, t, 1, lineType=cv2.LINE_8, shift=SHIFT)
+        return out
 
     def render(self, T_world_object: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """The silhouette of the object at one pose.
+        """The silhouette of the object at one pose, over the whole image.
 
         Args:
             T_world_object: array, shape (4, 4).
@@ -56,18 +139,8 @@ class SilhouetteRenderer:
         Returns:
             array, shape (H, W), uint8, 1 inside the silhouette.
         """
+        image = self.render_batch(np.asarray(T_world_object)[None])[0]
         if out is None:
-            out = np.zeros((self.camera.height, self.camera.width), np.uint8)
-        else:
-            out[...] = 0
-        uv, z = pixels_from_points(self.camera, transform_points(T_world_object, self.vertices))
-        if np.any(z <= 1e-3):
-            return out  # partly behind the camera: nothing sensible to draw
-        fixed = np.round(uv * (1 << self.SHIFT)).astype(np.int32)
-        if self.convex:
-            hull = cv2.convexHull(fixed)
-            cv2.fillConvexPoly(out, hull, 1, lineType=cv2.LINE_8, shift=self.SHIFT)
-        else:
-            for tri in fixed[self.faces]:
-                cv2.fillConvexPoly(out, tri, 1, lineType=cv2.LINE_8, shift=self.SHIFT)
+            return image
+        out[...] = image
         return out

@@ -1,0 +1,145 @@
+"""A particle filter over the object's pose (sequential importance resampling).
+
+Predict with a :class:`tracker.motion.MotionModel`, weight with an observation log-likelihood, normalise in
+log space (degenerate weights — all −inf or NaN — fall back to uniform rather than crash), and resample
+systematically when the effective sample size falls below a fraction of N.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from predictors.se3 import average_transforms
+from tracker.motion import MotionModel, Particles
+
+
+def normalise_log_weights(log_weight: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Normalise log weights so that their exponentials sum to 1.
+
+    Args:
+        log_weight: array, shape (N,); NaN counts as −inf.
+
+    Returns:
+        array, shape (N,), and False when the weights were degenerate (no finite entry) and were reset to uniform.
+    """
+    lw = np.where(np.isnan(log_weight), -np.inf, np.asarray(log_weight, dtype=float))
+    m = lw.max()
+    if not np.isfinite(m):
+        return np.full(len(lw), -np.log(len(lw))), False
+    lw = lw - m
+    return lw - np.log(np.exp(lw).sum()), True
+
+
+def effective_sample_size(log_weight: np.ndarray) -> float:
+    """1 / Σ w² of normalised weights, in [1, N]."""
+    w = np.exp(log_weight)
+    return float(1.0 / np.sum(w * w))
+
+
+def systematic_resample(weight: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Systematic resampling (the algorithm of ``filterpy.monte_carlo.systematic_resample``).
+
+    Written here because filterpy's draws from numpy's global random state, which would make tracks
+    irreproducible under ``--seed``.
+
+    Args:
+        weight: array, shape (N,), summing to 1.
+
+    Returns:
+        array, shape (N,), int indices.
+    """
+    n = len(weight)
+    positions = (rng.random() + np.arange(n)) / n
+    cumulative = np.cumsum(weight)
+    cumulative[-1] = 1.0  # guard against rounding
+    return np.searchsorted(cumulative, positions, side="right").clip(0, n - 1)
+
+
+@dataclass
+class StepResult:
+    """What one filter step reports.
+
+    Attributes:
+        T_world_object: array, shape (4, 4), the weighted mean pose.
+        ess: the effective sample size after weighting (before resampling).
+        informative: whether the frame carried information.
+        best_log_likelihood: the largest log-likelihood among the particles (0 when uninformative).
+        spread: metres, the weighted RMS distance of the particles' positions from the mean.
+        resampled: whether the particles were resampled.
+    """
+
+    T_world_object: np.ndarray
+    ess: float
+    informative: bool
+    best_log_likelihood: float
+    spread: float
+    resampled: bool
+
+
+class ParticleFilter:
+    """The tracker's particle filter.
+
+    Args:
+        motion: the motion model.
+        T_world_object_initial: array, shape (4, 4), the known initial pose.
+        n_particles: how many particles.
+        rng: the random generator.
+        resample_fraction: resample when ESS < this × N.
+    """
+
+    def __init__(self, motion: MotionModel, T_world_object_initial: np.ndarray, *, n_particles: int,
+                 rng: np.random.Generator, resample_fraction: float = 0.5) -> None:
+        if n_particles < 1:
+            raise ValueError("n_particles must be positive")
+        self.motion = motion
+        self.rng = rng
+        self.resample_fraction = float(resample_fraction)
+        T0 = np.broadcast_to(np.asarray(T_world_object_initial, dtype=float), (n_particles, 4, 4)).copy()
+        # at rest before the push: the previous pose equals the initial one
+        self.particles = Particles(T0, T0.copy(), np.full(n_particles, -np.log(n_particles)))
+        self.last_weighted = (self.particles.T_world_object, self.particles.weight)
+
+    def estimate(self) -> np.ndarray:
+        """The weighted mean pose, array of shape (4, 4)."""
+        return average_transforms(self.particles.T_world_object, self.particles.weight)
+
+    def step(self, T_world_finger_next: np.ndarray,
+             log_likelihood: Callable[[np.ndarray], np.ndarray] | None) -> StepResult:
+        """Advance one step: predict, weight with the observation (if any), resample if needed.
+
+        Args:
+            T_world_finger_next: array, shape (4, 4), the finger at the new step.
+            log_likelihood: maps poses (N, 4, 4) to log-likelihoods (N,), or None for no observation.
+
+        Returns:
+            The step's :class:`StepResult`.
+        """
+        p = self.particles
+        T_next, log_correction = self.motion.propose(p, T_world_finger_next, rng=self.rng)
+        bad = ~np.all(np.isfinite(T_next.reshape(len(p), -1)), axis=1)
+        if bad.any():  # a motion model that failed for some particles: keep them where they were
+            T_next[bad] = p.T_world_object[bad]
+        log_weight = p.log_weight + np.nan_to_num(log_correction, nan=-np.inf)
+        informative = log_likelihood is not None
+        best = 0.0
+        if informative:
+            ll = np.asarray(log_likelihood(T_next), dtype=float)
+            informative = bool(np.any(ll != ll[0]))  # a constant likelihood carries no information
+            best = float(np.nanmax(ll)) if np.any(np.isfinite(ll)) else 0.0
+            log_weight = log_weight + ll
+        log_weight[bad] = -np.inf
+        log_weight, _ = normalise_log_weights(log_weight)
+        self.particles = Particles(T_next, p.T_world_object, log_weight)
+        self.last_weighted = (T_next, np.exp(log_weight))
+        ess = effective_sample_size(log_weight)
+        estimate = self.estimate()
+        w = np.exp(log_weight)
+        spread = float(np.sqrt(np.sum(w * np.sum((T_next[:, :3, 3] - estimate[:3, 3]) ** 2, axis=1))))
+        resampled = ess < self.resample_fraction * len(p)
+        if resampled:
+            idx = systematic_resample(w, self.rng)
+            self.particles = Particles(T_next[idx], p.T_world_object[idx], np.full(len(p), -np.log(len(p))))
+        return StepResult(estimate, ess, informative, best, spread, resampled)

@@ -1,0 +1,107 @@
+"""Tracking a pushed object through a video: segmentation → particle filter → a track per frame."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from predictors.trial import Camera, FingerGeometry
+from tracker.filter import ParticleFilter
+from tracker.likelihood import SilhouetteLikelihood
+from tracker.motion import MotionModel
+from tracker.segmentation import OccluderRenderer, Segmenter
+from tracker.silhouette import SilhouetteRenderer
+
+
+@dataclass
+class Track:
+    """A filter's output over a whole video.
+
+    Attributes:
+        T_world_object: array, shape (T+1, 4, 4), the weighted mean pose per step (step 0: the initial pose).
+        ess: array, shape (T+1,), the effective sample size after weighting.
+        informative: array, shape (T+1,), bool: the frame carried information about the object.
+        best_iou: array, shape (T+1,), the best particle's visible-pixel IoU (0 when uninformative).
+        spread: array, shape (T+1,), metres, the particles' weighted RMS distance from the mean.
+        particles: array, shape (T+1, N, 4, 4), or None when not logged.
+        weights: array, shape (T+1, N), or None.
+    """
+
+    T_world_object: np.ndarray
+    ess: np.ndarray
+    informative: np.ndarray
+    best_iou: np.ndarray
+    spread: np.ndarray
+    particles: np.ndarray | None = None
+    weights: np.ndarray | None = None
+
+    def confidence(self) -> np.ndarray:
+        """A per-step confidence in [0, 1]: the best IoU where the frame was informative, else 0. Shape (T+1,)."""
+        return np.where(self.informative, self.best_iou, 0.0)
+
+
+def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh: trimesh.Trimesh,
+          finger: FingerGeometry, T_world_finger: np.ndarray, T_world_object_initial: np.ndarray,
+          color: np.ndarray, motion: MotionModel, n_particles: int, rng: np.random.Generator,
+          joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float = 40.0,
+          log_particles: bool = False, on_step: Callable[[int], None] | None = None) -> Track:
+    """Run the particle filter over the frames (or open-loop when ``frames`` is None).
+
+    Args:
+        frames: T+1 RGB frames (array, shape (H, W, 3), uint8; None for a missing frame), or None to run
+            open-loop (no observation at all).
+        camera: the camera (needed with frames).
+        mesh: the object's mesh.
+        finger: the finger geometry.
+        T_world_finger: array, shape (T+1, 4, 4).
+        T_world_object_initial: array, shape (4, 4).
+        color: array, shape (3,), the object's RGB in [0, 1].
+        motion: the motion model.
+        n_particles: particles.
+        rng: the random generator.
+        joints: array, shape (T+1, 5), the arm's joint angles, to mask the arm; None to mask the finger only.
+        base_xyz: array, shape (3,), the arm base in the world (with joints).
+        sharpness: the likelihood's log-likelihood per unit IoU.
+        log_particles: keep every step's particles.
+        on_step: called with the step index after each step.
+
+    Returns:
+        The :class:`Track`.
+    """
+    n = len(T_world_finger)
+    pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng)
+    likelihood = segmenter = None
+    if frames is not None:
+        renderer = SilhouetteRenderer(mesh, camera)
+        likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness)
+        occluders = OccluderRenderer(camera, finger, base_xyz=base_xyz if joints is not None else None)
+        segmenter = Segmenter(camera, color, occluders=occluders)
+    out = np.empty((n, 4, 4))
+    out[0] = np.asarray(T_world_object_initial, dtype=float)
+    ess = np.full(n, float(n_particles))
+    informative = np.zeros(n, bool)
+    best_iou = np.zeros(n)
+    spread = np.zeros(n)
+    particles = np.empty((n, n_particles, 4, 4)) if log_particles else None
+    weights = np.empty((n, n_particles)) if log_particles else None
+    if log_particles:
+        particles[0], weights[0] = pf.particles.T_world_object, pf.particles.weight
+    for k in range(1, n):
+        log_likelihood = None
+        if segmenter is not None:
+            observation = segmenter.observe(frames[k], T_world_finger[k], None if joints is None else joints[k])
+            if observation.informative:
+                log_likelihood = lambda T, obs=observation: likelihood.log_likelihood(T, obs)  # noqa: E731
+        result = pf.step(T_world_finger[k], log_likelihood)
+        out[k] = result.T_world_object
+        ess[k], informative[k], spread[k] = result.ess, result.informative, result.spread
+        best_iou[k] = result.best_log_likelihood / sharpness if result.informative else 0.0
+        if log_particles:
+            # the particles before resampling, with their weights, are what the estimate came from
+            particles[k], weights[k] = pf.last_weighted
+        if on_step is not None:
+            on_step(k)
+    return Track(out, ess, informative, best_iou, spread, particles, weights)

@@ -1,0 +1,66 @@
+"""Reading videos into RGB frames, and writing overlays (OpenCV; fourcc mp4v)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from predictors.errors import BadInput
+
+
+def read_video(path: str | os.PathLike, *, n_frames: int, width: int, height: int) -> list[np.ndarray]:
+    """The first ``n_frames`` frames of a video, as RGB.
+
+    Args:
+        path: the video file.
+        n_frames: how many frames are needed (one per finger pose).
+        width, height: the camera's image size, which the frames must have.
+
+    Returns:
+        ``n_frames`` arrays, shape (height, width, 3), uint8, RGB.
+
+    Raises:
+        BadInput: the file is missing or unreadable, has frames of another size, or too few frames.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BadInput(path, "no such video file")
+    capture = cv2.VideoCapture(os.fspath(path))
+    try:
+        if not capture.isOpened():
+            raise BadInput(path, "cannot read the video (not a video file OpenCV can decode)")
+        frames: list[np.ndarray] = []
+        while len(frames) < n_frames:
+            ok, bgr = capture.read()
+            if not ok or bgr is None:
+                break
+            if bgr.shape[:2] != (height, width):
+                raise BadInput(path, f"frames are {bgr.shape[1]}x{bgr.shape[0]}, the camera says {width}x{height}")
+            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    finally:
+        capture.release()
+    if not frames:
+        raise BadInput(path, "cannot read the video (no decodable frame)")
+    if len(frames) < n_frames:
+        raise BadInput(path, f"has {len(frames)} frames, but finger.txt has {n_frames} poses (one frame per pose needed)")
+    return frames
+
+
+def write_video(path: str | os.PathLike, frames: list[np.ndarray], *, fps: float) -> None:
+    """Write RGB frames to an .mp4 file (the caller makes the path atomic).
+
+    Args:
+        frames: arrays, shape (H, W, 3), uint8, RGB.
+    """
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(os.fspath(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not writer.isOpened():
+        raise RuntimeError(f"{path}: OpenCV cannot open an mp4v writer")
+    try:
+        for frame in frames:
+            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
