@@ -106,11 +106,12 @@ class ParticleFilter:
         """The weighted mean pose, array of shape (4, 4)."""
         return average_transforms(self.particles.T_world_object, self.particles.weight)
 
-    def step(self, T_world_finger_next: np.ndarray,
+    def step(self, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
              log_likelihood: Callable[[np.ndarray], np.ndarray] | None) -> StepResult:
         """Advance one step: predict, weight with the observation (if any), resample if needed.
 
         Args:
+            T_world_finger: array, shape (4, 4), the finger at the current step.
             T_world_finger_next: array, shape (4, 4), the finger at the new step.
             log_likelihood: maps poses (N, 4, 4) to log-likelihoods (N,), or None for no observation.
 
@@ -118,7 +119,7 @@ class ParticleFilter:
             The step's :class:`StepResult`.
         """
         p = self.particles
-        T_next, log_correction = self.motion.propose(p, T_world_finger_next, rng=self.rng)
+        T_next, log_correction = self.motion.propose(p, T_world_finger, T_world_finger_next, rng=self.rng)
         bad = ~np.all(np.isfinite(T_next.reshape(len(p), -1)), axis=1)
         if bad.any():  # a motion model that failed for some particles: keep them where they were
             T_next[bad] = p.T_world_object[bad]

@@ -43,11 +43,11 @@ class SilhouetteLikelihood:
         if roi is None:
             return np.zeros(n)
         x0, y0, w, h = roi
-        silhouettes = self.renderer.render_batch(T_world_object, roi).reshape(n, -1)
-        obs_roi = observed[y0:y0 + h, x0:x0 + w].reshape(-1).astype(np.uint8)
-        vis_roi = visible[y0:y0 + h, x0:x0 + w].reshape(-1).astype(np.uint8)
-        inter = silhouettes @ obs_roi.astype(np.float32)  # uint8 matmul would overflow
-        drawn = silhouettes @ vis_roi.astype(np.float32)
+        silhouettes = self.renderer.render_batch(T_world_object, roi).reshape(n, -1).view(bool)
+        obs_roi = observed[y0:y0 + h, x0:x0 + w].reshape(-1)
+        vis_roi = visible[y0:y0 + h, x0:x0 + w].reshape(-1)
+        inter = np.count_nonzero(silhouettes & obs_roi, axis=1)
+        drawn = np.count_nonzero(silhouettes & vis_roi, axis=1)
         union = drawn + n_observed - inter
         return np.where(union > 0, inter / np.maximum(union, 1), 0.0)
 

@@ -50,12 +50,13 @@ class Particles:
 class MotionModel(Protocol):
     """What the particle filter needs from a motion model."""
 
-    def propose(self, particles: Particles, T_world_finger_next: np.ndarray, *,
+    def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Move every particle one step.
 
         Args:
             particles: the particles at step t.
+            T_world_finger: array, shape (4, 4), the finger at step t.
             T_world_finger_next: array, shape (4, 4), the finger at step t + 1.
             rng: the random generator.
 
@@ -76,6 +77,12 @@ class DensityExpert(Protocol):
 
     def apply_motion(self, T_world_object: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Poses after motion q, array of shape (..., 4, 4)."""
+        ...
+
+    def most_likely_motion(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                           T_world_finger_next: np.ndarray, *, rng: np.random.Generator,
+                           T_world_finger: np.ndarray | None = None) -> np.ndarray:
+        """The motion of highest density for one pose (array, shape (6,))."""
         ...
 
 
@@ -134,7 +141,7 @@ class ConstantVelocityMotion:
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
         self.sigma = np.array([sigma_translation] * 3 + [sigma_rotation] * 3)
 
-    def propose(self, particles: Particles, T_world_finger_next: np.ndarray, *,
+    def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         q = motion_between(self.p_object_centre, particles.T_world_object_prev, particles.T_world_object)
         q = q + rng.normal(size=q.shape) * self.sigma
@@ -168,14 +175,14 @@ class PhysicsMotion:
         self.own_motion_fraction = float(own_motion_fraction)
         self.last_q_star = np.zeros(6)
 
-    def propose(self, particles: Particles, T_world_finger_next: np.ndarray, *,
+    def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         n, k = len(particles), self.n_candidates
         w = particles.weight
         T_mean = average_transforms(particles.T_world_object, w)
         T_mean_prev = average_transforms(particles.T_world_object_prev, w)
-        q_star = np.asarray(self.expert.most_likely_motion(T_mean, T_mean_prev, T_world_finger_next, rng=rng),
-                            dtype=float)
+        q_star = np.asarray(self.expert.most_likely_motion(T_mean, T_mean_prev, T_world_finger_next, rng=rng,
+                                                           T_world_finger=T_world_finger), dtype=float)
         self.last_q_star = q_star
         # a mixture proposal g: around q* (where the mean particle's energy is least) and around each
         # particle's own last motion (which covers particles whose contact differs from the mean's)
@@ -185,12 +192,34 @@ class PhysicsMotion:
         mean = np.take_along_axis(centres, pick[..., None], axis=1)  # (N, K, 6)
         q = mean + rng.normal(size=(n, k, 6)) * self.sigma
         log_g = _log_mixture(q, centres, self.sigma, self.own_motion_fraction)
-        log_p = np.asarray(self.expert.log_density(particles.T_world_object, particles.T_world_object_prev,
-                                                   T_world_finger_next, q), dtype=float)
+        log_p = self._log_density(particles, T_mean, T_world_finger_next, q)
         log_r = np.where(np.isfinite(log_p), log_p - log_g, -np.inf)
         choice = _sample_rows(log_r, rng)
         q_chosen = q[np.arange(n), choice]
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
+
+
+    def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger_next: np.ndarray,
+                     q: np.ndarray) -> np.ndarray:
+        """log p(q) for every particle's candidates, array, shape (N, K).
+
+        For the Boltzmann expert, only the object points that any candidate of any particle could bring into
+        contact with the table or the finger are evaluated (the other points add nothing to E_f and E_r,
+        and E_a, E_g depend on the centroid only): the same density, several times cheaper.
+        """
+        T, T_prev = particles.T_world_object, particles.T_world_object_prev
+        expert = self.expert
+        if not (hasattr(expert, "relevant_particles") and hasattr(expert, "energy") and hasattr(expert, "radius")):
+            return np.asarray(expert.log_density(T, T_prev, T_world_finger_next, q), dtype=float)
+        radius = float(expert.radius)
+        # how far any point of any particle's pose lies from the mean pose, plus how far a candidate moves it
+        offset = np.linalg.norm(T[:, :3, 3] - T_mean[:3, 3], axis=1) + radius * np.linalg.norm(
+            T[:, :3, :3] - T_mean[:3, :3], ord=2, axis=(1, 2))
+        move = np.linalg.norm(q[..., :3], axis=-1) + radius * np.linalg.norm(q[..., 3:], axis=-1)
+        reach = float(offset.max() + move.max()) + 1e-4
+        subset = expert.relevant_particles(T_mean, T_world_finger_next, reach=reach)
+        E = expert.energy(T, T_prev, T_world_finger_next, q, subset=subset)
+        return -np.asarray(E, dtype=float) / expert.config.kT
 
 
 def _log_mixture(q: np.ndarray, centres: np.ndarray, sigma: np.ndarray, own_fraction: float) -> np.ndarray:

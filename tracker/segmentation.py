@@ -35,8 +35,8 @@ class Observation:
     informative: bool
 
 
-def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_distance: float = 0.12,
-                         min_saturation: int = 70, min_value: int = 25) -> np.ndarray:
+def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_distance: float = 0.18,
+                         min_saturation: int = 40, min_value: int = 25) -> np.ndarray:
     """Pixels whose colour matches the object's, whatever the shading.
 
     Chromaticity (r, g, b) / (r + g + b) is unchanged by the Lambertian shading of the object's faces, so
@@ -50,16 +50,20 @@ def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_dista
     Returns:
         array, shape (H, W), bool.
     """
-    rgb_f = rgb.astype(np.float32)
-    total = rgb_f.sum(axis=-1, keepdims=True) + 1e-3
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    mask = (hsv[..., 1] >= min_saturation) & (hsv[..., 2] >= min_value)
+    # the chromaticity test only where the cheap saturation test passed (a few thousand pixels)
+    idx = np.flatnonzero(mask)
+    rgb_f = rgb.reshape(-1, 3)[idx].astype(np.float32)
     color = np.asarray(color, dtype=np.float32)
     target = color / max(float(color.sum()), 1e-6)
-    close = np.sum((rgb_f / total - target) ** 2, axis=-1) < max_chroma_distance**2
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    mask = close & (hsv[..., 1] >= min_saturation) & (hsv[..., 2] >= min_value)
+    chroma = rgb_f / (rgb_f.sum(axis=1, keepdims=True) + 1e-3)
+    close = np.sum((chroma - target) ** 2, axis=1) < max_chroma_distance**2
+    flat = np.zeros(mask.size, bool)
+    flat[idx[close]] = True
+    mask = flat.reshape(mask.shape)
     # drop isolated specks (compression noise at edges) without eroding thin parts of the object
-    mask8 = mask.astype(np.uint8)
-    count = cv2.boxFilter(mask8, cv2.CV_16U, (3, 3), normalize=False)
+    count = cv2.boxFilter(mask.view(np.uint8), cv2.CV_16U, (3, 3), normalize=False)
     return mask & (count >= 3)
 
 

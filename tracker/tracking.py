@@ -95,7 +95,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
             observation = segmenter.observe(frames[k], T_world_finger[k], None if joints is None else joints[k])
             if observation.informative:
                 log_likelihood = lambda T, obs=observation: likelihood.log_likelihood(T, obs)  # noqa: E731
-        result = pf.step(T_world_finger[k], log_likelihood)
+        result = pf.step(T_world_finger[k - 1], T_world_finger[k], log_likelihood)
         out[k] = result.T_world_object
         ess[k], informative[k], spread[k] = result.ess, result.informative, result.spread
         best_iou[k] = result.best_log_likelihood / sharpness if result.informative else 0.0
@@ -105,3 +105,47 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         if on_step is not None:
             on_step(k)
     return Track(out, ess, informative, best_iou, spread, particles, weights)
+
+
+MOTIONS = ("physics", "poe", "cv")
+
+
+def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
+                 model: str | None = None, expert_points: int = 128, de_population: int = 16,
+                 de_generations: int = 10) -> MotionModel:
+    """The filter's motion model by name.
+
+    Args:
+        kind: ``physics`` (the Boltzmann expert, eq. 18), ``poe`` (with the learned experts of ``model``),
+            or ``cv`` (the constant-velocity random walk baseline).
+        mesh: the object's mesh.
+        finger: the finger geometry.
+        rng: draws the expert's points.
+        model: a saved model (.npz), for ``poe``.
+        expert_points: the expert's object points (fewer than for open-loop prediction: the filter
+            evaluates the density for every particle at every step).
+        de_population, de_generations: the per-step search for the mean particle's most likely motion
+            (warm-started from the last motion; the candidates around it do the rest).
+
+    Raises:
+        BadInput: an unknown kind, or ``poe`` without what it needs.
+    """
+    import dataclasses
+
+    from predictors.errors import BadInput
+    from tracker.motion import ConstantVelocityMotion, PhysicsMotion
+
+    if kind == "cv":
+        return ConstantVelocityMotion(np.asarray(mesh.center_mass))
+    if kind == "poe":
+        raise BadInput("--motion", "poe (the learned product of experts) is not in this build yet; use physics")
+    if kind != "physics":
+        raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {kind!r}")
+    if model is not None:
+        raise BadInput("--model", "only --motion poe takes a model")
+    from predictors.physics import PhysicsExpert, load_physics_config
+
+    config = load_physics_config()
+    config = config.replace(de=dataclasses.replace(config.de, population=de_population, generations=de_generations))
+    expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=expert_points)
+    return PhysicsMotion(expert, expert.p_object_centroid)
