@@ -47,7 +47,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
           finger: FingerGeometry, T_world_finger: np.ndarray, T_world_object_initial: np.ndarray,
           color: np.ndarray, motion: MotionModel, n_particles: int, rng: np.random.Generator,
           joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float = 40.0,
-          log_particles: bool = False, on_step: Callable[[int], None] | None = None) -> Track:
+          log_particles: bool = False, on_step: Callable[[int], None] | None = None,
+          renderer: SilhouetteRenderer | None = None) -> Track:
     """Run the particle filter over the frames (or open-loop when ``frames`` is None).
 
     Args:
@@ -67,6 +68,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         sharpness: the likelihood's log-likelihood per unit IoU.
         log_particles: keep every step's particles.
         on_step: called with the step index after each step.
+        renderer: draws the particles' silhouettes (default: :class:`SilhouetteRenderer`; the benchmark
+            passes its pybullet baseline).
 
     Returns:
         The :class:`Track`.
@@ -75,7 +78,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng)
     likelihood = segmenter = None
     if frames is not None:
-        renderer = SilhouetteRenderer(mesh, camera)
+        renderer = renderer if renderer is not None else SilhouetteRenderer(mesh, camera)
         likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness)
         occluders = OccluderRenderer(camera, finger, base_xyz=base_xyz if joints is not None else None)
         segmenter = Segmenter(camera, color, occluders=occluders)

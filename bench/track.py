@@ -1,0 +1,94 @@
+"""Benchmark: frames per second of ``pushtrack track`` at 100, 200 and 500 particles on 320x240 video.
+
+Side by side with the naive baseline: the same filter whose particle silhouettes are rendered one by one
+with pybullet's TinyRenderer (sim/silhouette_baseline.py) instead of projected and filled with OpenCV.
+Times the filter only (segmentation, motion model, rendering, likelihood, resampling), not video decoding.
+
+    python bench/track.py [TRIAL ...] [--frames 60] [--baseline-frames 4]
+
+With no TRIAL it records one box trial (seed 7) into a temporary directory first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from predictors.trial import load_trial
+from tracker.silhouette import SilhouetteRenderer
+from tracker.tracking import motion_model, track
+from tracker.video import read_video
+
+
+class _BaselineRenderer:
+    """Our renderer's bounds (the crop), pybullet's silhouettes."""
+
+    def __init__(self, mesh, camera) -> None:
+        from sim.silhouette_baseline import PybulletSilhouetteRenderer
+
+        self.ours = SilhouetteRenderer(mesh, camera)
+        self.pybullet = PybulletSilhouetteRenderer(mesh, camera)
+
+    def bounds(self, T, *, margin: int = 2):
+        return self.ours.bounds(T, margin=margin)
+
+    def render_batch(self, T, roi=None):
+        return self.pybullet.render_batch(T, roi)
+
+
+def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baseline: bool, seed: int = 0) -> float:
+    rng = np.random.default_rng(seed)
+    motion = motion_model("physics", trial.mesh, trial.finger, rng=rng)
+    renderer = _BaselineRenderer(trial.mesh, trial.camera) if baseline else None
+    n = n_frames + 1
+    start = time.perf_counter()
+    track(frames[:n], camera=trial.camera, mesh=trial.mesh, finger=trial.finger, T_world_finger=trial.T_world_finger[:n],
+          T_world_object_initial=trial.T_world_object_initial, color=np.asarray(trial.meta["object"]["color"]),
+          motion=motion, n_particles=n_particles, rng=rng, joints=trial.joints[:n],
+          base_xyz=trial.meta["arm"]["base_xyz"], renderer=renderer)
+    elapsed = time.perf_counter() - start
+    if baseline:
+        renderer.pybullet.close()
+    return n_frames / elapsed
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("trials", nargs="*", help="trial directories with video (default: record one box trial)")
+    parser.add_argument("--frames", type=int, default=60, help="frames per run (ours)")
+    parser.add_argument("--baseline-frames", type=int, default=4, help="frames per run (pybullet baseline)")
+    parser.add_argument("--particles", type=int, nargs="+", default=[100, 200, 500])
+    args = parser.parse_args()
+    tmp = None
+    paths = [Path(p) for p in args.trials]
+    if not paths:
+        from sim.objects import load_object
+        from sim.record import record_set
+        from sim.scene import load_scene_config
+        from sim.worlds import load_world
+
+        tmp = tempfile.TemporaryDirectory(prefix="bench-track-")
+        paths = record_set(tmp.name, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=7)
+    # the steps after the finger reaches the object are the costly ones: start timing at step 0 anyway
+    print(f"{'trial':<24} {'object':<9} {'particles':>9} {'ours (frames/s)':>16} {'pybullet TinyRenderer (frames/s)':>33} {'speed-up':>9}")
+    for path in paths:
+        trial = load_trial(path)
+        frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
+        for n_particles in args.particles:
+            ours = frames_per_second(trial, frames, n_particles, args.frames, baseline=False)
+            base = frames_per_second(trial, frames, n_particles, args.baseline_frames, baseline=True)
+            print(f"{trial.name:<24} {trial.meta['object']['name']:<9} {n_particles:>9} {ours:>16.1f} {base:>33.2f}"
+                  f" {ours / base:>8.0f}x", flush=True)
+    print("(320x240 video; 2-core machine shared with other work: figures vary by about +-20 % between runs)")
+    if tmp is not None:
+        tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
