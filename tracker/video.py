@@ -10,6 +10,10 @@ import numpy as np
 
 from predictors.errors import BadInput
 
+# FFmpeg's own log lines ("moov atom not found") would break the one-line error contract; the file's
+# problem is reported as BadInput instead. Read when OpenCV first opens a capture.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 
 def read_video(path: str | os.PathLike, *, n_frames: int, width: int, height: int) -> list[np.ndarray]:
     """The first ``n_frames`` frames of a video, as RGB.
