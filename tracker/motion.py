@@ -192,15 +192,15 @@ class PhysicsMotion:
         mean = np.take_along_axis(centres, pick[..., None], axis=1)  # (N, K, 6)
         q = mean + rng.normal(size=(n, k, 6)) * self.sigma
         log_g = _log_mixture(q, centres, self.sigma, self.own_motion_fraction)
-        log_p = self._log_density(particles, T_mean, T_world_finger_next, q)
+        log_p = self._log_density(particles, T_mean, T_world_finger, T_world_finger_next, q)
         log_r = np.where(np.isfinite(log_p), log_p - log_g, -np.inf)
         choice = _sample_rows(log_r, rng)
         q_chosen = q[np.arange(n), choice]
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
 
 
-    def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger_next: np.ndarray,
-                     q: np.ndarray) -> np.ndarray:
+    def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger: np.ndarray,
+                     T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
         """log p(q) for every particle's candidates, array, shape (N, K).
 
         For the Boltzmann expert, only the object points that any candidate of any particle could bring into

@@ -115,7 +115,8 @@ MOTIONS = ("physics", "poe", "cv")
 
 def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
                  model: str | None = None, expert_points: int = 128, de_population: int = 16,
-                 de_generations: int = 10) -> MotionModel:
+                 de_generations: int = 10, n_candidates: int = 6,
+                 sigma_translation: float = 0.0015, sigma_rotation: float = 0.015) -> MotionModel:
     """The filter's motion model by name.
 
     Args:
@@ -127,6 +128,7 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         model: a saved model (.npz), for ``poe``.
         expert_points: the expert's object points (fewer than for open-loop prediction: the filter
             evaluates the density for every particle at every step).
+        n_candidates, sigma_translation, sigma_rotation: the proposal of :class:`PhysicsMotion`.
         de_population, de_generations: the per-step search for the mean particle's most likely motion
             (warm-started from the last motion; the candidates around it do the rest).
 
@@ -151,4 +153,5 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     config = load_physics_config()
     config = config.replace(de=dataclasses.replace(config.de, population=de_population, generations=de_generations))
     expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=expert_points)
-    return PhysicsMotion(expert, expert.p_object_centroid)
+    return PhysicsMotion(expert, expert.p_object_centroid, n_candidates=n_candidates,
+                         sigma_translation=sigma_translation, sigma_rotation=sigma_rotation)

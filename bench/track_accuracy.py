@@ -1,0 +1,75 @@
+"""Tracking accuracy (issue 5): E_t (eq. 21) of ``pushtrack track`` against ground truth, per set.
+
+    python bench/track_accuracy.py SET... [--particles 200] [--motion physics] [--dropout 40 70] [--jobs 2]
+
+For each set (a directory of trials with video) prints the mean E_t over all frames and trials, the worst
+frame, and how many trials were never lost (E_t < 2 cm at every frame). With ``--dropout A B`` frames
+A..B (inclusive) are replaced by black frames and E_t at frame B is reported too. The tracker sees only
+the video, the camera, the finger, the joints and the initial pose; ground truth is read here, after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+LOST = 0.02  # metres
+
+
+def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
+    from predictors.metrics import errors_and_ranges, metric_points
+    from predictors.trial import load_trial
+    from tracker.tracking import motion_model, track
+    from tracker.video import read_video
+
+    trial = load_trial(path)
+    frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
+    if dropout is not None:
+        a, b = dropout
+        frames = [np.zeros_like(f) if a <= k <= b else f for k, f in enumerate(frames)]
+    rng = np.random.default_rng(seed)
+    result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
+                   T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
+                   color=np.asarray(trial.meta["object"]["color"]), motion=motion_model(motion, trial.mesh, trial.finger, rng=rng),
+                   n_particles=particles, rng=rng, joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
+    E, _ = errors_and_ranges(result.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
+    return {"trial": trial.name, "object": trial.meta["object"]["name"], "E": E}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sets", nargs="+")
+    parser.add_argument("--particles", type=int, default=200)
+    parser.add_argument("--motion", default="physics")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--dropout", type=int, nargs=2, default=None, metavar=("A", "B"))
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+    from predictors.trial import trial_dirs
+
+    dropout = tuple(args.dropout) if args.dropout else None
+    print(f"motion={args.motion} particles={args.particles} seed={args.seed} dropout={dropout}")
+    print(f"{'set':<28} {'trials':>6} {'mean E_t (mm)':>14} {'worst E_t (mm)':>15} {'never lost':>11}"
+          + (f" {'E_t at ' + str(dropout[1]) + ' (mm)':>16}" if dropout else ""))
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        for s in args.sets:
+            paths = [str(p) for p in trial_dirs(s)]
+            results = list(pool.map(track_one, paths, [args.particles] * len(paths), [args.motion] * len(paths),
+                                    [args.seed] * len(paths), [dropout] * len(paths)))
+            E = np.stack([r["E"] for r in results])
+            kept = int(np.sum(E.max(axis=1) < LOST))
+            worst = [f"{r['trial']}:{r['E'].max() * 1000:.0f}" for r in results if r["E"].max() >= LOST]
+            line = (f"{Path(s).name:<28} {len(results):>6} {E.mean() * 1000:>14.2f} {E.max() * 1000:>15.1f}"
+                    f" {kept:>5}/{len(results):<5}")
+            if dropout:
+                line += f" {np.mean(E[:, dropout[1]]) * 1000:>16.1f}"
+            print(line + (f"  lost: {' '.join(worst)}" if worst else ""), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
