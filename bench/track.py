@@ -84,7 +84,10 @@ def main() -> int:
             base = frames_per_second(trial, frames, n_particles, args.baseline_frames, baseline=True)
             print(f"{trial.name:<24} {trial.meta['object']['name']:<9} {n_particles:>9} {ours:>16.1f} {base:>33.2f}"
                   f" {ours / base:>8.0f}x", flush=True)
-    print("(320x240 video; 2-core machine shared with other work: figures vary by about +-20 % between runs)")
+    import os
+
+    print(f"(320x240 video; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end: other work on"
+          " the machine slows both columns)")
     if tmp is not None:
         tmp.cleanup()
     return 0
