@@ -24,6 +24,7 @@ import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.geometry import inside_mesh
 from predictors.trial import FingerGeometry
 
 
@@ -35,7 +36,7 @@ class DEConfig:
     """Differential evolution settings (eq. 12)."""
 
     population: int = 24
-    generations: int = 30
+    generations: int = 20
     F: float = 0.6
     CR: float = 0.9
     tol: float = 1e-7
@@ -63,11 +64,14 @@ class PhysicsConfig:
     C_g: float = 1.0
     C_f: float = 4.0
     C_r: float = 1000.0
-    kT: float = 0.002
+    kT: float = 0.01
     finger_margin: float = 0.003
     ground_contact: float = 0.002
     ground_margin: float = 0.0
     friction_tangential: bool = True
+    C_ff: float = 1.0
+    finger_contact: float = 0.002
+    acceleration: str = "rms"
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -89,7 +93,10 @@ def _section(cls: type, raw: Any, where: Path, prefix: str) -> Any:
         if key not in known:
             raise BadInput(where, f"unknown key {prefix}{key}")
         default = known[key].default
-        if isinstance(default, bool):
+        if isinstance(default, str):
+            if not isinstance(value, str):
+                raise BadInput(where, f"{prefix}{key} must be a string, got {value!r}")
+        elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise BadInput(where, f"{prefix}{key} must be true or false, got {value!r}")
         elif isinstance(default, int):
@@ -127,6 +134,8 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
     config = _section(PhysicsConfig, raw, where, "")
     if config.kT <= 0:
         raise BadInput(where, "kT must be positive")
+    if config.acceleration not in ("sum", "rms"):
+        raise BadInput(where, f"acceleration must be 'sum' (eq. 14) or 'rms', got {config.acceleration!r}")
     if not 0.0 <= config.surface_fraction <= 1.0:
         raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
     return config.replace(de=de, sampling=sampling)
@@ -135,8 +144,14 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
 # -- particles -----------------------------------------------------------------------------------------
 
 
+_CHUNK_ELEMENTS = 2_000_000  # candidates x particles per energy call in log_density (memory bound)
+
+
 def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
     """Points drawn uniformly inside a watertight mesh (rejection sampling in its bounding box).
+
+    The inside test is the winding number (predictors.geometry), not trimesh's ray-cast ``contains``, whose
+    answers near edges change from call to call: the same generator must give the same points.
 
     Args:
         mesh: the mesh.
@@ -153,7 +168,7 @@ def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) ->
     for _ in range(100):
         batch = int(1.5 * (n - have) / fill) + 16
         p = rng.uniform(lo, hi, size=(batch, 3))
-        inside = p[mesh.contains(p)]
+        inside = p[inside_mesh(mesh, p)]
         found.append(inside)
         have += len(inside)
         if have >= n:
@@ -281,9 +296,9 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
     return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
 
 
-def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
-                       margin: float = 0.0) -> np.ndarray:
-    """How deep each particle lies inside the finger (inflated by ``margin``), metres, 0 outside.
+def finger_depth(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                 margin: float = 0.0, normals: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """Signed depth of each particle inside the finger (inflated by ``margin``): positive inside, metres.
 
     ``sphere_rod``: the union of the tip sphere and the rod (a capsule of the rod's radius from the tip's
     centre along +z); the depth is the larger of the two. ``cylinder``: a vertical probe; the depth is the
@@ -294,28 +309,56 @@ def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: 
         T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
         finger: the geometry.
         margin: metres added to every radius (and half-length).
+        normals: also return the outward unit normals of the nearest finger surface, in the world.
 
     Returns:
-        array, shape (..., N).
+        depth: array, shape (..., N). normal: array, shape (..., N, 3), or None.
     """
     T = np.asarray(T_world_finger, dtype=float)
-    rel = p_world - T[..., None, :3, 3]
+    R = T[..., :3, :3]
     # world → finger frame: R^T (x − o), written as a row-vector product
-    p = np.matmul(rel, T[..., :3, :3])
+    p = np.matmul(p_world - T[..., None, :3, 3], R)
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     rho2 = x * x + y * y
+    n = None
     if finger.shape == "sphere_rod":
-        sphere = finger.tip_radius + margin - np.sqrt(rho2 + z * z)
+        r_sphere = np.sqrt(rho2 + z * z)
         a = np.clip(z, 0.0, finger.rod_length)
-        rod = finger.rod_radius + margin - np.sqrt(rho2 + (z - a) ** 2)
+        r_rod = np.sqrt(rho2 + (z - a) ** 2)
+        sphere = finger.tip_radius + margin - r_sphere
+        rod = finger.rod_radius + margin - r_rod
         depth = np.maximum(sphere, rod)
+        if normals:
+            n = p.copy()
+            n[..., 2] = np.where(rod > sphere, z - a, z)
     elif finger.shape == "cylinder":
         radial = finger.radius + margin - np.sqrt(rho2)
         axial = finger.length / 2.0 + margin - np.abs(z)
         depth = np.minimum(radial, axial)
+        if normals:
+            n = p * np.array([1.0, 1.0, 0.0])
     else:
         raise BadInput("finger", f"unknown finger shape {finger.shape!r}")
-    return np.maximum(depth, 0.0)
+    if n is not None:
+        n = n / np.maximum(np.sqrt(np.einsum("...i,...i->...", n, n))[..., None], 1e-12)
+        n = np.matmul(n, np.swapaxes(R, -1, -2))
+    return depth, n
+
+
+def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                       margin: float = 0.0) -> np.ndarray:
+    """How deep each particle lies inside the finger (inflated by ``margin``), metres, 0 outside.
+
+    Args:
+        p_world: array, shape (..., N, 3).
+        T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
+        finger: the geometry.
+        margin: metres added to every radius (and half-length).
+
+    Returns:
+        array, shape (..., N).
+    """
+    return np.maximum(finger_depth(p_world, T_world_finger, finger, margin=margin)[0], 0.0)
 
 
 def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarray:
@@ -323,19 +366,55 @@ def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarra
     return np.maximum(margin - p_world[..., 2], 0.0)
 
 
+def finger_friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, T_world_finger_next: np.ndarray,
+                           T_world_finger: np.ndarray, finger: FingerGeometry, *, C_ff: float,
+                           contact_distance: float, margin: float = 0.0,
+                           depth_normal: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Friction with the finger (the "two objects in contact moving in tangential direction" of section
+    III-A, which eq. 16 writes for the table only): the mean tangential slide, relative to the finger's
+    translation, of the particles within ``contact_distance`` of the (inflated) finger after the motion.
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+        T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
+        T_world_finger: array, shape (..., 4, 4), the finger at t.
+        finger: its geometry.
+        depth_normal: :func:`finger_depth` of ``p_world_next`` with normals, if already computed.
+
+    Returns:
+        array, shape (...); 0 when no particle touches the finger.
+    """
+    Tn = np.asarray(T_world_finger_next, dtype=float)
+    To = np.asarray(T_world_finger, dtype=float)
+    depth, n = depth_normal if depth_normal is not None else finger_depth(p_world_next, Tn, finger, margin=margin,
+                                                                          normals=True)
+    contact = depth > -contact_distance
+    rel = (p_world_next - p_world) - (Tn[..., None, :3, 3] - To[..., None, :3, 3])
+    tangential = rel - np.einsum("...i,...i->...", rel, n)[..., None] * n
+    slide = np.sqrt(np.einsum("...i,...i->...", tangential, tangential))
+    count = contact.sum(axis=-1)
+    return C_ff * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(count, 1)
+
+
 def penetration_energy(p_world_next: np.ndarray, T_world_finger_next: np.ndarray, finger: FingerGeometry, *,
-                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0) -> np.ndarray:
+                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0,
+                       finger_depth_next: np.ndarray | None = None) -> np.ndarray:
     """E_r (eq. 17): ``C_r · Σ_{i∈V_r} d_i`` over penetration into the finger and into the table.
 
     Args:
         p_world_next: array, shape (..., N, 3), the particles after the motion.
         T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
         finger: its geometry.
+        finger_depth_next: :func:`finger_depth` of ``p_world_next``, if already computed.
 
     Returns:
         array, shape (...).
     """
-    d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
+    if finger_depth_next is None:
+        d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
+    else:
+        d = np.maximum(finger_depth_next, 0.0)
     d = d + ground_penetration(p_world_next, margin=ground_margin)
     return C_r * d.sum(axis=-1)
 
@@ -352,6 +431,7 @@ class PhysicsExpert:
         config: the constants; configs/predictors/physics.yaml when None.
         rng: draws the particles (once).
         n_particles: overrides ``config.n_particles``.
+        p_object_particles: array, shape (N, 3): use these particles (object frame) instead of drawing them.
 
     Attributes:
         p_object_particles: array, shape (N, 3), the particles in the object frame.
@@ -359,24 +439,29 @@ class PhysicsExpert:
     """
 
     def __init__(self, mesh: trimesh.Trimesh, finger: FingerGeometry, *, config: PhysicsConfig | None = None,
-                 rng: np.random.Generator, n_particles: int | None = None) -> None:
+                 rng: np.random.Generator, n_particles: int | None = None,
+                 p_object_particles: np.ndarray | None = None) -> None:
         self.config = config if config is not None else load_physics_config()
         self.finger = finger
         self.mesh = mesh
-        n = int(n_particles if n_particles is not None else self.config.n_particles)
-        if n < 1:
-            raise BadInput("--particles", f"must be at least 1, got {n}")
-        n_surface = int(round(self.config.surface_fraction * n))
-        # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so the
-        # finger and the table would sink into the object by that much; half on the surface fixes the contact
-        # geometry while the rest keeps the mass spread through the volume.
-        parts = [sample_volume(mesh, n - n_surface, rng=rng)] if n > n_surface else []
-        if n_surface:
-            parts.append(sample_surface(mesh, n_surface, rng=rng))
-        self.p_object_particles = np.concatenate(parts)
+        if p_object_particles is not None:
+            self.p_object_particles = np.array(p_object_particles, dtype=float).reshape(-1, 3)
+        else:
+            n = int(n_particles if n_particles is not None else self.config.n_particles)
+            if n < 1:
+                raise BadInput("--particles", f"must be at least 1, got {n}")
+            n_surface = int(round(self.config.surface_fraction * n))
+            # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so
+            # the finger and the table would sink into the object by that much; a share on the surface fixes
+            # the contact geometry while the rest keeps the mass spread through the volume.
+            parts = [sample_volume(mesh, n - n_surface, rng=rng)] if n > n_surface else []
+            if n_surface:
+                parts.append(sample_surface(mesh, n_surface, rng=rng))
+            self.p_object_particles = np.concatenate(parts)
         self.p_object_centroid = self.p_object_particles.mean(axis=0)
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
+        self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
 
     @property
     def n_particles(self) -> int:
@@ -428,7 +513,8 @@ class PhysicsExpert:
     # -- the energy and the density --------------------------------------------------------------------
 
     def energy(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray, T_world_finger_next: np.ndarray,
-               q: np.ndarray, *, subset: np.ndarray | None = None) -> np.ndarray:
+               q: np.ndarray, *, subset: np.ndarray | None = None,
+               T_world_finger: np.ndarray | None = None) -> np.ndarray:
         """E(q) (eq. 13) of candidate motions.
 
         Args:
@@ -437,7 +523,10 @@ class PhysicsExpert:
             T_world_finger_next: array, shape (4, 4) or (..., 4, 4), the finger at t+1.
             q: array, shape (..., S, 6), candidate motions about the particles' current centroid.
             subset: indices of the particles that can touch the finger or the table (a speed-up for one
-                pose; the centroid terms do not depend on it). All particles when None.
+                pose; the centroid terms do not depend on it), or a pair (near the table, near the finger).
+                All particles when None.
+            T_world_finger: array, shape (4, 4) or (..., 4, 4), the finger at t: needed for friction with
+                the finger (``C_ff``); that term is left out when None.
 
         Returns:
             array, shape (..., S).
@@ -451,23 +540,61 @@ class PhysicsExpert:
         c_prev = self.centroid(T_prev)[..., None, None, :]
         t = q[..., :, None, :3]  # (..., S, 1, 3)
         c_next = c + t
-        E = acceleration_energy(c_next, c, c_prev, C_a=cfg.C_a)
+        if cfg.acceleration == "rms":
+            E = self._rms_acceleration_energy(T, T_prev, q)
+        else:
+            E = acceleration_energy(c_next, c, c_prev, C_a=cfg.C_a)
         E = E + gravity_energy(c_next, c, C_g=cfg.C_g, gravity=cfg.gravity)
-        offsets = self._p_object_offsets if subset is None else self._p_object_offsets[subset]
-        if len(offsets) == 0:
-            return np.broadcast_to(E, np.broadcast_shapes(E.shape, q.shape[:-1])).copy()
-        D = np.matmul(offsets, np.swapaxes(T[..., :3, :3], -1, -2))  # (..., n, 3), world orientation
+        if subset is None or not isinstance(subset, tuple):
+            ground_idx = finger_idx = subset
+        else:
+            ground_idx, finger_idx = subset
         R = rotation_from_rotvec(q[..., 3:])  # (..., S, 3, 3)
-        p_now = D[..., None, :, :] + c  # (..., 1, n, 3)
-        p_next = np.matmul(D[..., None, :, :], np.swapaxes(R, -1, -2)) + c_next  # (..., S, n, 3)
-        E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
-                                tangential=cfg.friction_tangential)
-        E = E + penetration_energy(p_next, Tf[..., None, :, :], self.finger, C_r=cfg.C_r,
-                                   finger_margin=cfg.finger_margin, ground_margin=cfg.ground_margin)
+        Rt = np.swapaxes(R, -1, -2)
+        R_now_t = np.swapaxes(T[..., :3, :3], -1, -2)
+
+        def moved(index: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+            offsets = self._p_object_offsets if index is None else self._p_object_offsets[index]
+            if len(offsets) == 0:
+                return None
+            D = np.matmul(offsets, R_now_t)[..., None, :, :]  # (..., 1, n, 3), world orientation
+            return D + c, np.matmul(D, Rt) + c_next  # now (..., 1, n, 3), next (..., S, n, 3)
+
+        ground = moved(ground_idx)
+        if ground is not None:
+            p_now, p_next = ground
+            E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
+                                    tangential=cfg.friction_tangential)
+            E = E + cfg.C_r * ground_penetration(p_next, margin=cfg.ground_margin).sum(axis=-1)  # eq. 17, table
+        near = ground if finger_idx is ground_idx else moved(finger_idx)
+        if near is not None:
+            p_now, p_next = near
+            with_friction = T_world_finger is not None and cfg.C_ff > 0
+            depth, normal = finger_depth(p_next, Tf[..., None, :, :], self.finger, margin=cfg.finger_margin,
+                                         normals=with_friction)
+            if with_friction:
+                To = np.asarray(T_world_finger, dtype=float)
+                E = E + finger_friction_energy(p_next, p_now, Tf[..., None, :, :], To[..., None, :, :],
+                                               self.finger, C_ff=cfg.C_ff, contact_distance=cfg.finger_contact,
+                                               margin=cfg.finger_margin, depth_normal=(depth, normal))
+            E = E + cfg.C_r * np.maximum(depth, 0.0).sum(axis=-1)  # eq. 17, finger
         return E
 
+    def _rms_acceleration_energy(self, T: np.ndarray, T_prev: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``C_a · sqrt(mean_i |q v_i − 2 v_i + v_i,prev|²)``: eq. 14 per particle, so that a change of
+        spin costs too (with the paper's |Σ ·| only the centroid's acceleration does). Exact from the
+        particles' second moment: with a_i = B D_i + e and mean D_i = 0, mean |a_i|² = tr(B Σ Bᵀ) + |e|²."""
+        R_now = T[..., :3, :3]
+        A = T_prev[..., :3, :3] @ np.swapaxes(R_now, -1, -2)  # orientation now → one step ago
+        Sigma = R_now @ self._second_moment @ np.swapaxes(R_now, -1, -2)
+        B = rotation_from_rotvec(q[..., 3:]) - 2.0 * np.eye(3) + A[..., None, :, :]
+        e = q[..., :3] - (self.centroid(T) - self.centroid(T_prev))[..., None, :]
+        tr = np.einsum("...ij,...jk,...ik->...", B, Sigma[..., None, :, :], B)
+        return self.config.C_a * np.sqrt(np.maximum(tr + np.einsum("...i,...i->...", e, e), 0.0))
+
     def log_density(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
-                    T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
+                    T_world_finger_next: np.ndarray, q: np.ndarray, *,
+                    T_world_finger: np.ndarray | None = None) -> np.ndarray:
         """The unnormalised log Boltzmann density −E(q)/kT (eq. 18; Z of eq. 19 is left out).
 
         Args:
@@ -475,14 +602,39 @@ class PhysicsExpert:
             T_world_object_prev: array, shape (..., 4, 4), one step ago.
             T_world_finger_next: array, shape (4, 4) or (..., 4, 4), the finger at t+1.
             q: array, shape (..., S, 6), candidate motions in the world frame about the particles' centroid.
+            T_world_finger: array, shape (4, 4) or (..., 4, 4), the finger at t (optional): adds friction
+                with the finger when ``C_ff`` > 0.
 
         Returns:
             array, shape (..., S).
         """
-        return -self.energy(T_world_object, T_world_object_prev, T_world_finger_next, q) / self.config.kT
+        T = np.asarray(T_world_object, dtype=float)
+        T_prev = np.asarray(T_world_object_prev, dtype=float)
+        Tf = np.asarray(T_world_finger_next, dtype=float)
+        q = np.asarray(q, dtype=float)
+        To = None if T_world_finger is None else np.asarray(T_world_finger, dtype=float)
+        lead = np.broadcast_shapes(T.shape[:-2], T_prev.shape[:-2], Tf.shape[:-2], q.shape[:-2],
+                                   () if To is None else To.shape[:-2])
+        n_lead = int(np.prod(lead)) if lead else 1
+        per_pose = q.shape[-2] * self.n_particles
+        if n_lead <= 1 or n_lead * per_pose <= _CHUNK_ELEMENTS:
+            return -self.energy(T, T_prev, Tf, q, T_world_finger=To) / self.config.kT
+        # many poses at once (a particle filter): bound the (poses, S, N, 3) temporaries by chunking the poses
+        def flat(a: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
+            return np.broadcast_to(a, lead + tail).reshape((n_lead,) + tail)
+
+        T, T_prev, Tf = flat(T, (4, 4)), flat(T_prev, (4, 4)), flat(Tf, (4, 4))
+        q = flat(q, q.shape[-2:])
+        To = None if To is None else flat(To, (4, 4))
+        step = max(1, _CHUNK_ELEMENTS // per_pose)
+        out = np.empty((n_lead, q.shape[-2]))
+        for i in range(0, n_lead, step):
+            j = slice(i, i + step)
+            out[j] = self.energy(T[j], T_prev[j], Tf[j], q[j], T_world_finger=None if To is None else To[j])
+        return (-out / self.config.kT).reshape(lead + (q.shape[-2],))
 
     def relevant_particles(self, T_world_object: np.ndarray, T_world_finger_next: np.ndarray, *,
-                           reach: float) -> np.ndarray:
+                           reach: float) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the particles that a motion moving no particle farther than ``reach`` could bring
         into contact with the table or the finger (for one pose).
 
@@ -492,13 +644,14 @@ class PhysicsExpert:
             reach: metres.
 
         Returns:
-            array of int, shape (n,).
+            Indices near the table and indices near the finger: arrays of int.
         """
         cfg = self.config
         p = self.particles(T_world_object)
         near_ground = p[:, 2] < max(cfg.ground_contact, cfg.ground_margin) + reach
-        near_finger = finger_penetration(p, T_world_finger_next, self.finger, margin=cfg.finger_margin + reach) > 0
-        return np.flatnonzero(near_ground | near_finger)
+        near_finger = finger_penetration(p, T_world_finger_next, self.finger,
+                                         margin=cfg.finger_margin + cfg.finger_contact + reach) > 0
+        return np.flatnonzero(near_ground), np.flatnonzero(near_finger)
 
     # -- the most likely motion (eq. 12) --------------------------------------------------------------
 
@@ -550,7 +703,7 @@ class PhysicsExpert:
         subset = self.relevant_particles(T, Tf_next, reach=reach)
 
         def f(X: np.ndarray) -> np.ndarray:
-            return self.energy(T, T_prev, Tf_next, X, subset=subset)
+            return self.energy(T, T_prev, Tf_next, X, subset=subset, T_world_finger=T_world_finger)
 
         P = de.population
         X = rng.uniform(lo, hi, size=(P, 6))
