@@ -25,7 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import integrate, optimize
 from scipy.spatial import cKDTree
-from scipy.special import logsumexp
+
+
+def logsumexp(a: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
+    """log Σ exp(a) along an axis (scipy's is several times slower on small arrays); −inf-safe."""
+    m = np.max(a, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    out = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
+    return out if keepdims else np.squeeze(out, axis=axis)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -150,7 +157,7 @@ class ConditionalMotionKDE:
     @classmethod
     def fit(cls, conditions: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.random.Generator,
             scale_floor: np.ndarray | float = 1e-6, bounds: BandwidthBounds = BandwidthBounds(),
-            fit_samples: int = 600, k: int = 64) -> "ConditionalMotionKDE":
+            fit_samples: int = 600, k: int = 64, groups: np.ndarray | None = None) -> "ConditionalMotionKDE":
         """Choose the bandwidths by leave-one-out likelihood and build the density.
 
         Args:
@@ -162,45 +169,51 @@ class ConditionalMotionKDE:
             bounds: the bandwidth search bounds.
             fit_samples: the subsample's size (the fit costs O(fit_samples²) per evaluation).
             k: neighbours per query.
+            groups: array, shape (N,), e.g. the trial each sample came from: leave-one-out leaves out the
+                sample's whole group (consecutive steps of one push are nearly copies of each other, and
+                leaving out one of them alone would pick kernels too narrow to generalise). None: each
+                sample is its own group.
         """
         conditions = np.asarray(conditions, dtype=float)
         p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
         q = q / np.linalg.norm(q, axis=-1, keepdims=True)
         scale = np.maximum(conditions.std(axis=0), scale_floor) if len(conditions) > 1 else \
             np.maximum(np.ones(conditions.shape[1]), scale_floor)
-        bandwidths = fit_bandwidths(conditions / scale, p, q, rng=rng, bounds=bounds, fit_samples=fit_samples)
+        bandwidths = fit_bandwidths(conditions / scale, p, q, rng=rng, bounds=bounds, fit_samples=fit_samples,
+                                    groups=groups)
         return cls(conditions, p, q, scale, bandwidths, k=k)
 
     def neighbours(self, condition: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The training points nearest to one condition and their normalised log conditioning weights.
 
         Args:
-            condition: array, shape (d,).
+            condition: array, shape (d,), or (F, d) for F conditions at once.
 
         Returns:
-            index: array, shape (k,). log_weight: array, shape (k,), logsumexp = 0.
+            index: array, shape (k,) or (F, k). log_weight: array, same shape, logsumexp = 0 along the last axis.
         """
         z = np.asarray(condition, dtype=float) / (self.scale * self.bandwidths.h)
         dist, index = self._tree.query(z, k=self.k)
-        dist, index = np.atleast_1d(dist), np.atleast_1d(index)
+        if self.k == 1:
+            dist, index = np.asarray(dist)[..., None], np.asarray(index)[..., None]
         log_w = -0.5 * dist**2
-        return index, log_w - logsumexp(log_w)
+        return index, log_w - logsumexp(log_w, axis=-1, keepdims=True)
 
     def log_density_given(self, index: np.ndarray, log_weight: np.ndarray, p: np.ndarray,
                           q: np.ndarray) -> np.ndarray:
         """log p(m | c) for many candidate motions sharing one condition (from :meth:`neighbours`).
 
         Args:
-            index, log_weight: from :meth:`neighbours`, arrays, shape (k,).
-            p: array, shape (..., 3), candidate positions.
-            q: array, shape (..., 4), candidate unit quaternions.
+            index, log_weight: from :meth:`neighbours`, arrays, shape (k,), or (F, k) for F conditions.
+            p: array, shape (..., 3), or (..., F, 3): candidate positions (for each condition).
+            q: array, shape (..., 4), or (..., F, 4): candidate unit quaternions.
 
         Returns:
             array, shape (...).
         """
         bw = self.bandwidths
         dp2 = ((p[..., None, :] - self.p[index]) ** 2).sum(-1)
-        dq = 1.0 - np.abs(q @ self.q[index].T)
+        dq = 1.0 - np.abs(np.einsum("...i,...ki->...k", q, self.q[index]))
         log_k = log_weight - dp2 / (2.0 * bw.sigma_p**2) - bw.ang * dq
         return logsumexp(log_k, axis=-1) + self._log_norm
 
@@ -239,7 +252,8 @@ class ConditionalMotionKDE:
 
 
 def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.random.Generator,
-                   bounds: BandwidthBounds = BandwidthBounds(), fit_samples: int = 600) -> Bandwidths:
+                   bounds: BandwidthBounds = BandwidthBounds(), fit_samples: int = 600,
+                   groups: np.ndarray | None = None) -> Bandwidths:
     """Bandwidths maximising the leave-one-out conditional log-likelihood on a random subsample.
 
     Args:
@@ -249,14 +263,22 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
         rng: draws the subsample.
         bounds: the search box.
         fit_samples: the subsample's size.
+        groups: array, shape (N,): leave out the sample's whole group (see :meth:`ConditionalMotionKDE.fit`).
 
     Returns:
         The bandwidths.
     """
+    # Motions of an object at rest repeat exactly; their leave-one-out likelihood grows without bound as
+    # the kernels shrink, so the widths are fitted on the motions that moved (when there are enough).
+    angle = 2.0 * np.arccos(np.clip(np.abs(q[:, 3]), 0.0, 1.0))
+    moved = (np.linalg.norm(p, axis=1) > bounds.sigma_p_min) | (angle > 2.0 / math.sqrt(bounds.ang_max))
+    groups = np.arange(len(p)) if groups is None else np.asarray(groups)
+    if moved.sum() >= 30:
+        z, p, q, groups = z[moved], p[moved], q[moved], groups[moved]
     n = len(p)
     if n > fit_samples:
         pick = rng.choice(n, size=fit_samples, replace=False)
-        z, p, q = z[pick], p[pick], q[pick]
+        z, p, q, groups = z[pick], p[pick], q[pick], groups[pick]
         n = fit_samples
     if n < 3:
         return Bandwidths(sigma_p=float(np.clip(0.005, bounds.sigma_p_min, bounds.sigma_p_max)),
@@ -264,7 +286,9 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
     dz2 = ((z[:, None, :] - z[None, :, :]) ** 2).sum(-1)
     dp2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)
     dq = 1.0 - np.abs(q @ q.T)
-    eye = np.eye(n, dtype=bool)
+    eye = groups[:, None] == groups[None, :]
+    if eye.all():  # a single group: fall back to leaving out single samples
+        eye = np.eye(n, dtype=bool)
     lo = np.log([bounds.sigma_p_min, bounds.ang_min, bounds.h_min])
     hi = np.log([bounds.sigma_p_max, bounds.ang_max, bounds.h_max])
 
@@ -273,6 +297,7 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
         log_kc = np.where(eye, -np.inf, -dz2 / (2.0 * h * h))
         log_km = -dp2 / (2.0 * sigma_p**2) - ang * dq
         ll = logsumexp(log_kc + log_km, axis=1) - logsumexp(log_kc, axis=1)
+        ll = ll[np.isfinite(ll)]  # a sample whose group is all there is has no left-out estimate
         value = -(ll.mean() + log_motion_normaliser(sigma_p, ang))
         # outside the box: the clipped value plus a slope back towards it
         return float(value + 10.0 * np.sum(np.maximum(theta - hi, 0) + np.maximum(lo - theta, 0)))

@@ -1,0 +1,23 @@
+# The learned product of experts (predictors/poe.py, predictors/experts.py, predictors/kde.py).
+neighbours: 48          # training points each kernel-density query sums over (cKDTree nearest, bounded cost)
+patches: 12             # environment-contact patches per object (farthest-point selection on its surface)
+patch_seed: 7           # fixed, so an object's patches are the same in training and prediction
+contact_distance: 0.006 # m: patches at most this high above the table are environment contacts (eq. 10)
+fit_samples: 600        # leave-one-out bandwidth fit on this many random samples per expert
+max_samples: 60000      # at most this many training samples kept per expert
+sigma_p_min: 5.0e-4     # m: smallest position bandwidth; with ang_max the finest kernel the authors used
+                        # (REFERENCE.md: 0.0005 m, 2000). Simulated pushes are deterministic, so leave-one-out
+                        # alone would shrink the kernels to the data's resolution and the rollout, which
+                        # leaves the training states, would find no support.
+ang_max: 2000           # largest quaternion concentration (angle sigma about 2/sqrt(ang) = 0.045 rad)
+temperature: 1.0        # eq. 20: the Boltzmann expert's log density is -E / (kT * temperature)
+n_particles: 128        # particles of the Boltzmann expert inside the product
+population: 24          # differential evolution per step
+generations: 25
+F: 0.6
+CR: 0.9
+tol: 0.01               # stop when the best has gained less than this (nats) ...
+patience: 4             # ... over this many generations
+translation_window: 0.004  # m: search +- this plus twice the finger's step about the previous motion
+rotation_window: 0.06      # rad
+seeds: 8                # the first expert's heaviest neighbours' motions join the first population
