@@ -28,11 +28,28 @@ def _static(*, model_path: str | os.PathLike | None, with_physics: bool, **optio
     return StaticPredictor()
 
 
+def _poe(*, model_path: str | os.PathLike | None, with_physics: bool, **options: Any) -> Predictor:
+    from predictors.physics import load_physics_config
+    from predictors.poe import PoEModel, PoEPredictor
+
+    if model_path is None:
+        raise BadInput("--model", "the poe predictor needs a model file (train one with pushtrack learn)")
+    model = PoEModel.load(model_path)
+    physics_config = load_physics_config(options.pop("config_path", None)) if with_physics else None
+    settings = model.settings
+    if options.get("n_particles") is not None:
+        settings = settings.replace(n_particles=int(options.pop("n_particles")))
+    if options.get("temperature") is not None:
+        settings = settings.replace(temperature=float(options.pop("temperature")))
+    return PoEPredictor(model, with_physics=with_physics, settings=settings, physics_config=physics_config)
+
+
 # name → factory(model_path=..., with_physics=..., **options). The product of experts registers "poe" here.
 PREDICTORS: dict[str, Callable[..., Predictor]] = {
     "physics": _physics,
     "engine": _engine,
     "static": _static,
+    "poe": _poe,
 }
 
 

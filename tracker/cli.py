@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # subcommand → module in tracker.commands; each module has add_parser(subparsers) and run(args)
-COMMANDS = ["record", "predict", "evaluate", "demo"]
+COMMANDS = ["record", "predict", "evaluate", "learn", "experiment", "demo"]
 
 
 class _Parser(argparse.ArgumentParser):

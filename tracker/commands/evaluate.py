@@ -15,8 +15,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " on 1000 points drawn once inside the object. Steps with range R_t < 1 mm are left out of the"
             " average; trials whose object never moves 1 mm are left out and counted separately."))
     p.add_argument("sets", nargs="+", metavar="SET", help="sets (directories of trials) or single trials")
-    p.add_argument("--predictor", required=True, metavar="NAME", help="physics, engine, static (or poe)")
-    p.add_argument("--model", default=None, metavar="M.npz", help="saved model of a learned predictor")
+    p.add_argument("--predictor", required=True, metavar="NAME", help="physics, engine, static or poe")
+    p.add_argument("--model", default=None, metavar="M.npz", help="poe: the model file (pushtrack learn)")
+    p.add_argument("--with-physics", action="store_true",
+                   help="poe: the Boltzmann expert replaces the learned global expert (eq. 20)")
+    p.add_argument("--temperature", type=float, default=None, metavar="T",
+                   help="poe --with-physics: the Boltzmann expert's log density is -E/(kT*T) (default: the model's, 1)")
     p.add_argument("--json", default=None, metavar="R.json", help="also write the report as JSON")
     p.add_argument("--particles", type=int, default=None, metavar="N", help="physics: particles per object")
     p.add_argument("--physics-config", default=None, metavar="YAML", help="physics: constants (default: shipped)")
@@ -87,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.particles is not None and args.particles < 1:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
-    predictor = make_predictor(args.predictor, model_path=args.model, n_particles=args.particles,
+    predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
+                               temperature=args.temperature, n_particles=args.particles,
                                config_path=args.physics_config)
     paths = [p for s in args.sets for p in trial_dirs(s)]
     if args.json is not None and Path(args.json).is_dir():

@@ -18,8 +18,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " With --samples K, also draw K trajectories from the predictor's distribution into"
             " P.samples.npz ('poses', shape (K, T+1, 4, 4))."))
     p.add_argument("trial", metavar="TRIAL", help="the trial directory")
-    p.add_argument("--predictor", required=True, metavar="NAME", help="physics, engine, static (or poe)")
-    p.add_argument("--model", default=None, metavar="M.npz", help="saved model of a learned predictor")
+    p.add_argument("--predictor", required=True, metavar="NAME", help="physics, engine, static or poe")
+    p.add_argument("--model", default=None, metavar="M.npz", help="poe: the model file (pushtrack learn)")
+    p.add_argument("--with-physics", action="store_true",
+                   help="poe: the Boltzmann expert replaces the learned global expert (eq. 20)")
+    p.add_argument("--temperature", type=float, default=None, metavar="T",
+                   help="poe --with-physics: the Boltzmann expert's log density is -E/(kT*T) (default: the model's, 1)")
     p.add_argument("--out", required=True, metavar="P.txt", help="the predicted trajectory (TUM)")
     p.add_argument("--samples", type=int, default=0, metavar="K", help="also draw K trajectories (default: 0)")
     p.add_argument("--particles", type=int, default=None, metavar="N",
@@ -46,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--samples", f"must be 0 or more, got {args.samples}")
     if args.particles is not None and args.particles < 1:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
-    predictor = make_predictor(args.predictor, model_path=args.model, n_particles=args.particles,
+    predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
+                               temperature=args.temperature, n_particles=args.particles,
                                config_path=args.physics_config)
     trial = load_trial(args.trial)
     out = Path(args.out)

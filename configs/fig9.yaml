@@ -1,0 +1,12 @@
+# pushtrack experiment fig9 / transfer (tracker/fig9.py). Command-line options override these.
+objects: [box]            # fig9: one run of K-fold cross-validation per object
+trials: 40                # real-world trials per object (and as many virtual-world ones, same push plans)
+folds: 10                 # section IV-B: 10-fold cross-validation
+seed: 0                   # folds, bandwidth fits, differential evolution
+record_seed: 9000         # push plans of the recorded trials (object i uses record_seed + 100 i)
+physics_particles: 128    # the "physics" configuration's particles (the product uses poe.n_particles)
+poe: {}                   # overrides of configs/predictors/poe.yaml
+transfer_train: [box, cylinder]
+transfer_test: [polyflap, tallbox]
+transfer_train_trials: 30 # real trials per training object
+transfer_test_trials: 15  # real trials per test object
