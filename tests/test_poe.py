@@ -1,0 +1,143 @@
+"""The learned experts, the product of experts, the model file and the learn / experiment commands."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from predictors.errors import BadInput
+from predictors.physics import motion_about_centre
+from predictors.poe import (PoEModel, PoEPredictor, body_motions_of_candidates, candidates_from_body_motions,
+                            load_poe_settings, maximise, train)
+from predictors.se3 import invert_transform, pq_from_transform, transform_from_exp
+from predictors.trial import load_trial
+from tests.conftest import truncate_trial
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tracker.cli", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def small_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Three real-world box trials cut to 60 steps (the finger reaches and pushes the box)."""
+    from sim.objects import load_object
+    from sim.record import record_set
+    from sim.scene import load_scene_config
+    from sim.worlds import load_world
+
+    raw = tmp_path_factory.mktemp("raw")
+    paths = record_set(raw, load_object("box"), load_world("real"), load_scene_config(), trials=3, seed=11,
+                       video=False)
+    out = tmp_path_factory.mktemp("set")
+    for p in paths:
+        truncate_trial(p, out / p.name, 60)
+    return out
+
+
+@pytest.fixture(scope="module")
+def model(small_set: Path) -> PoEModel:
+    trials = [load_trial(p) for p in sorted(small_set.iterdir())]
+    return train(trials, rng=np.random.default_rng(0), settings=load_poe_settings())
+
+
+def test_body_motions_of_candidates_is_eq_7b():
+    rng = np.random.default_rng(1)
+    q = np.concatenate([rng.normal(scale=0.01, size=(5, 3)), rng.normal(scale=0.1, size=(5, 3))], axis=1)
+    c = rng.normal(size=3)
+    T_world_X = transform_from_exp(np.concatenate([rng.normal(size=(3, 3)), rng.normal(size=(3, 3))], axis=1))
+    p, quat = body_motions_of_candidates(q, c, T_world_X)
+    for s in range(5):
+        T_in = motion_about_centre(q[s], c)
+        for f in range(3):
+            p_ref, q_ref = pq_from_transform(invert_transform(T_world_X[f]) @ T_in @ T_world_X[f])
+            assert np.allclose(p[s, f], p_ref, atol=1e-12)
+            assert abs(abs(quat[s, f] @ q_ref) - 1) < 1e-12
+    back = candidates_from_body_motions(p[:, 1], quat[:, 1], T_world_X[1], c)
+    assert np.allclose(back, q, atol=1e-10)
+
+
+def test_differential_evolution_finds_a_known_maximum():
+    target = np.array([0.001, -0.002, 0.0005, 0.01, 0.0, -0.02])
+    scale = np.array([1e-3] * 3 + [1e-2] * 3)
+    f = lambda X: -(((X - target) / scale) ** 2).sum(-1)  # noqa: E731
+    settings = load_poe_settings().replace(generations=60, tol=1e-9)
+    X, fx = maximise(f, np.zeros(6), np.array([0.005] * 3 + [0.06] * 3), np.zeros((0, 6)),
+                     rng=np.random.default_rng(2), settings=settings)
+    assert np.allclose(X[np.argmax(fx)], target, atol=0.05 * scale.max())
+
+
+def test_model_file_round_trip_and_metadata(model: PoEModel, tmp_path: Path):
+    path = tmp_path / "m.npz"
+    model.save(path)
+    loaded = PoEModel.load(path)
+    assert loaded.objects == ["box"] and loaded.world == "real" and loaded.n_trials == 3
+    for name, kde in model.experts.items():
+        assert np.array_equal(loaded.experts[name].p, kde.p)
+        assert loaded.experts[name].bandwidths == kde.bandwidths
+    with np.load(path, allow_pickle=False) as data:  # loads without pickle
+        assert str(data["format"]) == "pushtrack-poe/1"
+
+
+def test_model_file_of_another_version_is_bad_input(model: PoEModel, tmp_path: Path):
+    path = tmp_path / "m.npz"
+    model.save(path)
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["format"] = np.array("pushtrack-poe/0")
+    np.savez(tmp_path / "old.npz", **arrays)
+    with pytest.raises(BadInput, match="model format must be 'pushtrack-poe/1', got 'pushtrack-poe/0'"):
+        PoEModel.load(tmp_path / "old.npz")
+    r = _cli("evaluate", str(tmp_path), "--predictor", "poe",
+             "--model", str(tmp_path / "old.npz"))
+    assert r.returncode == 2 and "model format must be" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_predicting_a_training_trial_beats_static(model: PoEModel, small_set: Path):
+    """On a trial it was trained on, the learned product must follow the push (a sanity check)."""
+    from predictors.metrics import metric_points, score_trial
+
+    trial = load_trial(sorted(small_set.iterdir())[0])
+    prediction = PoEPredictor(model).predict(trial, rng=np.random.default_rng(3), samples=2)
+    assert prediction.T_world_object.shape == (61, 4, 4) and prediction.samples.shape == (2, 61, 4, 4)
+    score = score_trial(prediction.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
+    assert score.moved and score.E_av < 0.5
+
+
+def test_learn_predict_evaluate_commands(small_set: Path, tmp_path: Path):
+    model = tmp_path / "m.npz"
+    r = _cli("learn", str(small_set), "--out", str(model))
+    assert r.returncode == 0, r.stderr
+    assert "trained on 3 trials of box (real)" in r.stdout
+    trial = sorted(small_set.iterdir())[1]
+    out = tmp_path / "p.txt"
+    r = _cli("predict", str(trial), "--predictor", "poe", "--model", str(model), "--with-physics", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert len([l for l in out.read_text().splitlines() if l and not l.startswith("#")]) == 61
+    r = _cli("evaluate", str(trial), "--predictor", "poe", "--model", str(model), "--json", str(tmp_path / "r.json"))
+    assert r.returncode == 0, r.stderr
+
+
+def test_learn_without_trials_or_model_is_bad_input(tmp_path: Path, small_set: Path):
+    (tmp_path / "empty").mkdir()
+    r = _cli("learn", str(tmp_path / "empty"), "--out", str(tmp_path / "m.npz"))
+    assert r.returncode == 2 and "holds no trials" in r.stderr
+    assert not (tmp_path / "m.npz").exists()
+    r = _cli("evaluate", str(small_set), "--predictor", "poe")
+    assert r.returncode == 2 and "needs a model file" in r.stderr
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    r = _cli("evaluate", str(small_set), "--predictor", "poe", "--model", str(tmp_path / "junk.npz"))
+    assert r.returncode == 2 and "not a readable .npz" in r.stderr
+
+
+def test_experiment_folds_larger_than_trials_is_bad_input(tmp_path: Path):
+    r = _cli("experiment", "fig9", "--objects", "box", "--trials", "3", "--folds", "5", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2
+    assert "--folds: 5 folds need at least 5 trials, but --trials is 3" in r.stderr
+    assert not (tmp_path / "x").exists()
+    r = _cli("experiment", "fig9", "--objects", "nosuchthing", "--trials", "3", "--folds", "2", "--out", str(tmp_path / "y"))
+    assert r.returncode == 2
