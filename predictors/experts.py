@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from predictors.se3 import invert_transform, pq_from_transform
+from predictors.se3 import invert_transform, pq_from_transform, rotation_angle
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -79,6 +79,9 @@ def global_conditions(T_world_object: np.ndarray, p_world_finger: np.ndarray,
 GLOBAL_SCALE_FLOOR = np.array([1e-3] * 3 + [2e-4] * 3 + [0.02] * 3 + [1e-3])
 LOCAL_SCALE_FLOOR = np.array([2e-4] * 3 + [1e-3] * 3 + [0.02] * 3)
 ENV_SCALE_FLOOR = np.array([1e-3, 0.02, 0.02, 0.02])
+# conditioning dimensions that share one kernel width (each gets its own by leave-one-out)
+DIM_GROUPS = {"global": [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9]], "local": [[0, 1, 2], [3, 4, 5], [6, 7, 8]],
+              "environment": [[0], [1, 2, 3]]}
 
 
 @dataclass
@@ -220,7 +223,8 @@ class TrainingData:
 
 
 def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_finger: np.ndarray, *,
-                  tip_radius: float, T_object_patch: np.ndarray, contact_distance: float) -> TrainingData:
+                  tip_radius: float, T_object_patch: np.ndarray, contact_distance: float,
+                  rest_threshold: float = 2e-4) -> TrainingData:
     """The experts' samples from one recorded trial (its finger.txt and object.txt).
 
     Args:
@@ -230,6 +234,10 @@ def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_fin
         tip_radius: the fingertip sphere's radius.
         T_object_patch: array, shape (K, 4, 4), from :func:`surface_patches`.
         contact_distance: patches at most this high above the ground are environment contacts.
+        rest_threshold: metres; the environment expert learns only from steps in which some point of the
+            object within 0.1 m of its origin moved more than this. It does not see the finger, so from
+            resting steps it would learn only "objects are mostly at rest" -- a bias towards standing still
+            counted once per patch -- rather than which motions the ground allows (section II-C).
     """
     T_t, T_next = T_world_object[:-1], T_world_object[1:]
     p_f, p_f_next = T_world_finger[:-1, :3, 3], T_world_finger[1:, :3, 3]
@@ -239,7 +247,9 @@ def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_fin
     loc = (local_conditions(frames, p_f, p_f_next), *body_motions(frames.T_world_Bl, T_in))
     T_world_patch = T_t[:, None] @ T_object_patch[None]
     cond = environment_conditions(T_world_patch)
-    contact = cond[..., 0] <= contact_distance
+    moving = (np.linalg.norm(T_next[:, :3, 3] - T_t[:, :3, 3], axis=1)
+              + 0.1 * rotation_angle(T_in)) > rest_threshold
+    contact = (cond[..., 0] <= contact_distance) & moving[:, None]
     p_env, q_env = body_motions(T_world_patch, np.broadcast_to(T_in[:, None], T_world_patch.shape))
     env = (cond[contact], p_env[contact], q_env[contact])
     return TrainingData(g, loc, env)

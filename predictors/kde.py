@@ -64,12 +64,16 @@ class Bandwidths:
     Attributes:
         sigma_p: the position kernel's standard deviation, metres (lin = 1/(2 σ_p²)).
         ang: the quaternion kernel's concentration.
-        h: the conditioning kernels' width, in units of each dimension's spread.
+        h: array, shape (d,): the conditioning kernels' widths, in units of each dimension's spread.
     """
 
     sigma_p: float
     ang: float
-    h: float
+    h: np.ndarray
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, Bandwidths) and self.sigma_p == other.sigma_p and self.ang == other.ang
+                and np.array_equal(self.h, other.h))
 
 
 @dataclass(frozen=True)
@@ -157,7 +161,8 @@ class ConditionalMotionKDE:
     @classmethod
     def fit(cls, conditions: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.random.Generator,
             scale_floor: np.ndarray | float = 1e-6, bounds: BandwidthBounds = BandwidthBounds(),
-            fit_samples: int = 600, k: int = 64, groups: np.ndarray | None = None) -> "ConditionalMotionKDE":
+            fit_samples: int = 600, k: int = 64, groups: np.ndarray | None = None,
+            dim_groups: list[list[int]] | None = None) -> "ConditionalMotionKDE":
         """Choose the bandwidths by leave-one-out likelihood and build the density.
 
         Args:
@@ -173,6 +178,8 @@ class ConditionalMotionKDE:
                 sample's whole group (consecutive steps of one push are nearly copies of each other, and
                 leaving out one of them alone would pick kernels too narrow to generalise). None: each
                 sample is its own group.
+            dim_groups: conditioning dimensions that share one width h (e.g. the three coordinates of a
+                position); None: all share one.
         """
         conditions = np.asarray(conditions, dtype=float)
         p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
@@ -180,7 +187,7 @@ class ConditionalMotionKDE:
         scale = np.maximum(conditions.std(axis=0), scale_floor) if len(conditions) > 1 else \
             np.maximum(np.ones(conditions.shape[1]), scale_floor)
         bandwidths = fit_bandwidths(conditions / scale, p, q, rng=rng, bounds=bounds, fit_samples=fit_samples,
-                                    groups=groups)
+                                    groups=groups, dim_groups=dim_groups)
         return cls(conditions, p, q, scale, bandwidths, k=k)
 
     def neighbours(self, condition: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -239,13 +246,15 @@ class ConditionalMotionKDE:
         bw = self.bandwidths
         return {f"{prefix}/conditions": self.conditions, f"{prefix}/p": self.p, f"{prefix}/q": self.q,
                 f"{prefix}/scale": self.scale,
-                f"{prefix}/bandwidths": np.array([bw.sigma_p, bw.ang, bw.h]), f"{prefix}/k": np.array(self.k)}
+                f"{prefix}/bandwidths": np.array([bw.sigma_p, bw.ang]), f"{prefix}/h": np.asarray(bw.h, dtype=float),
+                f"{prefix}/k": np.array(self.k)}
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], prefix: str) -> "ConditionalMotionKDE":
         """Inverse of :meth:`arrays`; raises KeyError or ValueError on malformed arrays."""
-        sigma_p, ang, h = (float(v) for v in arrays[f"{prefix}/bandwidths"])
-        if not (sigma_p > 0 and ang > 0 and h > 0):
+        sigma_p, ang = (float(v) for v in arrays[f"{prefix}/bandwidths"])
+        h = np.asarray(arrays[f"{prefix}/h"], dtype=float)
+        if not (sigma_p > 0 and ang > 0 and np.all(h > 0)) or h.shape != (arrays[f"{prefix}/conditions"].shape[1],):
             raise ValueError(f"{prefix}: bandwidths must be positive")
         return cls(arrays[f"{prefix}/conditions"], arrays[f"{prefix}/p"], arrays[f"{prefix}/q"],
                    arrays[f"{prefix}/scale"], Bandwidths(sigma_p, ang, h), k=int(arrays[f"{prefix}/k"]))
@@ -253,7 +262,7 @@ class ConditionalMotionKDE:
 
 def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.random.Generator,
                    bounds: BandwidthBounds = BandwidthBounds(), fit_samples: int = 600,
-                   groups: np.ndarray | None = None) -> Bandwidths:
+                   groups: np.ndarray | None = None, dim_groups: list[list[int]] | None = None) -> Bandwidths:
     """Bandwidths maximising the leave-one-out conditional log-likelihood on a random subsample.
 
     Args:
@@ -264,37 +273,45 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
         bounds: the search box.
         fit_samples: the subsample's size.
         groups: array, shape (N,): leave out the sample's whole group (see :meth:`ConditionalMotionKDE.fit`).
+        dim_groups: conditioning dimensions sharing one width (see :meth:`ConditionalMotionKDE.fit`).
 
     Returns:
         The bandwidths.
     """
-    # Motions of an object at rest repeat exactly; their leave-one-out likelihood grows without bound as
-    # the kernels shrink, so the widths are fitted on the motions that moved (when there are enough).
-    angle = 2.0 * np.arccos(np.clip(np.abs(q[:, 3]), 0.0, 1.0))
-    moved = (np.linalg.norm(p, axis=1) > bounds.sigma_p_min) | (angle > 2.0 / math.sqrt(bounds.ang_max))
+    # Motions of an object at rest repeat exactly, and their leave-one-out likelihood grows without bound
+    # as the kernels shrink: the bounds' floors (sigma_p_min, ang_max) stop that. They stay in the fit,
+    # because telling resting states from moving ones is much of what the conditioning kernels must do.
     groups = np.arange(len(p)) if groups is None else np.asarray(groups)
-    if moved.sum() >= 30:
-        z, p, q, groups = z[moved], p[moved], q[moved], groups[moved]
     n = len(p)
     if n > fit_samples:
         pick = rng.choice(n, size=fit_samples, replace=False)
         z, p, q, groups = z[pick], p[pick], q[pick], groups[pick]
         n = fit_samples
+    d = z.shape[1]
+    dim_groups = [list(range(d))] if dim_groups is None else [list(g) for g in dim_groups]
+    G = len(dim_groups)
+
+    def widths(h_groups: np.ndarray) -> np.ndarray:
+        h = np.empty(d)
+        for g, dims in zip(h_groups, dim_groups):
+            h[dims] = g
+        return h
+
     if n < 3:
         return Bandwidths(sigma_p=float(np.clip(0.005, bounds.sigma_p_min, bounds.sigma_p_max)),
-                          ang=float(np.clip(1000.0, bounds.ang_min, bounds.ang_max)), h=1.0)
-    dz2 = ((z[:, None, :] - z[None, :, :]) ** 2).sum(-1)
+                          ang=float(np.clip(1000.0, bounds.ang_min, bounds.ang_max)), h=np.ones(d))
+    dz2 = np.stack([((z[:, None, dims] - z[None, :, dims]) ** 2).sum(-1) for dims in dim_groups])  # (G, n, n)
     dp2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)
     dq = 1.0 - np.abs(q @ q.T)
     eye = groups[:, None] == groups[None, :]
     if eye.all():  # a single group: fall back to leaving out single samples
         eye = np.eye(n, dtype=bool)
-    lo = np.log([bounds.sigma_p_min, bounds.ang_min, bounds.h_min])
-    hi = np.log([bounds.sigma_p_max, bounds.ang_max, bounds.h_max])
+    lo = np.log([bounds.sigma_p_min, bounds.ang_min] + [bounds.h_min] * G)
+    hi = np.log([bounds.sigma_p_max, bounds.ang_max] + [bounds.h_max] * G)
 
     def negative_loo(theta: np.ndarray) -> float:
-        sigma_p, ang, h = np.exp(np.clip(theta, lo, hi))
-        log_kc = np.where(eye, -np.inf, -dz2 / (2.0 * h * h))
+        sigma_p, ang, *h = np.exp(np.clip(theta, lo, hi))
+        log_kc = np.where(eye, -np.inf, -np.einsum("g,gij->ij", 0.5 / np.square(h), dz2))
         log_km = -dp2 / (2.0 * sigma_p**2) - ang * dq
         ll = logsumexp(log_kc + log_km, axis=1) - logsumexp(log_kc, axis=1)
         ll = ll[np.isfinite(ll)]  # a sample whose group is all there is has no left-out estimate
@@ -303,13 +320,13 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
         return float(value + 10.0 * np.sum(np.maximum(theta - hi, 0) + np.maximum(lo - theta, 0)))
 
     # rule-of-thumb start: Scott's factor for the conditioning, the data's spread for the motion
-    d = z.shape[1]
     spread_p = float(np.sqrt(np.mean(np.var(p, axis=0)))) + bounds.sigma_p_min
     spread_q = float(np.mean(dq)) + 1.0 / bounds.ang_max
-    start = np.clip(np.log([0.3 * spread_p, 1.0 / spread_q, n ** (-1.0 / (d + 4))]), lo, hi)
+    start = np.clip(np.log([0.3 * spread_p, 1.0 / spread_q] + [n ** (-1.0 / (d + 4))] * G), lo, hi)
     # a simplex that starts wide (factors of e) so a poor start is left quickly
-    simplex = np.vstack([start, start + np.diag([1.0, 1.5, 1.0])])
+    simplex = np.vstack([start, start + np.diag([1.0, 1.5] + [1.0] * G)])
     best = optimize.minimize(negative_loo, start, method="Nelder-Mead",
-                             options={"xatol": 0.03, "fatol": 1e-3, "maxiter": 200, "initial_simplex": simplex})
-    sigma_p, ang, h = np.exp(np.clip(best.x, lo, hi))
-    return Bandwidths(sigma_p=float(sigma_p), ang=float(ang), h=float(h))
+                             options={"xatol": 0.03, "fatol": 1e-3, "maxiter": 150 * (2 + G),
+                                      "initial_simplex": simplex})
+    sigma_p, ang, *h = np.exp(np.clip(best.x, lo, hi))
+    return Bandwidths(sigma_p=float(sigma_p), ang=float(ang), h=widths(np.array(h)))

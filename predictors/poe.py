@@ -24,7 +24,7 @@ import yaml
 from configs import config_path
 from predictors.atomic import atomic_savez
 from predictors.errors import BadInput
-from predictors.experts import (ENV_SCALE_FLOOR, GLOBAL_SCALE_FLOOR, LOCAL_SCALE_FLOOR, TrainingData,
+from predictors.experts import (DIM_GROUPS, ENV_SCALE_FLOOR, GLOBAL_SCALE_FLOOR, LOCAL_SCALE_FLOOR, TrainingData,
                                 environment_conditions, global_conditions, local_conditions, local_frames,
                                 surface_patches, training_data)
 from predictors.kde import (BandwidthBounds, ConditionalMotionKDE, logsumexp, quaternion_products,
@@ -50,6 +50,7 @@ class PoESettings:
     max_samples: int = 60000
     sigma_p_min: float = 5e-4
     ang_max: float = 2000.0
+    h_min: float = 0.02
     temperature: float = 1.0
     n_particles: int = 128
     population: int = 24
@@ -61,6 +62,7 @@ class PoESettings:
     translation_window: float = 0.004
     rotation_window: float = 0.06
     seeds: int = 8
+    environment_weight: float = 0.1
 
     def replace(self, **changes: Any) -> "PoESettings":
         return PoESettings(**{**asdict(self), **changes})
@@ -91,7 +93,8 @@ def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -
         if isinstance(default, int):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise BadInput(where, f"{key} must be a positive integer, got {value!r}")
-        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+        elif (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0
+              or (value == 0 and key != "environment_weight")):
             raise BadInput(where, f"{key} must be a positive number, got {value!r}")
         values[key] = type(default)(value)
     return PoESettings(**values)
@@ -188,7 +191,7 @@ def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESetting
     joined = TrainingData.concatenate(data)
     group = {name: np.concatenate([np.full(len(getattr(d, name)[0]), i) for i, d in enumerate(data)])
              for name in ("global_", "local", "environment")}
-    bounds = BandwidthBounds(sigma_p_min=settings.sigma_p_min, ang_max=settings.ang_max)
+    bounds = BandwidthBounds(sigma_p_min=settings.sigma_p_min, ang_max=settings.ang_max, h_min=settings.h_min)
     experts = {}
     for name, key, floor in (("global", "global_", GLOBAL_SCALE_FLOOR), ("local", "local", LOCAL_SCALE_FLOOR),
                              ("environment", "environment", ENV_SCALE_FLOOR)):
@@ -199,7 +202,8 @@ def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESetting
             keep = np.sort(rng.choice(len(c), size=settings.max_samples, replace=False))
             c, p, q, g = c[keep], p[keep], q[keep], g[keep]
         experts[name] = ConditionalMotionKDE.fit(c, p, q, rng=rng, scale_floor=floor, bounds=bounds,
-                                                 fit_samples=settings.fit_samples, k=settings.neighbours, groups=g)
+                                                 fit_samples=settings.fit_samples, k=settings.neighbours, groups=g,
+                                                 dim_groups=DIM_GROUPS[name])
     worlds = sorted({str(t.meta.get("world", "unknown")) for t in trials})
     objects = sorted({str(t.meta["object"].get("name", "unknown")) for t in trials})
     return PoEModel(experts=experts, objects=objects, world="+".join(worlds), n_trials=len(trials), settings=settings)
@@ -261,12 +265,14 @@ class StepExperts:
     Args:
         frames: array, shape (F, 4, 4): the object frame (global expert), B^l, then the ground-contact patches.
         slots: per expert (density, neighbour index (k,) or (F_e, k), log weights (same shape), frame slice).
+        weights: per slot, the exponent of that expert's factor in the product (1: the plain product).
     """
 
-    def __init__(self, frames: np.ndarray, slots: list[tuple[ConditionalMotionKDE, np.ndarray, np.ndarray, slice]]
-                 ) -> None:
+    def __init__(self, frames: np.ndarray, slots: list[tuple[ConditionalMotionKDE, np.ndarray, np.ndarray, slice]],
+                 weights: list[float] | None = None) -> None:
         self.frames = frames
         self.slots = slots
+        self.weights = [1.0] * len(slots) if weights is None else list(weights)
         _, self.q_frames = pq_from_transform(frames)
         # the neighbours' motions, gathered once per step rather than once per candidate batch
         self._gathered = []
@@ -280,11 +286,13 @@ class StepExperts:
         """Sum of the experts' log densities of candidates, array, shape (S, 6) → (S,)."""
         p, quat = body_motions_of_candidates(q, p_world_centre, self.frames, self.q_frames)
         total = np.zeros(len(q))
-        for P_nb, Q_nb, log_c, lin, ang, cols in self._gathered:
+        for (P_nb, Q_nb, log_c, lin, ang, cols), weight in zip(self._gathered, self.weights):
+            if weight == 0.0:
+                continue
             dp2 = ((p[:, cols, None, :] - P_nb) ** 2).sum(-1)  # (S, F_e, k)
             dot = np.abs(np.einsum("sfi,fki->sfk", quat[:, cols], Q_nb))
             log_k = log_c - lin * dp2 + ang * dot
-            total += logsumexp(log_k, axis=-1).sum(-1)
+            total += weight * logsumexp(log_k, axis=-1).sum(-1)
         return total
 
 
@@ -310,25 +318,28 @@ class PoEPredictor:
     def _step_experts(self, T_world_object: np.ndarray, p_finger: np.ndarray, p_finger_next: np.ndarray,
                       trial: Trial, T_object_patch: np.ndarray) -> StepExperts:
         experts, s = self.model.experts, self.settings
-        frames, slots = [], []
+        frames, slots, weights = [], [], []
         if not self.with_physics:
             c = global_conditions(T_world_object, p_finger, p_finger_next)
             slots.append((experts["global"], *experts["global"].neighbours(c), slice(0, 1)))
+            weights.append(1.0)
             frames.append(T_world_object)
         lf = local_frames(trial.mesh, T_world_object[None], p_finger[None], _tip_radius(trial))
         c = local_conditions(lf, p_finger[None], p_finger_next[None])[0]
         n = len(frames)
         slots.append((experts["local"], *experts["local"].neighbours(c), slice(n, n + 1)))
+        weights.append(1.0)
         frames.append(lf.T_world_Bl[0])
         T_world_patch = T_world_object @ T_object_patch
         cond = environment_conditions(T_world_patch)
         contact = cond[:, 0] <= s.contact_distance
-        if contact.any():
+        if contact.any() and s.environment_weight > 0:
             n = len(frames)
             idx, log_w = experts["environment"].neighbours(cond[contact])
             slots.append((experts["environment"], idx, log_w, slice(n, n + int(contact.sum()))))
+            weights.append(s.environment_weight)
             frames.extend(T_world_patch[contact])
-        return StepExperts(np.stack(frames), slots)
+        return StepExperts(np.stack(frames), slots, weights)
 
     def rollout(self, trial: Trial, *, rng: np.random.Generator, draw: bool = False,
                 physics: PhysicsExpert | None = None) -> np.ndarray:

@@ -21,3 +21,10 @@ patience: 4             # ... over this many generations
 translation_window: 0.004  # m: search +- this plus twice the finger's step about the previous motion
 rotation_window: 0.06      # rad
 seeds: 8                # the first expert's heaviest neighbours' motions join the first population
+h_min: 0.02             # smallest conditioning width, in units of a dimension's spread
+environment_weight: 0.1 # exponent of each environment-contact factor in the product (1: the plain product of
+                        # eq. 11 / 20; 0: left out). Chosen on a validation set of 120 real box trials (seed 5,
+                        # not an experiment's set), E_av on 10 held-out trials, 100 training trials:
+                        #   weight 1:   learned-only 1.02, with physics 0.41
+                        #   weight 0.1: learned-only 0.59, with physics 0.23
+                        #   weight 0:   learned-only 0.51, with physics 0.27  (see docs/poe.md)

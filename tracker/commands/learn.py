@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None
     sizes = ", ".join(f"{name} {kde.n} samples (sigma_p {kde.bandwidths.sigma_p * 1000:.2f} mm, ang"
-                      f" {kde.bandwidths.ang:.0f}, h {kde.bandwidths.h:.3f})" for name, kde in model.experts.items())
+                      f" {kde.bandwidths.ang:.0f}, h {np.array2string(np.unique(kde.bandwidths.h), precision=3)})" for name, kde in model.experts.items())
     print(f"trained on {model.n_trials} trials of {', '.join(model.objects)} ({model.world}) in"
           f" {time.perf_counter() - start:.1f} s: {sizes}", file=sys.stdout)
     print(f"wrote {out}")
