@@ -214,11 +214,11 @@ def fig9_markdown(report: dict) -> str:
     for name, obj in report["objects"].items():
         lines.append(f"**{name}** — {obj['n_trials']} real trials, {obj['folds']}-fold cross-validation")
         lines.append("")
-        lines.append("| configuration | E_av | ± sem | E_f | ± sem | s/trial |")
-        lines.append("| --- | ---: | ---: | ---: | ---: | ---: |")
+        lines.append("| configuration | what | E_av | ± sem | E_f | ± sem | s/trial |")
+        lines.append("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
         for key in CONFIGS:
             c = obj["configs"][key]
-            lines.append(f"| {key} ({LABELS[key]}) | {_fmt(c['E_av'])} | {_fmt(c['E_av_sem'])} | {_fmt(c['E_f'])} |"
+            lines.append(f"| {key} | {LABELS[key]} | {_fmt(c['E_av'])} | {_fmt(c['E_av_sem'])} | {_fmt(c['E_f'])} |"
                          f" {_fmt(c['E_f_sem'])} | {c['seconds_per_trial']:.2f} |")
         cl = report["claims"][name]
         lines.append("")
@@ -251,8 +251,8 @@ def bar_chart(path: Path, groups: dict[str, dict[str, dict]], order: tuple[str, 
             y = np.arange(len(keys))[::-1]
             ax.barh(y, values, xerr=errs, color=[colours.get(k, "#888888") for k in keys], capsize=2)
             ax.set_yticks(y, [LABELS.get(k, k) for k in keys], fontsize=8)
-            for yi, v in zip(y, values):
-                ax.text(v, yi, f" {v:.2f}", va="center", fontsize=7)
+            for yi, v, e in zip(y, values, errs):
+                ax.text(v + e, yi, f"  {v:.2f}", va="center", fontsize=7)
             ax.set_xlabel(f"normalised {'average' if metric == 'E_av' else 'final'} error {metric}")
             ax.set_title(f"{name}: {metric}", fontsize=9)
             ax.set_xlim(0, max(values + [1.0]) * 1.15)
