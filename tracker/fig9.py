@@ -255,7 +255,7 @@ def bar_chart(path: Path, groups: dict[str, dict[str, dict]], order: tuple[str, 
                 ax.text(v + e, yi, f"  {v:.2f}", va="center", fontsize=7)
             ax.set_xlabel(f"normalised {'average' if metric == 'E_av' else 'final'} error {metric}")
             ax.set_title(f"{name}: {metric}", fontsize=9)
-            ax.set_xlim(0, max(values + [1.0]) * 1.15)
+            ax.set_xlim(0, max([v + e for v, e in zip(values, errs)] + [1.0]) * 1.18)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:
