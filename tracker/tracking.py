@@ -140,15 +140,20 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
 
     if kind == "cv":
         return ConstantVelocityMotion(np.asarray(mesh.center_mass))
-    if kind == "poe":
-        raise BadInput("--motion", "poe (the learned product of experts) is not in this build yet; use physics")
-    if kind != "physics":
+    if kind not in ("physics", "poe"):
         raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {kind!r}")
-    if model is not None:
+    if kind == "physics" and model is not None:
         raise BadInput("--model", "only --motion poe takes a model")
+    if kind == "poe" and model is None:
+        raise BadInput("--model", "--motion poe needs the learned experts (train them with pushtrack learn)")
     from predictors.physics import PhysicsExpert, load_physics_config
 
     config = load_physics_config()
     config = config.replace(de=dataclasses.replace(config.de, population=de_population, generations=de_generations))
     expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=expert_points)
+    if kind == "poe":
+        from predictors.poe import PoEModel
+        from tracker.poe_motion import ProductMotion
+
+        return ProductMotion(expert, PoEModel.load(model), mesh, finger)
     return PhysicsMotion(expert, expert.p_object_centroid)

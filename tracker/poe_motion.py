@@ -1,0 +1,66 @@
+"""The filter's motion model for ``--motion poe``: the learned product of experts joined with physics (eq. 20).
+
+The transition density of a particle is p_Boltzmann(q)^(1/temperature) × p_local(q) × Π_k p_env,k(q): the
+learned global expert is replaced by the Boltzmann expert, as in the paper's "sim physics" predictor
+(predictors.poe.PoEPredictor with ``with_physics``). It is sampled as :class:`tracker.motion.PhysicsMotion`
+samples the Boltzmann density alone: candidates around the physics optimum and each particle's own last
+motion, kept by importance resampling.
+
+Approximation: the learned experts' frames and neighbours are found once per step, at the weighted mean
+particle, and every particle's candidates are scored against them about the mean's centroid. The particles
+lie within millimetres of one another while tracking, so the frames they would each give differ little, and
+the neighbour search (the costly part) runs once per step instead of once per particle.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import trimesh
+
+from predictors.experts import surface_patches
+from predictors.physics import PhysicsExpert
+from predictors.poe import PoEModel, PoEPredictor
+from predictors.se3 import average_transforms
+from predictors.trial import FingerGeometry
+from tracker.motion import Particles, PhysicsMotion
+
+
+class ProductMotion(PhysicsMotion):
+    """Physics × learned experts as the transition density.
+
+    Args:
+        physics: the Boltzmann expert.
+        model: the learned experts (``pushtrack learn``).
+        mesh: the object's mesh.
+        finger: the finger geometry.
+        **kwargs: passed to :class:`PhysicsMotion` (candidates per particle, proposal spread).
+    """
+
+    def __init__(self, physics: PhysicsExpert, model: PoEModel, mesh: trimesh.Trimesh, finger: FingerGeometry,
+                 **kwargs) -> None:
+        super().__init__(physics, physics.p_object_centroid, **kwargs)
+        self.predictor = PoEPredictor(model, with_physics=True, physics_config=physics.config)
+        settings = self.predictor.settings
+        self.temperature = settings.temperature
+        self.T_object_patch = surface_patches(mesh, settings.patches, rng=np.random.default_rng(settings.patch_seed))
+        self._object = SimpleNamespace(mesh=mesh, finger=finger)  # what the experts' frames need of a trial
+        self._step = None
+        self._c_mean = np.zeros(3)
+
+    def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
+                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        T_mean = average_transforms(particles.T_world_object, particles.weight)
+        self._step = self.predictor._step_experts(T_mean, T_world_finger[:3, 3], T_world_finger_next[:3, 3],
+                                                  self._object, self.T_object_patch)
+        self._c_mean = T_mean[:3, :3] @ self.p_object_centre + T_mean[:3, 3]
+        return super().propose(particles, T_world_finger, T_world_finger_next, rng=rng)
+
+    def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger_next: np.ndarray,
+                     q: np.ndarray) -> np.ndarray:
+        """Eq. 20 for every particle's candidates, array, shape (N, K)."""
+        physics = super()._log_density(particles, T_mean, T_world_finger_next, q) / self.temperature
+        n, k = q.shape[:2]
+        learned = self._step.log_density(q.reshape(n * k, 6), self._c_mean).reshape(n, k)
+        return physics + learned
