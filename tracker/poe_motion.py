@@ -57,10 +57,10 @@ class ProductMotion(PhysicsMotion):
         self._c_mean = T_mean[:3, :3] @ self.p_object_centre + T_mean[:3, 3]
         return super().propose(particles, T_world_finger, T_world_finger_next, rng=rng)
 
-    def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger_next: np.ndarray,
-                     q: np.ndarray) -> np.ndarray:
+    def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger: np.ndarray,
+                     T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Eq. 20 for every particle's candidates, array, shape (N, K)."""
-        physics = super()._log_density(particles, T_mean, T_world_finger_next, q) / self.temperature
+        physics = super()._log_density(particles, T_mean, T_world_finger, T_world_finger_next, q) / self.temperature
         n, k = q.shape[:2]
         learned = self._step.log_density(q.reshape(n * k, 6), self._c_mean).reshape(n, k)
         return physics + learned
