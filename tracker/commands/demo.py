@@ -17,8 +17,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p = subparsers.add_parser(
         "demo", help=HELP, description=(
             "Record a small set of real-world box pushes with video (the built-in default scene), print what"
-            " happened in each (how far the box travelled, turned and tilted), then predict every trial open loop"
-            " with the physics, engine and static predictors and print their E_av and E_f (eq. 23, 24)."))
+            " happened in each (how far the box travelled, turned and tilted), predict every trial open loop"
+            " with the physics, engine and static predictors and print their E_av and E_f (eq. 23, 24), then"
+            " track the object through the first trial's video with the particle filter (physics motion model,"
+            " 200 particles) and print its error against the ground truth. Writes OUT/trials/,"
+            " OUT/tracks/trial_0000.txt and OUT/tracks/trial_0000.overlay.mp4 (track orange, open-loop"
+            " prediction green)."))
     p.add_argument("--out", default="pushtrack-demo", metavar="DIR", help="where to write (default: ./pushtrack-demo)")
     p.add_argument("--object", default="box", metavar="NAME", help="object (default: box)")
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, metavar="N", help=f"trials (default: {DEFAULT_TRIALS})")
@@ -59,12 +63,32 @@ def run(args: argparse.Namespace) -> int:
         print(f"{path.name:<12} {travel:>10.3f} {turn:>10.1f} {tilt:>10.1f}")
     print(f"trials with video in {out / 'trials'}")
     print_prediction_table(paths, seed=args.seed)
+    track_first_trial(paths[0], out / "tracks", seed=args.seed)
     if args.view:
         view_first_trial(paths[0], out / "predictions", seed=args.seed, port=args.port)
     return 0
 
 
 VIEW_SAMPLES = 10
+TRACK_PARTICLES = 200
+
+
+def track_first_trial(trial_path: Path, tracks: Path, *, seed: int) -> None:
+    """Track the first trial's video as ``pushtrack track`` does, and print E_t (eq. 21) of the track."""
+    from predictors.metrics import errors_and_ranges, metric_points
+    from predictors.trial import load_trial
+    from predictors.tum import read_tum
+    from tracker.cli import main as pushtrack
+
+    track = tracks / f"{trial_path.name}.txt"
+    code = pushtrack(["track", str(trial_path), "--particles", str(TRACK_PARTICLES), "--seed", str(seed),
+                      "--out", str(track), "--overlay", str(tracks / f"{trial_path.name}.overlay.mp4")])
+    if code != 0:
+        raise RuntimeError(f"tracking {trial_path} failed with status {code}")
+    trial = load_trial(trial_path)
+    E, _ = errors_and_ranges(read_tum(track)[1], trial.ground_truth(), metric_points(trial.mesh))
+    print(f"track {trial.name}: E_t mean {1000 * E.mean():.1f} mm, final {1000 * E[-1]:.1f} mm, worst"
+          f" {1000 * E.max():.1f} mm over {len(E)} frames ({TRACK_PARTICLES} particles, physics motion model)")
 
 
 def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: int) -> None:
