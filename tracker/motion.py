@@ -218,6 +218,8 @@ class PhysicsMotion:
         move = np.linalg.norm(q[..., :3], axis=-1) + radius * np.linalg.norm(q[..., 3:], axis=-1)
         reach = float(offset.max() + move.max()) + 1e-4
         subset = expert.relevant_particles(T_mean, T_world_finger_next, reach=reach)
+        # without T_world_finger= the expert leaves out friction with the finger here (the DE for q* keeps
+        # it): adding it to the candidates made the seed-100/101 cylinder tracks worse (docs/track.md)
         E = expert.energy(T, T_prev, T_world_finger_next, q, subset=subset)
         return -np.asarray(E, dtype=float) / expert.config.kT
 
