@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 import trimesh
-import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
 from predictors.geometry import inside_mesh
 from predictors.trial import FingerGeometry
+from predictors.yamlfile import read_yaml_mapping
 
 
 # -- configuration -------------------------------------------------------------------------------------
@@ -120,15 +120,7 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
         BadInput: missing file, malformed YAML, unknown keys or invalid values.
     """
     where = Path(path) if path is not None else config_path("predictors", "physics.yaml")
-    if not where.is_file():
-        raise BadInput(where, "no such physics configuration")
-    try:
-        raw = yaml.safe_load(where.read_text())
-    except yaml.YAMLError as exc:
-        raise BadInput(where, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(raw, dict):
-        raise BadInput(where, "must be a mapping")
-    raw = dict(raw)
+    raw = dict(read_yaml_mapping(where, what="physics configuration"))
     de = _section(DEConfig, raw.pop("de", None), where, "de.")
     sampling = _section(SamplingConfig, raw.pop("sampling", None), where, "sampling.")
     config = _section(PhysicsConfig, raw, where, "")

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
 from predictors.trial import load_mesh
+from predictors.yamlfile import read_yaml_mapping
 
 DEFAULT_COLOR = (0.9, 0.45, 0.05)
 
@@ -134,15 +134,7 @@ def load_object(name_or_path: str | os.PathLike, *, mass: float | None = None,
     builtin = config_path("objects", f"{text}.yaml")
     path = builtin if builtin.is_file() else Path(text)
     if path.suffix.lower() in (".yaml", ".yml"):
-        if not path.is_file():
-            raise BadInput(path, "no such object spec")
-        try:
-            cfg = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise BadInput(path, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-        if not isinstance(cfg, dict):
-            raise BadInput(path, "an object spec must be a mapping")
-        spec = _builtin(cfg, path)
+        spec = _builtin(read_yaml_mapping(path, what="object spec"), path)
     elif os.sep in text or "." in Path(text).name:
         mesh = load_mesh(path)
         if mass is None:

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 from sim._pybullet import pb
-import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
 from predictors.se3 import invert_transform, pq_from_transform, transform_from_pq
+from predictors.yamlfile import read_yaml_mapping
 from sim import katana
 from sim.camera import PybulletCamera, camera_from_config
 from sim.objects import ObjectSpec
@@ -32,14 +32,7 @@ def load_scene_config(path: str | os.PathLike | None = None) -> dict:
         BadInput: the file is missing, is not YAML, or lacks a section.
     """
     path = Path(path or config_path("scene.yaml"))
-    try:
-        cfg = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise BadInput(path, "no such scene configuration") from None
-    except yaml.YAMLError as exc:
-        raise BadInput(path, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(cfg, dict):
-        raise BadInput(path, "a scene configuration must be a mapping")
+    cfg = read_yaml_mapping(path, what="scene configuration")
     for section in SCENE_SECTIONS:
         if not isinstance(cfg.get(section), dict):
             raise BadInput(path, f"missing section {section!r}")

@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.yamlfile import read_yaml_mapping
 
 _NUMBERS = ("physics_hz", "gravity", "ground_friction", "finger_friction", "restitution", "rolling_friction",
             "spinning_friction", "mass_scale", "com_offset_radius")
@@ -78,12 +78,7 @@ def load_world(name_or_path: str | os.PathLike) -> WorldProfile:
     path = world_path(name_or_path)
     if not path.is_file():
         raise BadInput(path, "no such world profile (built-in worlds: real, virtual)")
-    try:
-        cfg = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise BadInput(path, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(cfg, dict):
-        raise BadInput(path, "a world profile must be a mapping")
+    cfg = read_yaml_mapping(path, what="world profile")
     values = {}
     for key in _NUMBERS:
         value = cfg.get(key)
