@@ -24,6 +24,7 @@ import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.geometry import inside_mesh
 from predictors.trial import FingerGeometry
 
 
@@ -63,7 +64,7 @@ class PhysicsConfig:
     C_g: float = 1.0
     C_f: float = 4.0
     C_r: float = 1000.0
-    kT: float = 0.002
+    kT: float = 0.01
     finger_margin: float = 0.003
     ground_contact: float = 0.002
     ground_margin: float = 0.0
@@ -143,22 +144,14 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
 # -- particles -----------------------------------------------------------------------------------------
 
 
-_RAY = np.array([0.4395064455, 0.617598629942, 0.652231566745])  # trimesh's default, fixed
-
-
-def _contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Inside test that is reproducible: a convex mesh by its face planes; otherwise ray parity along one
-    fixed direction (``mesh.contains`` retries ambiguous rays in a random direction from a global RNG)."""
-    if mesh.is_convex:
-        d = np.einsum("fi,nfi->nf", mesh.face_normals, points[:, None, :] - mesh.triangles[None, :, 0, :])
-        return np.all(d <= 1e-12, axis=1)
-    from trimesh.ray.ray_util import contains_points
-
-    return np.asarray(contains_points(mesh.ray, points, check_direction=_RAY), dtype=bool)
+_CHUNK_ELEMENTS = 2_000_000  # candidates x particles per energy call in log_density (memory bound)
 
 
 def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
     """Points drawn uniformly inside a watertight mesh (rejection sampling in its bounding box).
+
+    The inside test is the winding number (predictors.geometry), not trimesh's ray-cast ``contains``, whose
+    answers near edges change from call to call: the same generator must give the same points.
 
     Args:
         mesh: the mesh.
@@ -175,7 +168,7 @@ def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) ->
     for _ in range(100):
         batch = int(1.5 * (n - have) / fill) + 16
         p = rng.uniform(lo, hi, size=(batch, 3))
-        inside = p[_contains(mesh, p)]
+        inside = p[inside_mesh(mesh, p)]
         found.append(inside)
         have += len(inside)
         if have >= n:
@@ -615,8 +608,30 @@ class PhysicsExpert:
         Returns:
             array, shape (..., S).
         """
-        return -self.energy(T_world_object, T_world_object_prev, T_world_finger_next, q,
-                            T_world_finger=T_world_finger) / self.config.kT
+        T = np.asarray(T_world_object, dtype=float)
+        T_prev = np.asarray(T_world_object_prev, dtype=float)
+        Tf = np.asarray(T_world_finger_next, dtype=float)
+        q = np.asarray(q, dtype=float)
+        To = None if T_world_finger is None else np.asarray(T_world_finger, dtype=float)
+        lead = np.broadcast_shapes(T.shape[:-2], T_prev.shape[:-2], Tf.shape[:-2], q.shape[:-2],
+                                   () if To is None else To.shape[:-2])
+        n_lead = int(np.prod(lead)) if lead else 1
+        per_pose = q.shape[-2] * self.n_particles
+        if n_lead <= 1 or n_lead * per_pose <= _CHUNK_ELEMENTS:
+            return -self.energy(T, T_prev, Tf, q, T_world_finger=To) / self.config.kT
+        # many poses at once (a particle filter): bound the (poses, S, N, 3) temporaries by chunking the poses
+        def flat(a: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
+            return np.broadcast_to(a, lead + tail).reshape((n_lead,) + tail)
+
+        T, T_prev, Tf = flat(T, (4, 4)), flat(T_prev, (4, 4)), flat(Tf, (4, 4))
+        q = flat(q, q.shape[-2:])
+        To = None if To is None else flat(To, (4, 4))
+        step = max(1, _CHUNK_ELEMENTS // per_pose)
+        out = np.empty((n_lead, q.shape[-2]))
+        for i in range(0, n_lead, step):
+            j = slice(i, i + step)
+            out[j] = self.energy(T[j], T_prev[j], Tf[j], q[j], T_world_finger=None if To is None else To[j])
+        return (-out / self.config.kT).reshape(lead + (q.shape[-2],))
 
     def relevant_particles(self, T_world_object: np.ndarray, T_world_finger_next: np.ndarray, *,
                            reach: float) -> tuple[np.ndarray, np.ndarray]:
