@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from configs import config_path
 from predictors.atomic import atomic_savez
@@ -33,6 +32,7 @@ from predictors.physics import PhysicsExpert, load_physics_config, motion_about_
 from predictors.predictor import Prediction
 from predictors.se3 import exp_from_transform, invert_transform, pq_from_transform
 from predictors.trial import Trial
+from predictors.yamlfile import read_yaml_mapping
 
 MODEL_FORMAT = "pushtrack-poe/1"
 EXPERTS = ("global", "local", "environment")
@@ -75,14 +75,7 @@ def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -
         BadInput: missing file, malformed YAML, unknown keys or values of the wrong type.
     """
     where = Path(path) if path is not None else config_path("predictors", "poe.yaml")
-    if not where.is_file():
-        raise BadInput(where, "no such product-of-experts configuration")
-    try:
-        raw = yaml.safe_load(where.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise BadInput(where, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(raw, dict):
-        raise BadInput(where, "must be a mapping")
+    raw = read_yaml_mapping(where, what="product-of-experts configuration", empty_ok=True)
     raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
     known = {f.name: f for f in fields(PoESettings)}
     values = {}

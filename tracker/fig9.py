@@ -26,10 +26,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.yamlfile import read_yaml_mapping
 
 CONFIGS = ("real+multi", "real+physics", "virtual+physics", "virtual+multi", "physics", "engine", "static")
 LEARNED = ("real+multi", "real+physics", "virtual+physics", "virtual+multi")
@@ -62,14 +62,7 @@ def load_fig9_config(path: str | os.PathLike | None = None, **overrides: Any) ->
         BadInput: missing or malformed file, unknown keys, bad values, or folds > trials.
     """
     where = Path(path) if path is not None else config_path("fig9.yaml")
-    if not where.is_file():
-        raise BadInput(where, "no such experiment configuration")
-    try:
-        raw = yaml.safe_load(where.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise BadInput(where, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(raw, dict):
-        raise BadInput(where, "must be a mapping")
+    raw = read_yaml_mapping(where, what="experiment configuration", empty_ok=True)
     known = set(Fig9Config.__dataclass_fields__)
     unknown = set(raw) - known
     if unknown:
