@@ -247,3 +247,24 @@ def test_read_video_rejects_frames_of_the_wrong_size(box_trial, tmp_path):
     write_video(path, frames, fps=15)
     with pytest.raises(BadInput, match="frames are 160x120"):
         read_video(path, n_frames=5, width=320, height=240)
+
+
+def test_systematic_resampling_matches_filterpys_given_the_same_offset():
+    """Ours is filterpy's algorithm; only the source of its one random offset differs (an explicit generator)."""
+    from filterpy.monte_carlo import systematic_resample as filterpy_systematic_resample
+
+    w = np.random.default_rng(5).dirichlet(np.ones(50))
+    state = np.random.get_state()
+    try:
+        np.random.seed(11)
+        expected = filterpy_systematic_resample(w)
+        np.random.seed(11)
+        offset = np.random.random()
+    finally:
+        np.random.set_state(state)
+
+    class SameOffset:  # a generator whose one draw is filterpy's offset
+        def random(self) -> float:
+            return offset
+
+    np.testing.assert_array_equal(systematic_resample(w, SameOffset()), expected)
