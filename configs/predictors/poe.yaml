@@ -10,7 +10,10 @@ sigma_p_min: 5.0e-4     # m: smallest position bandwidth; with ang_max the fines
                         # alone would shrink the kernels to the data's resolution and the rollout, which
                         # leaves the training states, would find no support.
 ang_max: 2000           # largest quaternion concentration (angle sigma about 2/sqrt(ang) = 0.045 rad)
-temperature: 1.0        # eq. 20: the Boltzmann expert's log density is -E / (kT * temperature)
+temperature: 0.2        # eq. 20: the Boltzmann expert's log density is -E / (kT * temperature). The product
+                        # was set up (environment_weight below, validation numbers) when physics.yaml had
+                        # kT = 0.002; physics.yaml's kT became 0.01 for the spread of physics-only samples,
+                        # and 0.2 keeps the product's weight of physics, 1 / (kT * temperature) = 500, as it was.
 n_particles: 128        # particles of the Boltzmann expert inside the product
 population: 24          # differential evolution per step
 generations: 25
