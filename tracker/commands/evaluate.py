@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from tracker.commands._predictor_options import add_predictor_options
+
 HELP = "E_av and E_f of a predictor over trials"
 
 
@@ -15,15 +17,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " on 1000 points drawn once inside the object. Steps with range R_t < 1 mm are left out of the"
             " average; trials whose object never moves 1 mm are left out and counted separately."))
     p.add_argument("sets", nargs="+", metavar="SET", help="sets (directories of trials) or single trials")
-    p.add_argument("--predictor", required=True, metavar="NAME", help="physics, engine, static or poe")
-    p.add_argument("--model", default=None, metavar="M.npz", help="poe: the model file (pushtrack learn)")
-    p.add_argument("--with-physics", action="store_true",
-                   help="poe: the Boltzmann expert replaces the learned global expert (eq. 20)")
-    p.add_argument("--temperature", type=float, default=None, metavar="T",
-                   help="poe --with-physics: the Boltzmann expert's log density is -E/(kT*T) (default: the model's, 1)")
+    add_predictor_options(p)
     p.add_argument("--json", default=None, metavar="R.json", help="also write the report as JSON")
-    p.add_argument("--particles", type=int, default=None, metavar="N", help="physics: particles per object")
-    p.add_argument("--physics-config", default=None, metavar="YAML", help="physics: constants (default: shipped)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--quiet", action="store_true", help="print only the summary, not every trial")
     return p

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from tracker.commands._predictor_options import add_predictor_options
 from tracker.progress import Progress
 
 HELP = "open-loop prediction of one trial"
@@ -18,17 +19,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " With --samples K, also draw K trajectories from the predictor's distribution into"
             " P.samples.npz ('poses', shape (K, T+1, 4, 4))."))
     p.add_argument("trial", metavar="TRIAL", help="the trial directory")
-    p.add_argument("--predictor", required=True, metavar="NAME", help="physics, engine, static or poe")
-    p.add_argument("--model", default=None, metavar="M.npz", help="poe: the model file (pushtrack learn)")
-    p.add_argument("--with-physics", action="store_true",
-                   help="poe: the Boltzmann expert replaces the learned global expert (eq. 20)")
-    p.add_argument("--temperature", type=float, default=None, metavar="T",
-                   help="poe --with-physics: the Boltzmann expert's log density is -E/(kT*T) (default: the model's, 1)")
+    add_predictor_options(p)
     p.add_argument("--out", required=True, metavar="P.txt", help="the predicted trajectory (TUM)")
     p.add_argument("--samples", type=int, default=0, metavar="K", help="also draw K trajectories (default: 0)")
-    p.add_argument("--particles", type=int, default=None, metavar="N",
-                   help="physics: particles per object (default: configs/predictors/physics.yaml, 256)")
-    p.add_argument("--physics-config", default=None, metavar="YAML", help="physics: constants (default: shipped)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     return p
 
