@@ -23,6 +23,7 @@ import trimesh
 
 from configs import config_path
 from predictors.errors import BadInput
+from predictors.finger_contact import FingerContact, finger_contact_energy
 from predictors.geometry import inside_mesh
 from predictors.trial import FingerGeometry
 from predictors.yamlfile import read_yaml_mapping
@@ -42,6 +43,7 @@ class DEConfig:
     tol: float = 1e-7
     translation_window: float = 0.004
     rotation_window: float = 0.06
+    polish: int = 0
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,8 @@ class PhysicsConfig:
     C_ff: float = 1.0
     finger_contact: float = 0.002
     acceleration: str = "rms"
+    finger_model: str = "particles"
+    finger_slop: float = 0.0
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -100,8 +104,9 @@ def _section(cls: type, raw: Any, where: Path, prefix: str) -> Any:
             if not isinstance(value, bool):
                 raise BadInput(where, f"{prefix}{key} must be true or false, got {value!r}")
         elif isinstance(default, int):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise BadInput(where, f"{prefix}{key} must be a positive integer, got {value!r}")
+            least = 0 if default == 0 else 1  # a count that may be off (polish) or must be positive
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise BadInput(where, f"{prefix}{key} must be an integer >= {least}, got {value!r}")
         else:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
                 raise BadInput(where, f"{prefix}{key} must be a non-negative number, got {value!r}")
@@ -110,17 +115,28 @@ def _section(cls: type, raw: Any, where: Path, prefix: str) -> Any:
     return cls(**values)
 
 
-def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
+def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dict[str, Any] | None = None,
+                        overrides_from: str | os.PathLike | None = None) -> PhysicsConfig:
     """Read the expert's constants.
 
     Args:
         path: a YAML file; configs/predictors/physics.yaml when None.
+        overrides: keys that replace the file's (``de`` and ``sampling`` merge key by key), e.g. the
+            tracker's ``physics:`` section.
+        overrides_from: the file the overrides came from, for error messages.
 
     Raises:
         BadInput: missing file, malformed YAML, unknown keys or invalid values.
     """
     where = Path(path) if path is not None else config_path("predictors", "physics.yaml")
     raw = dict(read_yaml_mapping(where, what="physics configuration"))
+    if overrides:
+        where = Path(overrides_from) if overrides_from is not None else where
+        for key, value in overrides.items():
+            if key in ("de", "sampling") and isinstance(value, dict) and isinstance(raw.get(key), dict):
+                raw[key] = {**raw[key], **value}
+            else:
+                raw[key] = value
     de = _section(DEConfig, raw.pop("de", None), where, "de.")
     sampling = _section(SamplingConfig, raw.pop("sampling", None), where, "sampling.")
     config = _section(PhysicsConfig, raw, where, "")
@@ -128,6 +144,9 @@ def load_physics_config(path: str | os.PathLike | None = None) -> PhysicsConfig:
         raise BadInput(where, "kT must be positive")
     if config.acceleration not in ("sum", "rms"):
         raise BadInput(where, f"acceleration must be 'sum' (eq. 14) or 'rms', got {config.acceleration!r}")
+    if config.finger_model not in ("particles", "surface"):
+        raise BadInput(where, f"finger_model must be 'particles' (eq. 17 over the particles) or 'surface', "
+                              f"got {config.finger_model!r}")
     if not 0.0 <= config.surface_fraction <= 1.0:
         raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
     return config.replace(de=de, sampling=sampling)
@@ -454,6 +473,7 @@ class PhysicsExpert:
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
         self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
+        self.finger_contact = FingerContact(mesh, finger) if self.config.finger_model == "surface" else None
 
     @property
     def n_particles(self) -> int:
@@ -558,6 +578,11 @@ class PhysicsExpert:
             E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
                                     tangential=cfg.friction_tangential)
             E = E + cfg.C_r * ground_penetration(p_next, margin=cfg.ground_margin).sum(axis=-1)  # eq. 17, table
+        if self.finger_contact is not None:
+            T_next = motion_about_centre(q, c[..., 0, :]) @ T[..., None, :, :]  # (..., S, 4, 4)
+            return E + finger_contact_energy(self.finger_contact, T, T_next, T_world_finger, Tf, C_r=cfg.C_r,
+                                             C_ff=cfg.C_ff, contact_distance=cfg.finger_contact,
+                                             slop=cfg.finger_slop)
         near = ground if finger_idx is ground_idx else moved(finger_idx)
         if near is not None:
             p_now, p_next = near
@@ -725,4 +750,39 @@ class PhysicsExpert:
             if fx.max() - fx.min() < de.tol:
                 break
         i = int(np.argmin(fx))
-        return X[i].copy(), float(fx[i])
+        x, best = X[i].copy(), float(fx[i])
+        for _ in range(de.polish):
+            x, best = _polish_axes(f, x, best, lo, hi)
+        return x, best
+
+
+def _polish_axes(f, x: np.ndarray, fx: float, lo: np.ndarray, hi: np.ndarray, *, points: int = 11
+                 ) -> tuple[np.ndarray, float]:
+    """One round of coordinate line searches from the DE's best (as scipy's DE polishes its answer).
+
+    Along each of the six axes in turn, a coarse grid over a quarter of the search box, then a fine one
+    around its best; each grid is one batched energy call. The energy is flat along some directions (the
+    spin of a sliding object changes the work by ~1e-3 per degree) where the population alone leaves the
+    answer off by the population's spread.
+
+    Args:
+        f: energies of candidates, array (S, 6) -> (S,).
+        x: array, shape (6,), the start.
+        fx: its energy.
+        lo, hi: array, shape (6,), the search box.
+
+    Returns:
+        The polished motion (array, shape (6,)) and its energy; never worse than the start.
+    """
+    x = x.copy()
+    for axis in range(6):
+        width = (hi[axis] - lo[axis]) / 8.0
+        for _ in range(2):
+            X = np.repeat(x[None], points, axis=0)
+            X[:, axis] = np.clip(x[axis] + np.linspace(-width, width, points), lo[axis], hi[axis])
+            fX = f(X)
+            j = int(np.argmin(fX))
+            if fX[j] < fx:
+                x, fx = X[j].copy(), float(fX[j])
+            width *= 2.0 / (points - 1)
+    return x, fx

@@ -162,16 +162,20 @@ class PhysicsMotion:
         expert: the density (``predictors.physics.PhysicsExpert`` or a product of experts).
         p_object_centre: array, shape (3,), the centroid the expert's motions are about, object frame.
         n_candidates: candidates per particle.
-        sigma_translation, sigma_rotation: the spread of g, per axis (metres, radians).
+        sigma_translation, sigma_rotation: the spread of g, per world axis (metres, radians): a number or
+            one per axis.
+        own_motion_fraction: the share of g around each particle's own last motion.
     """
 
     def __init__(self, expert: DensityExpert, p_object_centre: np.ndarray, *, n_candidates: int = 6,
-                 sigma_translation: float = 0.0015, sigma_rotation: float = 0.015,
-                 own_motion_fraction: float = 0.5) -> None:
+                 sigma_translation: float | tuple[float, float, float] = 0.0015,
+                 sigma_rotation: float | tuple[float, float, float] = 0.015,
+                 own_motion_fraction: float = 0.0) -> None:
         self.expert = expert
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
         self.n_candidates = int(n_candidates)
-        self.sigma = np.array([sigma_translation] * 3 + [sigma_rotation] * 3)
+        self.sigma = np.concatenate([np.broadcast_to(np.asarray(sigma_translation, dtype=float), (3,)),
+                                     np.broadcast_to(np.asarray(sigma_rotation, dtype=float), (3,))])
         self.own_motion_fraction = float(own_motion_fraction)
         self.last_q_star = np.zeros(6)
 
@@ -218,9 +222,12 @@ class PhysicsMotion:
         move = np.linalg.norm(q[..., :3], axis=-1) + radius * np.linalg.norm(q[..., 3:], axis=-1)
         reach = float(offset.max() + move.max()) + 1e-4
         subset = expert.relevant_particles(T_mean, T_world_finger_next, reach=reach)
-        # without T_world_finger= the expert leaves out friction with the finger here (the DE for q* keeps
-        # it): adding it to the candidates made the seed-100/101 cylinder tracks worse (docs/track.md)
-        E = expert.energy(T, T_prev, T_world_finger_next, q, subset=subset)
+        # Friction with the finger joins the candidates' score only when the expert measures the contact on
+        # the object's surface: over the particles it rewarded spins that merely moved particles out of the
+        # finger, which made the seed-100/101 cylinder tracks worse (docs/track.md).
+        surface = getattr(expert, "finger_contact", None) is not None
+        E = expert.energy(T, T_prev, T_world_finger_next, q, subset=subset,
+                          T_world_finger=T_world_finger if surface else None)
         return -np.asarray(E, dtype=float) / expert.config.kT
 
 

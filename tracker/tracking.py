@@ -12,6 +12,7 @@ from predictors.trial import Camera, FingerGeometry
 from tracker.filter import ParticleFilter
 from tracker.likelihood import SilhouetteLikelihood
 from tracker.motion import MotionModel
+from tracker.motion_config import MotionSettings, load_motion_settings
 from tracker.segmentation import OccluderRenderer, Segmenter
 from tracker.silhouette import SilhouetteRenderer
 
@@ -114,9 +115,7 @@ MOTIONS = ("physics", "poe", "cv")
 
 
 def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
-                 model: str | None = None, expert_points: int = 128, de_population: int = 16,
-                 de_generations: int = 10, n_candidates: int = 6,
-                 sigma_translation: float = 0.0015, sigma_rotation: float = 0.015) -> MotionModel:
+                 model: str | None = None, settings: MotionSettings | None = None) -> MotionModel:
     """The filter's motion model by name.
 
     Args:
@@ -126,14 +125,10 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         finger: the finger geometry.
         rng: draws the expert's points.
         model: a saved model (.npz), for ``poe``.
-        expert_points: the expert's object points (fewer than for open-loop prediction: the filter
-            evaluates the density for every particle at every step).
-        n_candidates, sigma_translation, sigma_rotation: the proposal of :class:`PhysicsMotion`.
-        de_population, de_generations: the per-step search for the mean particle's most likely motion
-            (warm-started from the last motion; the candidates around it do the rest).
+        settings: the proposal and the expert's constants (default: configs/tracking.yaml).
 
     Raises:
-        BadInput: an unknown kind, or ``poe`` without what it needs.
+        BadInput: an unknown kind, ``poe`` without what it needs, or a bad configuration.
     """
     import dataclasses
 
@@ -150,10 +145,14 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         raise BadInput("--model", "--motion poe needs the learned experts (train them with pushtrack learn)")
     from predictors.physics import PhysicsExpert, load_physics_config
 
-    config = load_physics_config()
-    config = config.replace(de=dataclasses.replace(config.de, population=de_population, generations=de_generations))
-    expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=expert_points)
-    proposal = dict(n_candidates=n_candidates, sigma_translation=sigma_translation, sigma_rotation=sigma_rotation)
+    s = settings if settings is not None else load_motion_settings()
+    config = load_physics_config(overrides=s.physics, overrides_from=s.source)
+    config = config.replace(de=dataclasses.replace(config.de, population=s.de_population,
+                                                   generations=s.de_generations))
+    expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=s.expert_points)
+    proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
+                                                                  s.sigma_vertical),
+                    sigma_rotation=s.sigma_rotation, own_motion_fraction=s.own_motion_fraction)
     if kind == "poe":
         from predictors.poe import PoEModel
         from tracker.poe_motion import ProductMotion

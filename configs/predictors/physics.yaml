@@ -24,6 +24,8 @@ ground_margin: 0.0       # m: particles below z = ground_margin penetrate the ta
 friction_tangential: true  # eq. 16 on the displacement's horizontal part (Coulomb: no friction lifting off)
 C_ff: 1.0                # friction with the finger (section III-A's "two objects in contact"): ~ mu_finger * C_f
 finger_contact: 0.002    # m: particles this close to the (inflated) finger slide against it
+finger_model: particles  # E_r and friction with the finger over the particles (eq. 17); "surface": one contact
+                         # measured on a dense surface sample (predictors/finger_contact.py; the tracker's choice)
 acceleration: rms        # eq. 14 per particle, sqrt(mean |a_i|^2), so spin changes cost too; "sum": the paper's |sum a_i|
 de:                      # differential evolution (eq. 12), our own vectorised current-to-best/1/bin
   population: 24
@@ -33,6 +35,7 @@ de:                      # differential evolution (eq. 12), our own vectorised c
   tol: 1.0e-7            # stop when the population's energy spread falls below this
   translation_window: 0.004   # m: search +- this (plus twice the finger's step) about the previous motion
   rotation_window: 0.06       # rad: search +- this about the previous motion
+  polish: 0                   # rounds of coordinate line searches from the best (scipy's DE polishes too; 0: none)
 sampling:                # --samples K: importance resampling of motions around the minimum at each step
   proposals: 48
   translation_sigma: 0.0015   # m

@@ -1,0 +1,23 @@
+# The particle filter's motion model (tracker/motion.py PhysicsMotion, built by tracker/tracking.py
+# motion_model). Every value was set on the development trials of seeds 100 and 101 only (docs/track.md).
+#
+# Per step: one differential evolution for the weighted mean particle's most likely motion q*, then
+# `candidates` motions per particle drawn around q* (and, with own_motion_fraction > 0, around the particle's
+# own last motion), scored by the Boltzmann density, one kept by importance resampling.
+expert_points: 128          # the expert's object points (open-loop prediction uses 256)
+de_population: 16           # the per-step search, warm-started from the last motion
+de_generations: 10
+candidates: 6
+sigma_horizontal: 0.0015    # m per step, each horizontal axis: the proposal's spread about q*
+sigma_vertical: 0.0005      # m per step: the silhouette barely sees height (IoU changes by 0.002 per 3 mm), so
+                            # a wide vertical proposal let the table's floor reflect the particles into a 3 mm
+                            # float (box tracks 2.8 mm high on average at 1.5 mm; 1.4 mm at 0.5 mm)
+sigma_rotation: 0.015       # rad per step, each axis
+own_motion_fraction: 0.0    # share of candidates around each particle's own last motion instead of q*: with
+                            # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
+physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
+  finger_model: surface     # contact on the surface, not on 128 particles: spinning a cylinder moves no surface
+  C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)
+  finger_contact: 0.005     # m: tracked poses are off by 1-3 mm, so the contact must not hinge on 2 mm
+  de:
+    polish: 1               # coordinate line searches after the DE: the spin is a flat direction of E
