@@ -53,12 +53,14 @@ class BootstrapOptions:
         holdout: how many of the set's last trials are held out.
         particles: particles of the tracking filter.
         seed: the run's seed.
+        jobs: worker processes for the tracks and predictions (results do not depend on it).
     """
 
     rounds: int
     holdout: int
     particles: int
     seed: int
+    jobs: int = 1
 
 
 def _rng(seed: int, *key: int) -> np.random.Generator:
@@ -93,6 +95,8 @@ class Bootstrap:
             raise BadInput("--rounds", f"must be at least 0, got {options.rounds}")
         if options.particles < 1:
             raise BadInput("--particles", f"must be at least 1, got {options.particles}")
+        if options.jobs < 1:
+            raise BadInput("--jobs", f"must be at least 1, got {options.jobs}")
         if not 1 <= options.holdout <= len(paths) - 2:
             raise BadInput("--holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
                                         f" got {options.holdout}")
@@ -139,33 +143,20 @@ class Bootstrap:
 
     # -- pieces of work ---------------------------------------------------------------------------------
 
-    def _track(self, trial: Trial, index: int, round_: int, model: Path | None) -> np.ndarray:
-        from tracker.tracking import motion_model, track
-        from tracker.video import read_video
-
-        rng = _rng(self.options.seed, _TRACK, round_, index)
-        camera = trial.camera
-        frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height)
-        motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng,
-                              model=None if model is None else str(model))
-        base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0])
-        result = track(frames, camera=camera, mesh=trial.mesh, finger=trial.finger,
-                       T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                       color=np.asarray(trial.meta["object"]["color"], dtype=float), motion=motion,
-                       n_particles=self.options.particles, rng=rng, joints=trial.joints, base_xyz=base_xyz)
-        return result.T_world_object
-
-    def _track_as_trial(self, trial: Trial, index: int, round_: int, model: Path | None, dest: Path) -> None:
-        """A copy of the training trial whose object.txt is the track: training data that is not ground truth."""
-        if (dest / "meta.json").is_file():
+    def _run(self, pieces: list[tuple[str, Callable[..., None], tuple]]) -> None:
+        """Do independent pieces of work (``(note, function, arguments)``), in worker processes with jobs > 1."""
+        if self.options.jobs <= 1 or len(pieces) <= 1:
+            for note, fn, args in pieces:
+                fn(*args)
+                self._advance(note)
             return
-        T = self._track(trial, index, round_, model)
-        meta = {k: v for k, v in trial.meta.items() if k not in ("format", "video", "camera")}
-        meta["object_source"] = {"kind": "track", "round": round_, "particles": self.options.particles,
-                                 "motion": "physics" if model is None else "poe+physics"}
-        with atomic_directory(dest) as tmp:
-            write_trial_files(tmp, meta=meta, t=trial.t, T_world_finger=trial.T_world_finger, T_world_object=T,
-                              mesh=trial.mesh, joints=trial.joints)
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=self.options.jobs) as pool:
+            futures = {pool.submit(fn, *args): note for note, fn, args in pieces}
+            for future in as_completed(futures):
+                future.result()
+                self._advance(futures[future])
 
     def _learn(self, sources: list[Path], dest: Path, round_: int) -> None:
         if dest.is_file():
@@ -174,17 +165,6 @@ class Bootstrap:
 
         trials = [load_trial(p) for p in sources]
         train(trials, rng=_rng(self.options.seed, _LEARN, round_), settings=load_poe_settings()).save(dest)
-
-    def _predict(self, trial: Trial, index: int, round_: int, name: str, model: Path | None, dest: Path) -> None:
-        if dest.is_file():
-            return
-        from predictors.registry import make_predictor
-
-        predictor = make_predictor("poe" if model is not None else "physics", model_path=model,
-                                   with_physics=name.endswith("physics") and model is not None)
-        kind = {"physics": 0, "poe": 1, "poe+physics": 2}[name]
-        prediction = predictor.predict(trial, rng=_rng(self.options.seed, _PREDICT, round_, index, kind))
-        write_tum(dest, trial.t, prediction.T_world_object, header=f"pushtrack bootstrap: {name}, round {round_}")
 
     # -- scores -----------------------------------------------------------------------------------------
 
@@ -224,20 +204,24 @@ class Bootstrap:
             previous = self.out / f"round_{round_ - 1}" / "tracks"
             self._learn([previous / t.name for t in self.train], model, round_)
             self._advance(f"round {round_}: learned from round {round_ - 1}'s tracks")
-        for i, trial in enumerate(self.train):
-            self._track_as_trial(trial, i, round_, model, folder / "tracks" / trial.name)
-            self._advance(f"round {round_}: tracked {trial.name}")
+        seed, particles = self.options.seed, self.options.particles
+        model_arg = None if model is None else str(model)
+        pieces: list[tuple[str, Callable[..., None], tuple]] = [
+            (f"round {round_}: tracked {trial.name}", _track_as_trial,
+             (str(trial.path), seed, i, round_, particles, model_arg, str(folder / "tracks" / trial.name)))
+            for i, trial in enumerate(self.train)]
         holdout = folder / "holdout"
+        holdout.mkdir(parents=True, exist_ok=True)
         names = ["physics"] if model is None else ["poe+physics", "poe"]
         for i, trial in enumerate(self.holdout, start=len(self.train)):
-            dest = holdout / f"{trial.name}.track.txt"
-            if not dest.is_file():
-                write_tum(dest, trial.t, self._track(trial, i, round_, model),
-                          header=f"pushtrack bootstrap: track, round {round_}")
-            self._advance(f"round {round_}: tracked held-out {trial.name}")
+            pieces.append((f"round {round_}: tracked held-out {trial.name}", _track_held_out,
+                           (str(trial.path), seed, i, round_, particles, model_arg,
+                            str(holdout / f"{trial.name}.track.txt"))))
             for name in names:
-                self._predict(trial, i, round_, name, model, holdout / f"{trial.name}.{name}.txt")
-                self._advance(f"round {round_}: {name} predicted {trial.name}")
+                pieces.append((f"round {round_}: {name} predicted {trial.name}", _predict,
+                               (str(trial.path), seed, i, round_, name, model_arg,
+                                str(holdout / f"{trial.name}.{name}.txt"))))
+        self._run(pieces)
         report = {"round": round_, "motion": "physics" if model is None else "poe+physics",
                   "prediction": self._prediction_scores(holdout, names[0]),
                   "prediction_learned_only": self._prediction_scores(holdout, "poe") if model is not None else None,
@@ -258,10 +242,11 @@ class Bootstrap:
         model = folder / "model.npz"
         self._learn([t.path for t in self.train], model, 10_000)
         self._advance("reference: learned from ground truth")
-        for i, trial in enumerate(self.holdout, start=len(self.train)):
-            for name in ("poe+physics", "poe"):
-                self._predict(trial, i, 10_000, name, model, folder / "holdout" / f"{trial.name}.{name}.txt")
-                self._advance(f"reference: {name} predicted {trial.name}")
+        (folder / "holdout").mkdir(parents=True, exist_ok=True)
+        self._run([(f"reference: {name} predicted {trial.name}", _predict,
+                    (str(trial.path), self.options.seed, i, 10_000, name, str(model),
+                     str(folder / "holdout" / f"{trial.name}.{name}.txt")))
+                   for i, trial in enumerate(self.holdout, start=len(self.train)) for name in ("poe+physics", "poe")])
         report = {"trained_on": "ground truth of the training trials",
                   "prediction": self._prediction_scores(folder / "holdout", "poe+physics"),
                   "prediction_learned_only": self._prediction_scores(folder / "holdout", "poe")}
@@ -294,6 +279,63 @@ class Bootstrap:
         atomic_write_json(self.out / "bootstrap.json", report)
         plot_bootstrap(report, self.out / "bootstrap.png")
         return report
+
+
+# -- pieces of work, as module functions so that worker processes can run them ----------------------------
+
+
+def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, model: str | None) -> np.ndarray:
+    from tracker.tracking import motion_model, track
+    from tracker.video import read_video
+
+    rng = _rng(seed, _TRACK, round_, index)
+    camera = trial.camera
+    frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height)
+    motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model)
+    base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0])
+    result = track(frames, camera=camera, mesh=trial.mesh, finger=trial.finger,
+                   T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
+                   color=np.asarray(trial.meta["object"]["color"], dtype=float), motion=motion,
+                   n_particles=particles, rng=rng, joints=trial.joints, base_xyz=base_xyz)
+    return result.T_world_object
+
+
+def _track_as_trial(trial_path: str, seed: int, index: int, round_: int, particles: int, model: str | None,
+                    dest: str) -> None:
+    """A copy of a training trial whose object.txt is the track: training data that is not ground truth."""
+    dest_path = Path(dest)
+    if (dest_path / "meta.json").is_file():
+        return
+    trial = load_trial(trial_path)
+    T = _track(trial, seed, index, round_, particles, model)
+    meta = {k: v for k, v in trial.meta.items() if k not in ("format", "video", "camera")}
+    meta["object_source"] = {"kind": "track", "round": round_, "particles": particles,
+                             "motion": "physics" if model is None else "poe+physics"}
+    with atomic_directory(dest_path) as tmp:
+        write_trial_files(tmp, meta=meta, t=trial.t, T_world_finger=trial.T_world_finger, T_world_object=T,
+                          mesh=trial.mesh, joints=trial.joints)
+
+
+def _track_held_out(trial_path: str, seed: int, index: int, round_: int, particles: int, model: str | None,
+                    dest: str) -> None:
+    if Path(dest).is_file():
+        return
+    trial = load_trial(trial_path)
+    write_tum(dest, trial.t, _track(trial, seed, index, round_, particles, model),
+              header=f"pushtrack bootstrap: track, round {round_}")
+
+
+def _predict(trial_path: str, seed: int, index: int, round_: int, name: str, model: str | None, dest: str) -> None:
+    if Path(dest).is_file():
+        return
+    from predictors.registry import make_predictor
+
+    trial = load_trial(trial_path)
+    predictor = make_predictor("poe" if model is not None else "physics", model_path=model,
+                               with_physics=name.endswith("physics") and model is not None)
+    kind = {"physics": 0, "poe": 1, "poe+physics": 2}[name]
+    prediction = predictor.predict(trial, rng=_rng(seed, _PREDICT, round_, index, kind))
+    write_tum(dest, trial.t, prediction.T_world_object, header=f"pushtrack bootstrap: {name}, round {round_}")
 
 
 def plot_bootstrap(report: dict[str, Any], path: Path) -> None:

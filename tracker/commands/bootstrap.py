@@ -23,6 +23,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="hold out the set's last K trials (default: a fifth, at least 1)")
     p.add_argument("--particles", type=int, default=200, metavar="N", help="tracking particles (default: 200)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--jobs", type=int, default=1, metavar="J",
+                   help="worker processes for the tracks and predictions; the results do not depend on it"
+                        " (default: 1)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run's directory")
     return p
 
@@ -42,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
         bar.advance(done - bar.done, note=note)
 
     run_ = Bootstrap(args.set, args.out, BootstrapOptions(rounds=args.rounds, holdout=holdout,
-                                                          particles=args.particles, seed=args.seed),
+                                                          particles=args.particles, seed=args.seed,
+                                                          jobs=args.jobs),
                      on_progress=progress)
     try:
         report = run_.run()
