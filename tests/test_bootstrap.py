@@ -116,3 +116,14 @@ def test_a_resumed_run_must_have_the_same_options(short_set, tmp_path):
     Bootstrap(short_set, tmp_path / "r", BootstrapOptions(rounds=1, holdout=1, particles=40, seed=0))
     with pytest.raises(BadInput, match="other particles"):
         Bootstrap(short_set, tmp_path / "r", BootstrapOptions(rounds=2, holdout=1, particles=50, seed=0))
+
+
+def test_worker_processes_write_the_same_files(short_set, tmp_path):
+    for jobs in ("1", "2"):
+        result = run_cli("bootstrap", str(short_set), "--rounds", "0", "--holdout", "1", "--particles", "30",
+                         "--seed", "5", "--jobs", jobs, "--out", str(tmp_path / f"jobs{jobs}"))
+        assert result.returncode == 0, result.stderr
+    one = {k: v for k, (_, v) in _files(tmp_path / "jobs1").items() if not k.endswith(".png")}
+    two = {k: v for k, (_, v) in _files(tmp_path / "jobs2").items() if not k.endswith(".png")}
+    assert one.keys() == two.keys() and len(one) > 5
+    assert one == two
