@@ -139,7 +139,7 @@ class FingerContact:
 
 def finger_contact_energy(contact: FingerContact, T_world_object: np.ndarray, T_world_object_next: np.ndarray,
                           T_world_finger: np.ndarray | None, T_world_finger_next: np.ndarray, *, C_r: float,
-                          C_ff: float, contact_distance: float, slop: float = 0.0) -> np.ndarray:
+                          C_ff: float, contact_distance: float) -> np.ndarray:
     """E_r against the finger (eq. 17, one contact) plus friction with the finger.
 
     ``C_r · depth`` of the deepest finger sphere; and, within ``contact_distance`` of touching,
@@ -157,7 +157,7 @@ def finger_contact_energy(contact: FingerContact, T_world_object: np.ndarray, T_
         array, shape (..., S).
     """
     depth, s, n = contact.contact(T_world_object_next, T_world_finger_next)
-    E = C_r * np.maximum(depth - slop, 0.0)
+    E = C_r * np.maximum(depth, 0.0)
     if T_world_finger is None or C_ff <= 0:
         return E
     T0 = np.asarray(T_world_object, dtype=float)[..., None, :, :]

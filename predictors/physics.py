@@ -75,7 +75,6 @@ class PhysicsConfig:
     finger_contact: float = 0.002
     acceleration: str = "rms"
     finger_model: str = "particles"
-    finger_slop: float = 0.0
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -473,7 +472,7 @@ class PhysicsExpert:
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
         self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
-        self.finger_contact = FingerContact(mesh, finger) if self.config.finger_model == "surface" else None
+        self.surface_contact = FingerContact(mesh, finger) if self.config.finger_model == "surface" else None
 
     @property
     def n_particles(self) -> int:
@@ -578,11 +577,10 @@ class PhysicsExpert:
             E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
                                     tangential=cfg.friction_tangential)
             E = E + cfg.C_r * ground_penetration(p_next, margin=cfg.ground_margin).sum(axis=-1)  # eq. 17, table
-        if self.finger_contact is not None:
+        if self.surface_contact is not None:  # configs: finger_model surface (predictors/finger_contact.py)
             T_next = motion_about_centre(q, c[..., 0, :]) @ T[..., None, :, :]  # (..., S, 4, 4)
-            return E + finger_contact_energy(self.finger_contact, T, T_next, T_world_finger, Tf, C_r=cfg.C_r,
-                                             C_ff=cfg.C_ff, contact_distance=cfg.finger_contact,
-                                             slop=cfg.finger_slop)
+            return E + finger_contact_energy(self.surface_contact, T, T_next, T_world_finger, Tf, C_r=cfg.C_r,
+                                             C_ff=cfg.C_ff, contact_distance=cfg.finger_contact)
         near = ground if finger_idx is ground_idx else moved(finger_idx)
         if near is not None:
             p_now, p_next = near

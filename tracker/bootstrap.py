@@ -9,7 +9,8 @@ truth.
 
 Every piece of work is one file written atomically and skipped when it already exists, so a killed run
 resumes where it stopped, and each piece draws from its own seed (``SeedSequence(seed, spawn_key=...)``),
-so a resumed run gives the same files as an uninterrupted one.
+so a resumed run gives the same files as an uninterrupted one. A trial's tracks share one seed across the
+rounds (common random numbers), so the rounds compare their motion models on the same draws.
 
 Layout of OUT::
 
@@ -39,7 +40,7 @@ from predictors.metrics import errors_and_ranges, metric_points, score_set, scor
 from predictors.trial import Trial, load_trial, trial_dirs, write_trial_files
 from predictors.tum import read_tum, write_tum
 
-FORMAT = "pushtrack-bootstrap/1"
+FORMAT = "pushtrack-bootstrap/2"  # 2: common random numbers across rounds
 # the pieces of work, for per-piece seeds
 _TRACK, _PREDICT, _LEARN = 0, 1, 2
 
@@ -288,7 +289,10 @@ def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, mod
     from tracker.tracking import motion_model, track
     from tracker.video import read_video
 
-    rng = _rng(seed, _TRACK, round_, index)
+    # Common random numbers: a trial is tracked with the same random stream in every round, so that the
+    # rounds' E_t differ by their motion models, not by their draws (with a stream per round, one held-out
+    # box track of 20 was lost in round 0 and not later, which alone moved the mean E_t by 0.7 mm).
+    rng = _rng(seed, _TRACK, index)
     camera = trial.camera
     frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height)
     motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model)

@@ -225,7 +225,7 @@ class PhysicsMotion:
         # Friction with the finger joins the candidates' score only when the expert measures the contact on
         # the object's surface: over the particles it rewarded spins that merely moved particles out of the
         # finger, which made the seed-100/101 cylinder tracks worse (docs/track.md).
-        surface = getattr(expert, "finger_contact", None) is not None
+        surface = getattr(expert, "surface_contact", None) is not None
         E = expert.energy(T, T_prev, T_world_finger_next, q, subset=subset,
                           T_world_finger=T_world_finger if surface else None)
         return -np.asarray(E, dtype=float) / expert.config.kT
