@@ -111,8 +111,9 @@ class FingerContact:
         # rod_gap, as a constraint only. Spheres no candidate brings that near are left out.
         bound = self._bound
         T_flat = T.reshape(-1, 4, 4)
+        # (the Frobenius norm bounds the rotations' spectral norm from above, without an SVD per pose)
         spread = float(np.linalg.norm(T_flat[:, :3, 3] - T_flat[0, :3, 3], axis=1).max()
-                       + self._reach * np.linalg.norm(T_flat[:, :3, :3] - T_flat[0, :3, :3], ord=2, axis=(1, 2)).max())
+                       + self._reach * np.linalg.norm(T_flat[:, :3, :3] - T_flat[0, :3, :3], axis=(1, 2)).max())
         d0, _ = self._tree.query((p_world_spheres - T_flat[0, :3, 3]) @ T_flat[0, :3, :3])
         near = d0 < bound + spread
         near[0] = True  # the first always: a pose with no sphere near reports its gap
@@ -131,10 +132,13 @@ class FingerContact:
         n = self.n_object_surface[index]
         outside = missed | (np.einsum("mji,mji->mj", p_object_spheres - s, n) >= 0.0)
         depth = radii - np.where(outside, distance, -distance)  # (M, J)
-        j = np.argmax(depth, axis=1)
+        # a sphere the look-up missed is farther than its bound: it must not win over a real contact, and
+        # when every sphere missed, the first reports its bound (out of contact)
+        j = np.argmax(np.where(missed, -np.inf, depth), axis=1)
         m = np.arange(len(j))
+        best = np.where(missed.all(axis=1), radii[0] - bound[0], depth[m, j])
         lead = T.shape[:-2]
-        return (depth[m, j].reshape(lead), s[m, j].reshape(lead + (3,)), n[m, j].reshape(lead + (3,)))
+        return (best.reshape(lead), s[m, j].reshape(lead + (3,)), n[m, j].reshape(lead + (3,)))
 
 
 def finger_contact_energy(contact: FingerContact, T_world_object: np.ndarray, T_world_object_next: np.ndarray,

@@ -94,3 +94,15 @@ def test_an_unknown_finger_model_is_bad_input(tmp_path):
     bad.write_text("finger_model: mesh\n")
     with pytest.raises(BadInput, match="finger_model must be"):
         load_physics_config(bad)
+
+
+def test_a_rod_sphere_out_of_reach_never_poses_as_a_contact():
+    from scipy.spatial.transform import Rotation
+
+    contact = FingerContact(BOX, FINGER)
+    # the finger lies flat, its rod along +y and 2 mm beside the +x face, its tip 6 cm beyond the box's end:
+    # the rod comes near enough to be looked up, but nothing is within any sphere's bound
+    T_world_finger = finger_at(0.05 + 0.0025 + 0.002, -0.1, 0.0)
+    T_world_finger[:3, :3] = Rotation.from_euler("x", -90, degrees=True).as_matrix()
+    depth, _, _ = contact.contact(np.stack([np.eye(4), finger_at(-0.004)]), T_world_finger)
+    np.testing.assert_allclose(depth, -contact.max_gap)  # out of contact: not the rod's bound, 1 mm "away"
