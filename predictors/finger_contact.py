@@ -3,8 +3,8 @@
 E_r (eq. 17) and friction with the finger, written over the expert's particles, depend on where those
 particles happen to lie: with 128–256 particles the finger's tip (r 1.5 cm) covers less than one surface
 particle at a time, so a candidate that merely spins an upright cylinder about its axis — which moves no
-surface — changes E_r by moving particles out of the finger (on the seed-100 cylinder trials by up to
-1.7 per degree of spin, 170 kT, against 0.001 for the friction terms). Here the finger is a few spheres and
+surface — changes E_r by moving particles out of the finger (on a seed-100 cylinder trial, at its true
+translation, by 1.7–2.6 over ±6° of spin, i.e. 170–260 kT, against 0.01 for the friction terms). Here the finger is a few spheres and
 the object a dense surface sample with normals: the contact is the finger sphere that reaches deepest,
 its depth the penetration, and the object's surface point nearest it the material point that slides
 against the finger. Both are then the same for any motion that leaves the surface where it was.
@@ -16,6 +16,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from predictors.geometry import points_on_surface
 from predictors.trial import FingerGeometry
 
 
@@ -41,26 +42,18 @@ def spheres_from_finger(finger: FingerGeometry) -> tuple[np.ndarray, np.ndarray,
 
 
 def surface_samples(mesh: trimesh.Trimesh, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """A dense, fixed surface sample (by area) with the faces' outward normals.
+    """A dense, fixed surface sample (by area) and the mesh's vertices, with outward normals.
 
     Drawn from its own fixed seed: the contact geometry is part of the object, not of a run.
 
     Returns:
-        p_object_surface: array, shape (n, 3). n_object_surface: array, shape (n, 3).
+        p_object_surface: array, shape (n + V, 3). n_object_surface: array, shape (n + V, 3).
     """
-    rng = np.random.default_rng(0)
-    areas = mesh.area_faces
-    face = rng.choice(len(areas), size=n, p=areas / areas.sum())
-    u, v = rng.uniform(size=(2, n))
-    flip = u + v > 1.0
-    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    tri = mesh.triangles[face]
-    points = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
-    # the face's own vertices too, so edges and corners are where the mesh puts them
-    vertices = np.asarray(mesh.vertices, dtype=float)
-    vertex_normals = np.asarray(mesh.vertex_normals, dtype=float)
-    return (np.concatenate([points, vertices]),
-            np.concatenate([np.asarray(mesh.face_normals, dtype=float)[face], vertex_normals]))
+    points, face = points_on_surface(mesh, n, rng=np.random.default_rng(0))
+    # the mesh's own vertices too, so edges and corners are where the mesh puts them
+    return (np.concatenate([points, np.asarray(mesh.vertices, dtype=float)]),
+            np.concatenate([np.asarray(mesh.face_normals, dtype=float)[face],
+                            np.asarray(mesh.vertex_normals, dtype=float)]))
 
 
 class FingerContact:

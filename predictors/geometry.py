@@ -46,3 +46,18 @@ def inside_mesh(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
         array of bool, shape (P,).
     """
     return winding_numbers(mesh, points) > 0.5
+
+
+def points_on_surface(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Points drawn uniformly (by area) on a mesh's surface, and the faces they lie on.
+
+    Returns:
+        p_mesh_points: array, shape (n, 3). faces: array, shape (n,), int.
+    """
+    areas = mesh.area_faces
+    face = rng.choice(len(areas), size=n, p=areas / areas.sum())
+    u, v = rng.uniform(size=(2, n))
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    tri = mesh.triangles[face]
+    return tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0]), face

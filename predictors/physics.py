@@ -24,7 +24,7 @@ import trimesh
 from configs import config_path
 from predictors.errors import BadInput
 from predictors.finger_contact import FingerContact, finger_contact_energy
-from predictors.geometry import inside_mesh
+from predictors.geometry import inside_mesh, points_on_surface
 from predictors.trial import FingerGeometry
 from predictors.yamlfile import read_yaml_mapping
 
@@ -188,13 +188,7 @@ def sample_volume(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) ->
 
 def sample_surface(mesh: trimesh.Trimesh, n: int, *, rng: np.random.Generator) -> np.ndarray:
     """Points drawn uniformly (by area) on a mesh's surface, array, shape (n, 3)."""
-    areas = mesh.area_faces
-    face = rng.choice(len(areas), size=n, p=areas / areas.sum())
-    u, v = rng.uniform(size=(2, n))
-    flip = u + v > 1.0
-    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    tri = mesh.triangles[face]
-    return tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+    return points_on_surface(mesh, n, rng=rng)[0]
 
 
 # -- rigid motions about a centre ----------------------------------------------------------------------
