@@ -9,6 +9,7 @@ become viser's w, x, y, z.
 from __future__ import annotations
 
 import logging
+import signal
 import threading
 
 import numpy as np
@@ -279,7 +280,7 @@ def _drop_aborted_handshakes(record: logging.LogRecord) -> bool:
 
 def serve(scene: ViewerScene, *, host: str = "127.0.0.1", port: int = 8080,
           stop: threading.Event | None = None, on_ready=None) -> None:
-    """Serve a scene until Ctrl-C (or ``stop``), printing the URL.
+    """Serve a scene until Ctrl-C (or ``stop``), printing the URL; returns when stopped.
 
     Args:
         scene: what to show.
@@ -293,6 +294,12 @@ def serve(scene: ViewerScene, *, host: str = "127.0.0.1", port: int = 8080,
         logger.addFilter(_drop_aborted_handshakes)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     stop = stop or threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C sets `stop` rather than raising KeyboardInterrupt wherever the main thread happens to be:
+        # raised inside viser's calls, it sometimes left the process unable to exit (the CI suite hung on
+        # Ctrl-C in 3 of 6 full runs)
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
     try:
         viewer = SceneViewer(server, scene)
         if port and server.get_port() != port:
@@ -304,3 +311,5 @@ def serve(scene: ViewerScene, *, host: str = "127.0.0.1", port: int = 8080,
         viewer.play_loop(stop)
     finally:
         server.stop()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)

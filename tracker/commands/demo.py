@@ -113,8 +113,9 @@ def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: in
     print(f"wrote {out} and {samples_path(out)}", flush=True)
     try:
         serve(build_viewer_scene(trial, prediction=out, samples=samples_path(out)), host="127.0.0.1", port=port)
-    except KeyboardInterrupt:
-        print("pushtrack view: stopped", flush=True)
+    except KeyboardInterrupt:  # before the server was up
+        pass
+    print("pushtrack view: stopped", flush=True)
 
 
 def print_prediction_table(paths: list[Path], *, seed: int) -> None:

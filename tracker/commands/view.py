@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
                                **({} if args.seed is None else {"seed": args.seed}))
     try:
         serve(scene, host=args.host, port=args.port)
-    except KeyboardInterrupt:
-        print("pushtrack view: stopped", flush=True)
+    except KeyboardInterrupt:  # before the server was up
+        pass
+    print("pushtrack view: stopped", flush=True)
     return 0
