@@ -11,7 +11,7 @@ candidates: 6
 sigma_horizontal: 0.0015    # m per step, each horizontal axis: the proposal's spread about q*
 sigma_vertical: 0.0005      # m per step: the silhouette barely sees height (IoU changes by 0.002 per 3 mm), so
                             # a wide vertical proposal let the table's floor reflect the particles into a 3 mm
-                            # float (box tracks 2.8 mm high on average at 1.5 mm; 1.4 mm at 0.5 mm)
+                            # float (seed-100 box tracks 2.9 mm high on average at 1.5 mm; 1.4 mm at 0.5 mm)
 sigma_rotation: 0.015       # rad per step, each axis
 own_motion_fraction: 0.0    # share of candidates around each particle's own last motion instead of q*: with
                             # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
