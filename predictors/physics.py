@@ -26,7 +26,7 @@ from predictors.errors import BadInput
 from predictors.finger_contact import FingerContact, finger_contact_energy
 from predictors.geometry import inside_mesh, points_on_surface
 from predictors.trial import FingerGeometry
-from predictors.yamlfile import read_yaml_mapping
+from predictors.yamlfile import dataclass_from_mapping, read_yaml_mapping
 
 
 # -- configuration -------------------------------------------------------------------------------------
@@ -85,35 +85,6 @@ class PhysicsConfig:
         return PhysicsConfig(**values)
 
 
-def _section(cls: type, raw: Any, where: Path, prefix: str) -> Any:
-    if raw is None:
-        return cls()
-    if not isinstance(raw, dict):
-        raise BadInput(where, f"{prefix} must be a mapping")
-    known = {f.name: f for f in fields(cls)}
-    values = {}
-    for key, value in raw.items():
-        if key not in known:
-            raise BadInput(where, f"unknown key {prefix}{key}")
-        default = known[key].default
-        if isinstance(default, str):
-            if not isinstance(value, str):
-                raise BadInput(where, f"{prefix}{key} must be a string, got {value!r}")
-        elif isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise BadInput(where, f"{prefix}{key} must be true or false, got {value!r}")
-        elif isinstance(default, int):
-            least = 0 if default == 0 else 1  # a count that may be off (polish) or must be positive
-            if isinstance(value, bool) or not isinstance(value, int) or value < least:
-                raise BadInput(where, f"{prefix}{key} must be an integer >= {least}, got {value!r}")
-        else:
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-                raise BadInput(where, f"{prefix}{key} must be a non-negative number, got {value!r}")
-            value = float(value)
-        values[key] = value
-    return cls(**values)
-
-
 def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dict[str, Any] | None = None,
                         overrides_from: str | os.PathLike | None = None) -> PhysicsConfig:
     """Read the expert's constants.
@@ -136,9 +107,9 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
                 raw[key] = {**raw[key], **value}
             else:
                 raw[key] = value
-    de = _section(DEConfig, raw.pop("de", None), where, "de.")
-    sampling = _section(SamplingConfig, raw.pop("sampling", None), where, "sampling.")
-    config = _section(PhysicsConfig, raw, where, "")
+    de = dataclass_from_mapping(DEConfig, raw.pop("de", None), where, prefix="de.")
+    sampling = dataclass_from_mapping(SamplingConfig, raw.pop("sampling", None), where, prefix="sampling.")
+    config = dataclass_from_mapping(PhysicsConfig, raw, where)
     if config.kT <= 0:
         raise BadInput(where, "kT must be positive")
     if config.acceleration not in ("sum", "rms"):

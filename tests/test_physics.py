@@ -218,7 +218,7 @@ def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
     with pytest.raises(BadInput, match="kT must be a non-negative number"):
         load_physics_config(bad)
     bad.write_text("de: {population: 0}\n")
-    with pytest.raises(BadInput, match="de.population must be an integer >= 1"):
+    with pytest.raises(BadInput, match="de.population must be a positive integer"):
         load_physics_config(bad)
     assert load_physics_config().n_particles == 256
     assert isinstance(load_physics_config(), PhysicsConfig)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import os
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from configs import config_path
 from predictors.errors import BadInput
-from predictors.yamlfile import read_yaml_mapping
+from predictors.yamlfile import dataclass_from_mapping, read_yaml_mapping
 
 
 @dataclass(frozen=True)
@@ -51,22 +51,11 @@ def load_motion_settings(path: str | os.PathLike | None = None) -> MotionSetting
     """
     where = Path(path) if path is not None else config_path("tracking.yaml")
     raw = dict(read_yaml_mapping(where, what="tracking configuration"))
-    known = {f.name: f for f in fields(MotionSettings) if f.name != "source"}
-    values: dict[str, Any] = {}
-    for key, value in raw.items():
-        if key not in known:
-            raise BadInput(where, f"unknown key {key}")
-        default = known[key].default
-        if key == "physics":
-            if not isinstance(value, dict):
-                raise BadInput(where, "physics must be a mapping of configs/predictors/physics.yaml keys")
-        elif isinstance(default, int):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise BadInput(where, f"{key} must be a positive integer, got {value!r}")
-        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise BadInput(where, f"{key} must be a non-negative number, got {value!r}")
-        values[key] = value
-    settings = MotionSettings(**values, source=str(where))
+    physics = raw.pop("physics", {})
+    if not isinstance(physics, dict):
+        raise BadInput(where, "physics must be a mapping of configs/predictors/physics.yaml keys")
+    settings = dataclass_from_mapping(MotionSettings, raw, where, exclude=frozenset({"physics", "source"}))
+    settings = dataclasses.replace(settings, physics=physics, source=str(where))
     if settings.own_motion_fraction > 1:
         raise BadInput(where, f"own_motion_fraction must be in [0, 1], got {settings.own_motion_fraction}")
     return settings
