@@ -11,7 +11,6 @@ one height at which the whole probe–object contact is covered without the prob
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from predictors.atomic import atomic_directory
 from predictors.errors import BadInput
+from predictors.jsonfile import read_json
 from predictors.se3 import transform_from_rotation_translation
 from predictors.trial import FingerGeometry, load_mesh, write_trial_files
 
@@ -127,10 +127,7 @@ def read_planar_push(path: str | os.PathLike) -> PlanarPush:
     suffix = path.suffix.lower()
     tables: dict[str, Any] = {}
     if suffix == ".json":
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise BadInput(path, f"not valid JSON: {exc}") from None
+        data = read_json(path)
         if not isinstance(data, dict):
             raise BadInput(path, "must hold a JSON object with object_pose and tip_pose")
         tables = {key: data[key] for key in (*LOG_KEYS, "ft_wrench") if key in data}

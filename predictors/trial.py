@@ -7,7 +7,6 @@ video.mp4. A predictor may read the meta, the mesh, the finger and only the *ini
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ import trimesh
 
 from predictors.atomic import atomic_write_json, atomic_write_text
 from predictors.errors import BadInput
+from predictors.jsonfile import read_json
 from predictors.se3 import pq_from_transform, transform_from_pq
 from predictors.tum import format_tum, read_tum
 
@@ -156,12 +156,7 @@ class Trial:
 
 
 def _read_meta(path: Path) -> dict[str, Any]:
-    try:
-        meta = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise BadInput(path, "no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BadInput(path, f"not valid JSON: {exc}") from None
+    meta = read_json(path)
     if not isinstance(meta, dict):
         raise BadInput(path, "must hold a JSON object")
     if meta.get("format") != FORMAT:

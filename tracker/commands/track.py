@@ -40,7 +40,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     import os
     import tempfile
     from pathlib import Path
@@ -48,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from predictors.atomic import atomic_path, atomic_savez, atomic_write_text
+    from predictors.jsonfile import read_json
     from predictors.errors import BadInput
     from predictors.trial import Camera, load_trial
     from predictors.tum import format_tum
@@ -70,12 +70,7 @@ def run(args: argparse.Namespace) -> int:
     camera = trial.camera
     if args.camera is not None:
         where = Path(args.camera)
-        try:
-            raw = json.loads(where.read_text())
-        except FileNotFoundError:
-            raise BadInput(where, "no such camera file") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise BadInput(where, f"not valid JSON: {exc}") from None
+        raw = read_json(where, missing="no such camera file")
         if isinstance(raw, dict) and isinstance(raw.get("camera"), dict):
             raw = raw["camera"]
         if not isinstance(raw, dict):
