@@ -624,11 +624,13 @@ class PhysicsExpert:
             reach: metres.
 
         Returns:
-            Indices near the table and indices near the finger: arrays of int.
+            Indices near the table and indices near the finger (none with the surface contact): arrays of int.
         """
         cfg = self.config
         p = self.particles(T_world_object)
         near_ground = p[:, 2] < max(cfg.ground_contact, cfg.ground_margin) + reach
+        if self.surface_contact is not None:  # the finger's terms do not use the particles
+            return np.flatnonzero(near_ground), np.zeros(0, dtype=np.intp)
         near_finger = finger_penetration(p, T_world_finger_next, self.finger,
                                          margin=cfg.finger_margin + cfg.finger_contact + reach) > 0
         return np.flatnonzero(near_ground), np.flatnonzero(near_finger)
