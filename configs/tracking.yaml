@@ -15,6 +15,8 @@ sigma_vertical: 0.0005      # m per step: the silhouette barely sees height (IoU
 sigma_rotation: 0.015       # rad per step, each axis
 own_motion_fraction: 0.0    # share of candidates around each particle's own last motion instead of q*: with
                             # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
+condition_spin: true        # after each step, a symmetric object's spin (invisible) becomes the expert's most
+                            # likely spin given the estimated translation and tilt (tracker/symmetry.py)
 physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
   finger_model: surface     # contact on the surface, not on 128 particles: spinning a cylinder moves no surface
   C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)

@@ -17,3 +17,7 @@ class BadInput(Exception):
         self.where = os.fspath(where)
         self.problem = problem
         super().__init__(f"{self.where}: {problem}")
+
+    def __reduce__(self):
+        # so that it crosses a process pool (bootstrap --jobs, the benchmarks) as itself
+        return (type(self), (self.where, self.problem))

@@ -648,8 +648,8 @@ class PhysicsExpert:
 
     def most_likely_motion(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                            T_world_finger_next: np.ndarray, *, rng: np.random.Generator,
-                           q_start: np.ndarray | None = None, T_world_finger: np.ndarray | None = None
-                           ) -> np.ndarray:
+                           q_start: np.ndarray | None = None, T_world_finger: np.ndarray | None = None,
+                           window_scale: float = 1.0) -> np.ndarray:
         """Minimise E(q) by differential evolution (eq. 12), vectorised over the population.
 
         The search box is centred on ``q_start`` (default: the previous motion, which warm-starts the
@@ -663,22 +663,24 @@ class PhysicsExpert:
             rng: the random generator.
             q_start: array, shape (6,), where to centre the search.
             T_world_finger: array, shape (4, 4), the finger now (widens the window by its step).
+            window_scale: widens the search box by this factor.
 
         Returns:
             array, shape (6,).
         """
         q, _ = self._minimise(np.asarray(T_world_object, float), np.asarray(T_world_object_prev, float),
                               np.asarray(T_world_finger_next, float), rng=rng, q_start=q_start,
-                              T_world_finger=T_world_finger)
+                              T_world_finger=T_world_finger, window_scale=window_scale)
         return q
 
     def _minimise(self, T: np.ndarray, T_prev: np.ndarray, Tf_next: np.ndarray, *, rng: np.random.Generator,
-                  q_start: np.ndarray | None, T_world_finger: np.ndarray | None) -> tuple[np.ndarray, float]:
+                  q_start: np.ndarray | None, T_world_finger: np.ndarray | None, window_scale: float = 1.0
+                  ) -> tuple[np.ndarray, float]:
         de = self.config.de
         if q_start is None:
             q_start = self.motion_from_poses(T_prev, T)
         q_start = np.asarray(q_start, dtype=float)
-        half = self.search_window(T_world_finger, Tf_next)
+        half = self.search_window(T_world_finger, Tf_next) * window_scale
         lo, hi = q_start - half, q_start + half
         reach = float(np.linalg.norm(np.abs(q_start[:3]) + half[:3])
                       + (np.linalg.norm(np.abs(q_start[3:]) + half[3:])) * self.radius)

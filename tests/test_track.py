@@ -46,12 +46,20 @@ def test_silhouettes_match_pybullet_tinyrenderer(name, scene_cfg):
 
     T = np.stack([transform_from_exp(np.concatenate([[0.2 + 0.05 * rng.normal(), 0.05 * rng.normal(), 0.05],
                                                       rng.normal(size=3)])) for _ in range(6)])
-    ours = SilhouetteRenderer(obj.mesh, camera)
-    batch = ours.render_batch(T).astype(bool)
+    plain = SilhouetteRenderer(obj.mesh, camera, erode=False)
+    batch = plain.render_batch(T).astype(bool)
     with PybulletSilhouetteRenderer(obj.mesh, camera) as baseline:
         reference = baseline.render_batch(T).astype(bool)
     iou = (batch & reference).sum((1, 2)) / (batch | reference).sum((1, 2))
     assert iou.min() > 0.9, iou  # cv2's fill includes the boundary pixels: a rim of about half a pixel
+    # the tracker's renderer erodes that rim: inside the plain fill, and short of it by its boundary only
+    ours = SilhouetteRenderer(obj.mesh, camera)
+    eroded = ours.render_batch(T).astype(bool)
+    interior = np.stack([cv2.erode(b.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)),
+                                   borderValue=1) for b in batch]).astype(bool)
+    assert np.array_equal(eroded, interior)
+    assert eroded.sum() < batch.sum()
+    batch = eroded
     # a crop is the same pixels as the full image
     roi = ours.bounds(T)
     x0, y0, w, h = roi
@@ -142,7 +150,7 @@ class _GaussianExpert:
     def apply_motion(self, T, q):
         return apply_motion_about(T[..., :3, 3], T, q)
 
-    def most_likely_motion(self, T, T_prev, Tf, *, rng, T_world_finger=None):
+    def most_likely_motion(self, T, T_prev, Tf, *, rng, T_world_finger=None, window_scale=1.0):
         return self.mu + 0.001  # slightly off: the candidates must still find the density
 
 

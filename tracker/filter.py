@@ -88,19 +88,33 @@ class ParticleFilter:
         n_particles: how many particles.
         rng: the random generator.
         resample_fraction: resample when ESS < this × N.
+        retry_margin: nats: when the best particle explains a frame worse than the median of the last
+            ``retry_window`` informative frames' best by more than this, the step is proposed again with
+            the proposal widened by each of ``retry_spreads`` in turn, and a wider set replaces the first
+            when its best particle explains the frame better. This is how the filter follows what its motion
+            model did not foresee (a cylinder that topples falls 60° in 4–6 frames). None: never retry.
+        retry_spreads: the widening factors.
+        retry_window: informative frames in the reference median.
     """
 
     def __init__(self, motion: MotionModel, T_world_object_initial: np.ndarray, *, n_particles: int,
-                 rng: np.random.Generator, resample_fraction: float = 0.5) -> None:
+                 rng: np.random.Generator, resample_fraction: float = 0.5, retry_margin: float | None = None,
+                 retry_spreads: tuple[float, ...] = (3.0, 9.0), retry_window: int = 10) -> None:
         if n_particles < 1:
             raise ValueError("n_particles must be positive")
         self.motion = motion
         self.rng = rng
         self.resample_fraction = float(resample_fraction)
+        self.retry_margin = retry_margin
+        self.retry_spreads = tuple(float(f) for f in retry_spreads)
+        self.retry_window = int(retry_window)
+        self._recent_best: list[float] = []
+        self.retries = 0  # steps proposed again, for the record
         T0 = np.broadcast_to(np.asarray(T_world_object_initial, dtype=float), (n_particles, 4, 4)).copy()
         # at rest before the push: the previous pose equals the initial one
         self.particles = Particles(T0, T0.copy(), np.full(n_particles, -np.log(n_particles)))
         self.last_weighted = (self.particles.T_world_object, self.particles.weight)
+        self._estimates = (T0[0].copy(), T0[0].copy())  # the estimates at t − 1 and t − 2
 
     def estimate(self) -> np.ndarray:
         """The weighted mean pose, array of shape (4, 4)."""
@@ -119,17 +133,21 @@ class ParticleFilter:
             The step's :class:`StepResult`.
         """
         p = self.particles
-        T_next, log_correction = self.motion.propose(p, T_world_finger, T_world_finger_next, rng=self.rng)
-        bad = ~np.all(np.isfinite(T_next.reshape(len(p), -1)), axis=1)
-        if bad.any():  # a motion model that failed for some particles: keep them where they were
-            T_next[bad] = p.T_world_object[bad]
-        log_weight = p.log_weight + np.nan_to_num(log_correction, nan=-np.inf)
-        informative = log_likelihood is not None
-        best = 0.0
+        T_next, log_weight, bad, ll = self._propose(T_world_finger, T_world_finger_next, log_likelihood, 1.0)
+        informative = ll is not None and bool(np.any(ll != ll[0]))  # a constant likelihood carries no information
+        best = _best(ll) if informative else 0.0
+        if informative and self.retry_margin is not None:
+            reference = float(np.median(self._recent_best)) if self._recent_best else -np.inf
+            for spread in self.retry_spreads:
+                if best >= reference - self.retry_margin:
+                    break
+                self.retries += 1
+                wider = self._propose(T_world_finger, T_world_finger_next, log_likelihood, spread)
+                if _best(wider[3]) > best:
+                    T_next, log_weight, bad, ll = wider
+                    best = _best(ll)
+            self._recent_best = (self._recent_best + [best])[-self.retry_window:]
         if informative:
-            ll = np.asarray(log_likelihood(T_next), dtype=float)
-            informative = bool(np.any(ll != ll[0]))  # a constant likelihood carries no information
-            best = float(np.nanmax(ll)) if np.any(np.isfinite(ll)) else 0.0
             log_weight = log_weight + ll
         log_weight[bad] = -np.inf
         log_weight, _ = normalise_log_weights(log_weight)
@@ -137,6 +155,17 @@ class ParticleFilter:
         self.last_weighted = (T_next, np.exp(log_weight))
         ess = effective_sample_size(log_weight)
         estimate = self.estimate()
+        # what the observation cannot see (the spin of a symmetric object) is set from the motion model,
+        # given the rest of the estimated motion; the same body-frame turn for every particle
+        condition = getattr(self.motion, "condition_unobserved", None)
+        T_object_turned = None if condition is None else condition(estimate, *self._estimates, T_world_finger,
+                                                                   T_world_finger_next)
+        if T_object_turned is not None:
+            T_next = T_next @ T_object_turned
+            self.particles = Particles(T_next, p.T_world_object, log_weight)
+            self.last_weighted = (T_next, np.exp(log_weight))
+            estimate = self.estimate()
+        self._estimates = (estimate, self._estimates[0])
         w = np.exp(log_weight)
         spread = float(np.sqrt(np.sum(w * np.sum((T_next[:, :3, 3] - estimate[:3, 3]) ** 2, axis=1))))
         resampled = ess < self.resample_fraction * len(p)
@@ -144,3 +173,23 @@ class ParticleFilter:
             idx = systematic_resample(w, self.rng)
             self.particles = Particles(T_next[idx], p.T_world_object[idx], np.full(len(p), -np.log(len(p))))
         return StepResult(estimate, ess, informative, best, spread, resampled)
+
+    def _propose(self, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
+                 log_likelihood: Callable[[np.ndarray], np.ndarray] | None, spread: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Move the particles and score them: poses (N, 4, 4), log weights before the likelihood (N,),
+        failed particles (N,) bool, and log-likelihoods (N,) or None without an observation."""
+        p = self.particles
+        T_next, log_correction = self.motion.propose(p, T_world_finger, T_world_finger_next, rng=self.rng,
+                                                     spread=spread)
+        bad = ~np.all(np.isfinite(T_next.reshape(len(p), -1)), axis=1)
+        if bad.any():  # a motion model that failed for some particles: keep them where they were
+            T_next[bad] = p.T_world_object[bad]
+        log_weight = p.log_weight + np.nan_to_num(log_correction, nan=-np.inf)
+        ll = None if log_likelihood is None else np.asarray(log_likelihood(T_next), dtype=float)
+        return T_next, log_weight, bad, ll
+
+
+def _best(ll: np.ndarray) -> float:
+    """The largest finite log-likelihood (0 when there is none)."""
+    return float(np.nanmax(ll)) if np.any(np.isfinite(ll)) else 0.0

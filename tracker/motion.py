@@ -51,7 +51,7 @@ class MotionModel(Protocol):
     """What the particle filter needs from a motion model."""
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
-                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Move every particle one step.
 
         Args:
@@ -59,6 +59,7 @@ class MotionModel(Protocol):
             T_world_finger: array, shape (4, 4), the finger at step t.
             T_world_finger_next: array, shape (4, 4), the finger at step t + 1.
             rng: the random generator.
+            spread: widens the proposal by this factor (the filter's retry when a frame fits badly).
 
         Returns:
             T_world_object_next: array, shape (N, 4, 4). log_weight: array, shape (N,), the log importance
@@ -81,8 +82,9 @@ class DensityExpert(Protocol):
 
     def most_likely_motion(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                            T_world_finger_next: np.ndarray, *, rng: np.random.Generator,
-                           T_world_finger: np.ndarray | None = None) -> np.ndarray:
-        """The motion of highest density for one pose (array, shape (6,))."""
+                           T_world_finger: np.ndarray | None = None, window_scale: float = 1.0) -> np.ndarray:
+        """The motion of highest density for one pose (array, shape (6,)), searched in a box widened by
+        ``window_scale``."""
         ...
 
 
@@ -142,9 +144,9 @@ class ConstantVelocityMotion:
         self.sigma = np.array([sigma_translation] * 3 + [sigma_rotation] * 3)
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
-                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         q = motion_between(self.p_object_centre, particles.T_world_object_prev, particles.T_world_object)
-        q = q + rng.normal(size=q.shape) * self.sigma
+        q = q + rng.normal(size=q.shape) * (self.sigma * spread)
         c = particles.T_world_object[:, :3, :3] @ self.p_object_centre + particles.T_world_object[:, :3, 3]
         return apply_motion_about(c, particles.T_world_object, q), np.zeros(len(particles))
 
@@ -165,13 +167,16 @@ class PhysicsMotion:
         sigma_translation, sigma_rotation: the spread of g, per world axis (metres, radians): a number or
             one per axis.
         own_motion_fraction: the share of g around each particle's own last motion.
+        spin: a ``tracker.symmetry.SpinConditioner`` for an object whose spin the silhouette cannot see,
+            or None.
     """
 
     def __init__(self, expert: DensityExpert, p_object_centre: np.ndarray, *, n_candidates: int = 6,
                  sigma_translation: float | tuple[float, float, float] = 0.0015,
                  sigma_rotation: float | tuple[float, float, float] = 0.015,
-                 own_motion_fraction: float = 0.0) -> None:
+                 own_motion_fraction: float = 0.0, spin=None) -> None:
         self.expert = expert
+        self.spin = spin
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
         self.n_candidates = int(n_candidates)
         self.sigma = np.concatenate([np.broadcast_to(np.asarray(sigma_translation, dtype=float), (3,)),
@@ -180,13 +185,16 @@ class PhysicsMotion:
         self.last_q_star = np.zeros(6)
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
-                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         n, k = len(particles), self.n_candidates
+        sigma = self.sigma * spread
         w = particles.weight
         T_mean = average_transforms(particles.T_world_object, w)
         T_mean_prev = average_transforms(particles.T_world_object_prev, w)
+        # a wider proposal searches a wider box too: what it must follow (a fall) lies outside the usual one
         q_star = np.asarray(self.expert.most_likely_motion(T_mean, T_mean_prev, T_world_finger_next, rng=rng,
-                                                           T_world_finger=T_world_finger), dtype=float)
+                                                           T_world_finger=T_world_finger, window_scale=spread),
+                            dtype=float)
         self.last_q_star = q_star
         # a mixture proposal g: around q* (where the mean particle's energy is least) and around each
         # particle's own last motion (which covers particles whose contact differs from the mean's)
@@ -194,14 +202,35 @@ class PhysicsMotion:
         centres = np.stack([np.broadcast_to(q_star, (n, 6)), q_own], axis=1)  # (N, 2, 6)
         pick = (rng.random((n, k)) < self.own_motion_fraction).astype(int)
         mean = np.take_along_axis(centres, pick[..., None], axis=1)  # (N, K, 6)
-        q = mean + rng.normal(size=(n, k, 6)) * self.sigma
-        log_g = _log_mixture(q, centres, self.sigma, self.own_motion_fraction)
+        q = mean + rng.normal(size=(n, k, 6)) * sigma
+        log_g = _log_mixture(q, centres, sigma, self.own_motion_fraction)
         log_p = self._log_density(particles, T_mean, T_world_finger, T_world_finger_next, q)
         log_r = np.where(np.isfinite(log_p), log_p - log_g, -np.inf)
         choice = _sample_rows(log_r, rng)
         q_chosen = q[np.arange(n), choice]
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
 
+
+    def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                             T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
+                             T_world_finger: np.ndarray) -> np.ndarray | None:
+        """The body-frame turn that gives the filter's estimate its most likely unobservable spin.
+
+        Args:
+            T_world_object: array, shape (4, 4), the estimate after the observation (t).
+            T_world_object_prev, T_world_object_prev2: array, shape (4, 4), the estimates at t − 1, t − 2.
+            T_world_finger_prev, T_world_finger: array, shape (4, 4), the finger at t − 1 and t.
+
+        Returns:
+            array, shape (4, 4), ``T_object_turned``, or None when the object has no unobservable spin.
+        """
+        if self.spin is None:
+            return None
+        from tracker.symmetry import spin_transforms
+
+        angle = self.spin.most_likely_spin(T_world_object, T_world_object_prev, T_world_object_prev2,
+                                           T_world_finger_prev, T_world_finger)
+        return spin_transforms(self.spin.axis, self.spin.p_object_centre, np.array([angle]))[0]
 
     def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger: np.ndarray,
                      T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:

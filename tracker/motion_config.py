@@ -24,6 +24,8 @@ class MotionSettings:
         sigma_horizontal, sigma_vertical: metres per step, the proposal's spread per world axis.
         sigma_rotation: radians per step, per axis.
         own_motion_fraction: share of the candidates drawn around each particle's own last motion.
+        condition_spin: give a rotationally symmetric object's unobservable spin its most likely value
+            given the rest of the estimated motion (tracker/symmetry.py).
         physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
         source: the file these came from (for the expert's error messages).
     """
@@ -36,6 +38,7 @@ class MotionSettings:
     sigma_vertical: float = 0.0005
     sigma_rotation: float = 0.015
     own_motion_fraction: float = 0.0
+    condition_spin: bool = True
     physics: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
 

@@ -45,15 +45,25 @@ def _project(camera: Camera, p_camera: np.ndarray) -> tuple[np.ndarray, np.ndarr
 class SilhouetteRenderer:
     """Draws a mesh's silhouette for many poses: one convex fill for convex meshes, else a fill per face.
 
+    The fill is eroded by one pixel (4-neighbour): cv2's polygon fill takes every pixel its edges touch,
+    0.5–0.75 px more than the pixels whose centres lie inside, and the segmentation loses the pixels
+    where the object's colour blends with the background. Uncorrected, the best-matching pose sat
+    farther from the camera than the true one, where the silhouette is smaller: on 4 development trials
+    per object (seeds 100/101, 8 frames each) by 2.4–3.4 mm on average along the horizontal viewing
+    direction, 1.2–1.8 mm after the erosion; the true pose's IoU rose from 0.91–0.93 to 0.94–0.95
+    (``erode=False`` gives the plain fill).
+
     Args:
         mesh: the object's mesh in its own frame.
         camera: the camera.
+        erode: erode each silhouette by one pixel.
     """
 
     SHIFT = SHIFT
 
-    def __init__(self, mesh: trimesh.Trimesh, camera: Camera) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, erode: bool = True) -> None:
         self.camera = camera
+        self.erode = bool(erode)
         self.convex = bool(mesh.is_convex)
         self.vertices = np.asarray(mesh.convex_hull.vertices if self.convex else mesh.vertices, dtype=float)
         self.faces = None if self.convex else np.asarray(mesh.faces)
@@ -127,7 +137,7 @@ class SilhouetteRenderer:
                 image = out[i]
                 for t in tri_uv[i, front[i]]:
                     cv2.fillConvexPoly(image, t, 1, lineType=cv2.LINE_8, shift=SHIFT)
-        return out
+        return _erode_4(out) if self.erode else out
 
     def render(self, T_world_object: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The silhouette of the object at one pose, over the whole image.
@@ -144,3 +154,14 @@ class SilhouetteRenderer:
             return image
         out[...] = image
         return out
+
+
+def _erode_4(masks: np.ndarray) -> np.ndarray:
+    """One 4-neighbour erosion of each mask; beyond the crop counts as inside (an object cut by the
+    image's border keeps its cut edge). Array, shape (N, H, W), uint8."""
+    out = masks.copy()
+    out[:, 1:, :] &= masks[:, :-1, :]
+    out[:, :-1, :] &= masks[:, 1:, :]
+    out[:, :, 1:] &= masks[:, :, :-1]
+    out[:, :, :-1] &= masks[:, :, 1:]
+    return out

@@ -49,7 +49,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
           color: np.ndarray, motion: MotionModel, n_particles: int, rng: np.random.Generator,
           joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float = 40.0,
           log_particles: bool = False, on_step: Callable[[int], None] | None = None,
-          renderer: SilhouetteRenderer | None = None) -> Track:
+          renderer: SilhouetteRenderer | None = None, retry_iou_drop: float | None = 0.04) -> Track:
     """Run the particle filter over the frames (or open-loop when ``frames`` is None).
 
     Args:
@@ -71,12 +71,15 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         on_step: called with the step index after each step.
         renderer: draws the particles' silhouettes (default: :class:`SilhouetteRenderer`; the benchmark
             passes its pybullet baseline).
+        retry_iou_drop: propose a step again, wider, when its best IoU falls this far below the recent
+            frames' (:class:`tracker.filter.ParticleFilter`'s retry); None never retries.
 
     Returns:
         The :class:`Track`.
     """
     n = len(T_world_finger)
-    pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng)
+    pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng,
+                        retry_margin=None if retry_iou_drop is None else sharpness * retry_iou_drop)
     likelihood = segmenter = None
     if frames is not None:
         renderer = renderer if renderer is not None else SilhouetteRenderer(mesh, camera)
@@ -150,9 +153,17 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     config = config.replace(de=dataclasses.replace(config.de, population=s.de_population,
                                                    generations=s.de_generations))
     expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=s.expert_points)
+    spin = None
+    if s.condition_spin:
+        from tracker.symmetry import SpinConditioner, symmetry_axis_from_mesh
+
+        # the test points are part of the object's geometry, not of the run: their own fixed seed
+        axis = symmetry_axis_from_mesh(mesh, rng=np.random.default_rng(0))
+        if axis is not None:
+            spin = SpinConditioner(expert, axis, np.asarray(mesh.center_mass, dtype=float))
     proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
                                                                   s.sigma_vertical),
-                    sigma_rotation=s.sigma_rotation, own_motion_fraction=s.own_motion_fraction)
+                    sigma_rotation=s.sigma_rotation, own_motion_fraction=s.own_motion_fraction, spin=spin)
     if kind == "poe":
         from predictors.poe import PoEModel
         from tracker.poe_motion import ProductMotion

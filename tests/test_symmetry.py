@@ -1,0 +1,98 @@
+"""The unobservable spin of symmetric objects (tracker/symmetry.py) and the filter's retry with a wider
+proposal (tracker/filter.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import trimesh
+
+from predictors.physics import PhysicsExpert, load_physics_config
+from predictors.trial import FingerGeometry
+from tracker.filter import ParticleFilter
+from tracker.motion import ConstantVelocityMotion, PhysicsMotion
+from tracker.symmetry import SpinConditioner, spin_transforms, symmetry_axis_from_mesh
+
+FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)
+CYLINDER = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)
+
+
+def test_a_cylinder_has_its_axis_and_a_box_or_a_flap_has_none():
+    rng = np.random.default_rng(0)
+    assert np.allclose(symmetry_axis_from_mesh(CYLINDER, rng=rng), [0.0, 0.0, 1.0], atol=1e-6)
+    lying = CYLINDER.copy()
+    lying.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    assert np.allclose(symmetry_axis_from_mesh(lying, rng=rng), [1.0, 0.0, 0.0], atol=1e-6)
+    # a square prism has two equal moments of inertia, like a cylinder, but is not symmetric
+    assert symmetry_axis_from_mesh(trimesh.creation.box(extents=(0.05, 0.05, 0.1)), rng=rng) is None
+    assert symmetry_axis_from_mesh(trimesh.creation.box(extents=(0.1, 0.07, 0.05)), rng=rng) is None
+
+
+def test_a_spin_transform_turns_about_the_axis_through_the_centre():
+    centre = np.array([0.01, 0.02, 0.0])
+    M = spin_transforms(np.array([0.0, 0.0, 1.0]), centre, np.array([0.0, np.pi / 2]))
+    assert np.allclose(M[0], np.eye(4))
+    assert np.allclose(M[1, :3, :3] @ (centre + [0.01, 0, 0]) + M[1, :3, 3], centre + [0, 0.01, 0])
+
+
+def _at(x: float, y: float = 0.0, z: float = 0.05) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def _pushed_cylinder(slide: float = 0.002):
+    """An upright cylinder pushed along +x, 1 mm per step, by a fingertip on its side that also moves
+    ``slide`` along y per step: the estimates at t−2, t−1, t and the finger at t−1, t."""
+    config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005})
+    expert = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=128)
+    # tip centre 5 cm behind the axis (touching the side), 1 cm above the centre
+    return expert, (_at(-0.001), _at(0.0), _at(0.001)), (_at(-0.05, 0.0, 0.06), _at(-0.049, slide, 0.06))
+
+
+def test_the_most_likely_spin_rolls_the_side_along_with_the_finger():
+    expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(0.002)
+    spin = SpinConditioner(expert, np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    angle = spin.most_likely_spin(T0, T1, T2, F1, F0)
+    # the side at -x moves along +y with the finger when the cylinder turns clockwise seen from above:
+    # -2 mm / 35 mm if it rolled without slipping; the table's friction resists part of it
+    assert -0.002 / 0.035 * 1.05 < angle < -0.002 / 0.035 * 0.2, angle
+    # with the finger sliding the other way the cylinder turns the other way
+    expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(-0.002)
+    assert SpinConditioner(expert, np.array([0.0, 0.0, 1.0]), np.zeros(3)).most_likely_spin(
+        T0, T1, T2, F1, F0) == pytest.approx(-angle, rel=0.3)
+
+
+def test_the_filter_turns_every_particle_by_the_conditioned_spin_and_keeps_their_weights():
+    expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(0.002)
+    axis = np.array([0.0, 0.0, 1.0])
+    motion = PhysicsMotion(expert, expert.p_object_centroid, spin=SpinConditioner(expert, axis, np.zeros(3)))
+    pf = ParticleFilter(motion, T1, n_particles=50, rng=np.random.default_rng(3))
+    pf._estimates = (T1, T2)  # in steady motion along +x
+    result = pf.step(F1, F0, lambda P: -1000.0 * np.linalg.norm(P[:, :3, 3] - T0[:3, 3], axis=1))
+    yaw = np.arctan2(result.T_world_object[1, 0], result.T_world_object[0, 0])
+    assert yaw < -0.01  # turned with the finger although the likelihood does not see spin
+    assert np.all(np.isfinite(pf.particles.T_world_object))
+
+
+def _jump_likelihood(target):
+    return lambda P: -2000.0 * np.linalg.norm(P[:, :3, 3] - target, axis=1)
+
+
+@pytest.mark.parametrize("retry", [True, False])
+def test_a_frame_explained_badly_is_proposed_again_wider(retry):
+    """The object jumps 3 cm in one frame: only the retry's wider proposal reaches it at once."""
+    motion = ConstantVelocityMotion(np.zeros(3), sigma_translation=0.002, sigma_rotation=0.0)
+    pf = ParticleFilter(motion, np.eye(4), n_particles=200, rng=np.random.default_rng(0),
+                        retry_margin=2.0 if retry else None)
+    for _ in range(5):  # at rest: a reference of well explained frames
+        pf.step(np.eye(4), np.eye(4), _jump_likelihood(np.zeros(3)))
+    target = np.array([0.03, 0.0, 0.0])
+    result = pf.step(np.eye(4), np.eye(4), _jump_likelihood(target))
+    error = np.linalg.norm(result.T_world_object[:3, 3] - target)
+    if retry:
+        assert error < 0.008 and pf.retries >= 1, error
+    else:
+        assert error > 0.02 and pf.retries == 0, error

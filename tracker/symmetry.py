@@ -1,0 +1,145 @@
+"""The spin of a rotationally symmetric object, which its silhouette cannot see.
+
+Turning a cylinder about its own axis changes neither its silhouette nor (uniformly coloured) its shading,
+so the observation leaves that spin where the motion model put it: at the spin of the *predicted*
+motion. But the expert's prediction couples the spin with the translation (a finger that drags the
+object's side either slides it or rolls it), and the observation then corrects the translation alone.
+With the Boltzmann expert, seed-100/101 cylinder tracks kept the spin of a cylinder that slid while the
+video showed one that rolled, and drifted by 20–30 mm (E_t counts the spin).
+
+:class:`SpinConditioner` gives the spin its posterior instead: after each filter step, the spin about the
+symmetry axis that minimises the expert's energy (eq. 13) given the *estimated* rest of the motion — the
+most likely spin under p(spin | observed translation and tilt) ∝ p_Boltzmann(q), since the likelihood is
+flat in it — and turns every particle by the same amount about its own axis, which leaves every particle's
+likelihood as it was.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from predictors.geometry import inside_mesh
+
+
+def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, points: int = 4000,
+                            tolerance: float = 0.01) -> np.ndarray | None:
+    """The axis about which the mesh is rotationally symmetric, if it has one.
+
+    The candidates are the principal axes of inertia through the volume centroid; an axis counts when
+    turning the solid by 37°, 71° and 113° about it changes which of ``points`` random points lie inside
+    for at most ``tolerance`` of the points inside (a 32-sided cylinder: 0.3 %; a cube about its face axis:
+    about 10 %).
+
+    Args:
+        mesh: a closed mesh.
+        rng: draws the test points.
+        points: how many test points, uniform in the bounding box.
+        tolerance: the largest share of disagreeing points.
+
+    Returns:
+        array, shape (3,), a unit axis in the mesh frame (through ``mesh.center_mass``), or None.
+    """
+    centre = np.asarray(mesh.center_mass, dtype=float)
+    lo, hi = mesh.bounds
+    half = 0.5 * float(np.linalg.norm(hi - lo))
+    p = centre + rng.uniform(-half, half, size=(points, 3))
+    inside = inside_mesh(mesh, p)
+    if not inside.any():
+        return None
+    for axis in np.asarray(mesh.principal_inertia_vectors, dtype=float):
+        axis = axis / np.linalg.norm(axis)
+        worst = 0.0
+        for angle in np.radians([37.0, 71.0, 113.0]):
+            turned = centre + (p - centre) @ _rotation_about(axis, angle).T
+            worst = max(worst, float(np.mean(inside_mesh(mesh, turned) != inside)) / float(np.mean(inside)))
+            if worst > tolerance:
+                break
+        if worst <= tolerance:
+            return axis if axis[np.argmax(np.abs(axis))] > 0 else -axis  # one sign: its largest entry positive
+    return None
+
+
+def _rotation_about(axis: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
+    """Rotation matrices about a unit axis (Rodrigues), array, shape (..., 3, 3)."""
+    angle = np.asarray(angle, dtype=float)
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def spin_transforms(axis: np.ndarray, p_object_centre: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Body-frame transforms that turn the object about its own axis through a point.
+
+    Args:
+        axis: array, shape (3,), unit, object frame.
+        p_object_centre: array, shape (3,), a point on the axis, object frame.
+        angle: array, shape (S,), radians.
+
+    Returns:
+        array, shape (S, 4, 4): ``T_object_turned``, so that ``T_world_object @ T_object_turned`` is the
+        turned pose.
+    """
+    R = _rotation_about(np.asarray(axis, dtype=float), np.atleast_1d(angle))
+    out = np.zeros(R.shape[:-2] + (4, 4))
+    out[..., :3, :3] = R
+    out[..., :3, 3] = p_object_centre - R @ p_object_centre
+    out[..., 3, 3] = 1.0
+    return out
+
+
+class SpinConditioner:
+    """Sets the unobservable spin of a symmetric object to its most likely value given the rest of the motion.
+
+    The energy is evaluated with the expert's points turned about the axis into ``copies`` copies. With
+    the expert's own 128 random points, the few that touch the table have a centroid off the axis by
+    millimetres, and the friction of a sliding object then prefers one direction of spin: in one
+    seed-0 draw, by 0.015 rad per step for a cylinder pushed at 1 mm per step (0.9° per step, the size of
+    the true spin), with no finger friction at all. Copies turned about the axis put that centroid on it.
+
+    Args:
+        expert: the Boltzmann expert (``predictors.physics.PhysicsExpert``).
+        axis: array, shape (3,), the symmetry axis in the object frame.
+        p_object_centre: array, shape (3,), a point on it (object frame).
+        window: radians, the search about the filter's own spin for the step.
+        points: grid points per search (a coarse grid, then a fine one around its best).
+        copies: turned copies of the expert's points.
+    """
+
+    def __init__(self, expert, axis: np.ndarray, p_object_centre: np.ndarray, *, window: float = 0.06,
+                 points: int = 25, copies: int = 8) -> None:
+        from predictors.physics import PhysicsExpert
+
+        self.axis = np.asarray(axis, dtype=float)
+        self.p_object_centre = np.asarray(p_object_centre, dtype=float)
+        turns = spin_transforms(self.axis, self.p_object_centre, 2.0 * np.pi * np.arange(copies) / copies)
+        p = expert.p_object_particles
+        p_object_points = np.concatenate([p @ M[:3, :3].T + M[:3, 3] for M in turns])
+        self.expert = PhysicsExpert(expert.mesh, expert.finger, config=expert.config, rng=np.random.default_rng(0),
+                                    p_object_particles=p_object_points)
+        self.window = float(window)
+        self.points = int(points)
+
+    def most_likely_spin(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                         T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
+                         T_world_finger: np.ndarray) -> float:
+        """The turn about the axis of ``T_world_object`` that makes the step from the previous pose most likely.
+
+        Args:
+            T_world_object: array, shape (4, 4), the filter's estimate now (t).
+            T_world_object_prev, T_world_object_prev2: array, shape (4, 4), at t − 1 and t − 2.
+            T_world_finger_prev, T_world_finger: array, shape (4, 4), the finger at t − 1 and t.
+
+        Returns:
+            radians: ``T_world_object @ spin_transforms(axis, centre, [angle])[0]`` is the most likely pose.
+        """
+        best, width = 0.0, self.window
+        for _ in range(2):
+            angle = best + np.linspace(-width, width, self.points)
+            T_turned = T_world_object @ spin_transforms(self.axis, self.p_object_centre, angle)
+            q = self.expert.motion_from_poses(T_world_object_prev, T_turned)  # (S, 6), eq. 13's q
+            E = self.expert.energy(T_world_object_prev, T_world_object_prev2, T_world_finger, q,
+                                   T_world_finger=T_world_finger_prev)
+            best = float(angle[int(np.argmin(E))])
+            width *= 2.0 / (self.points - 1)
+        return best
