@@ -1,5 +1,6 @@
 # The particle filter's motion model (tracker/motion.py PhysicsMotion, built by tracker/tracking.py
-# motion_model). Every value was set on the development trials of seeds 100 and 101 only (docs/track.md).
+# motion_model). Every value was set on development trials only: seeds 100 and 101, and 102 and 103 for the
+# cylinder (docs/track.md); never on the seed-200 check sets.
 #
 # Per step: one differential evolution for the weighted mean particle's most likely motion q*, then
 # `candidates` motions per particle drawn around q* (and, with own_motion_fraction > 0, around the particle's
@@ -12,7 +13,8 @@ sigma_horizontal: 0.0015    # m per step, each horizontal axis: the proposal's s
 sigma_vertical: 0.0005      # m per step: the silhouette barely sees height (IoU changes by 0.002 per 3 mm), so
                             # a wide vertical proposal let the table's floor reflect the particles into a 3 mm
                             # float (seed-100 box tracks 2.9 mm high on average at 1.5 mm; 1.4 mm at 0.5 mm)
-sigma_rotation: 0.015       # rad per step, each axis
+sigma_rotation: 0.015       # rad per step, about the vertical
+sigma_tilt: 0.015           # rad per step, about each horizontal axis (0.005 made seed-102/103 cylinders worse)
 own_motion_fraction: 0.0    # share of candidates around each particle's own last motion instead of q*: with
                             # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
 condition_spin: true        # after each step, a symmetric object's spin (invisible) becomes the expert's most
@@ -22,4 +24,6 @@ physics:                    # replaces these keys of configs/predictors/physics.
   C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)
   finger_contact: 0.005     # m: tracked poses are off by 1-3 mm, so the contact must not hinge on 2 mm
   de:
+    rotation_window: 0.15   # rad about the last motion (prediction: 0.06): a toppling cylinder falls 10-25 deg
+                            # per frame; seed-102 trial 2 was lost (E_t 40 mm) at 0.06, kept (20 mm) at 0.15
     polish: 1               # coordinate line searches after the DE: the spin is a flat direction of E

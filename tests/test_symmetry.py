@@ -47,7 +47,12 @@ def _pushed_cylinder(slide: float = 0.002):
     """An upright cylinder pushed along +x, 1 mm per step, by a fingertip on its side that also moves
     ``slide`` along y per step: the estimates at t−2, t−1, t and the finger at t−1, t."""
     config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005})
-    expert = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=128)
+    # points symmetric about the axis: 16 drawn, 8 turned copies of each, so that the test sees the
+    # conditioner and not the draw (a random draw's table contacts prefer one spin; see tracker/symmetry.py)
+    seeds = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=16)
+    turns = spin_transforms(np.array([0.0, 0.0, 1.0]), np.zeros(3), 2 * np.pi * np.arange(8) / 8)
+    points = np.concatenate([seeds.p_object_particles @ M[:3, :3].T for M in turns])
+    expert = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), p_object_particles=points)
     # tip centre 5 cm behind the axis (touching the side), 1 cm above the centre
     return expert, (_at(-0.001), _at(0.0), _at(0.001)), (_at(-0.05, 0.0, 0.06), _at(-0.049, slide, 0.06))
 

@@ -22,7 +22,8 @@ class MotionSettings:
         de_population, de_generations: the per-step search for the mean particle's most likely motion.
         candidates: candidate motions per particle and step.
         sigma_horizontal, sigma_vertical: metres per step, the proposal's spread per world axis.
-        sigma_rotation: radians per step, per axis.
+        sigma_rotation: radians per step, about the vertical axis.
+        sigma_tilt: radians per step, about each horizontal axis.
         own_motion_fraction: share of the candidates drawn around each particle's own last motion.
         condition_spin: give a rotationally symmetric object's unobservable spin its most likely value
             given the rest of the estimated motion (tracker/symmetry.py).
@@ -37,6 +38,7 @@ class MotionSettings:
     sigma_horizontal: float = 0.0015
     sigma_vertical: float = 0.0005
     sigma_rotation: float = 0.015
+    sigma_tilt: float = 0.015
     own_motion_fraction: float = 0.0
     condition_spin: bool = True
     physics: dict[str, Any] = field(default_factory=dict)

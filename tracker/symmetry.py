@@ -3,15 +3,16 @@
 Turning a cylinder about its own axis changes neither its silhouette nor (uniformly coloured) its shading,
 so the observation leaves that spin where the motion model put it: at the spin of the *predicted*
 motion. But the expert's prediction couples the spin with the translation (a finger that drags the
-object's side either slides it or rolls it), and the observation then corrects the translation alone.
-With the Boltzmann expert, seed-100/101 cylinder tracks kept the spin of a cylinder that slid while the
-video showed one that rolled, and drifted by 20–30 mm (E_t counts the spin).
+object's side either slides it or rolls it), and the observation then corrects the translation alone:
+the tracks kept the spin of a cylinder that slid while the video showed one that rolled, and drifted by
+20–30 mm (E_t counts the spin).
 
 :class:`SpinConditioner` gives the spin its posterior instead: after each filter step, the spin about the
 symmetry axis that minimises the expert's energy (eq. 13) given the *estimated* rest of the motion — the
 most likely spin under p(spin | observed translation and tilt) ∝ p_Boltzmann(q), since the likelihood is
 flat in it — and turns every particle by the same amount about its own axis, which leaves every particle's
-likelihood as it was.
+likelihood as it was. On 20 development cylinders (seed 102), with the silhouette erosion in place, the
+tracks never lost rose from 13 to 17 of 20 (``condition_spin`` in configs/tracking.yaml).
 """
 
 from __future__ import annotations
@@ -91,11 +92,12 @@ def spin_transforms(axis: np.ndarray, p_object_centre: np.ndarray, angle: np.nda
 class SpinConditioner:
     """Sets the unobservable spin of a symmetric object to its most likely value given the rest of the motion.
 
-    The energy is evaluated with the expert's points turned about the axis into ``copies`` copies. With
-    the expert's own 128 random points, the few that touch the table have a centroid off the axis by
-    millimetres, and the friction of a sliding object then prefers one direction of spin: in one
-    seed-0 draw, by 0.015 rad per step for a cylinder pushed at 1 mm per step (0.9° per step, the size of
-    the true spin), with no finger friction at all. Copies turned about the axis put that centroid on it.
+    The energy uses the expert's own points. Their few table contacts have a centroid off the axis by
+    millimetres, so the table's friction alone prefers one direction of spin (in one seed-0 draw, by
+    0.015 rad per step for a cylinder pushed 1 mm per step). Axis-symmetric points (turned copies) remove
+    that preference but made the development tracks worse (seeds 102 / 103: 7 and 10 of 20 never lost,
+    against 18 and 13): a tracked cylinder tilted by 2–3°, touching the table on one side only, kept
+    spinning after the push had ended. Why the random points do better is not understood.
 
     Args:
         expert: the Boltzmann expert (``predictors.physics.PhysicsExpert``).
@@ -103,20 +105,13 @@ class SpinConditioner:
         p_object_centre: array, shape (3,), a point on it (object frame).
         window: radians, the search about the filter's own spin for the step.
         points: grid points per search (a coarse grid, then a fine one around its best).
-        copies: turned copies of the expert's points.
     """
 
     def __init__(self, expert, axis: np.ndarray, p_object_centre: np.ndarray, *, window: float = 0.06,
-                 points: int = 25, copies: int = 8) -> None:
-        from predictors.physics import PhysicsExpert
-
+                 points: int = 25) -> None:
+        self.expert = expert
         self.axis = np.asarray(axis, dtype=float)
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
-        turns = spin_transforms(self.axis, self.p_object_centre, 2.0 * np.pi * np.arange(copies) / copies)
-        p = expert.p_object_particles
-        p_object_points = np.concatenate([p @ M[:3, :3].T + M[:3, 3] for M in turns])
-        self.expert = PhysicsExpert(expert.mesh, expert.finger, config=expert.config, rng=np.random.default_rng(0),
-                                    p_object_particles=p_object_points)
         self.window = float(window)
         self.points = int(points)
 

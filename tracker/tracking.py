@@ -163,7 +163,7 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
             spin = SpinConditioner(expert, axis, np.asarray(mesh.center_mass, dtype=float))
     proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
                                                                   s.sigma_vertical),
-                    sigma_rotation=s.sigma_rotation, own_motion_fraction=s.own_motion_fraction, spin=spin)
+                    sigma_rotation=(s.sigma_tilt, s.sigma_tilt, s.sigma_rotation), own_motion_fraction=s.own_motion_fraction, spin=spin)
     if kind == "poe":
         from predictors.poe import PoEModel
         from tracker.poe_motion import ProductMotion
