@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from predictors.se3 import average_transforms
+from tracker.symmetry import SpinConditioner, spin_transforms
 
 
 @dataclass
@@ -174,7 +175,7 @@ class PhysicsMotion:
     def __init__(self, expert: DensityExpert, p_object_centre: np.ndarray, *, n_candidates: int = 6,
                  sigma_translation: float | tuple[float, float, float] = 0.0015,
                  sigma_rotation: float | tuple[float, float, float] = 0.015,
-                 own_motion_fraction: float = 0.0, spin=None) -> None:
+                 own_motion_fraction: float = 0.0, spin: SpinConditioner | None = None) -> None:
         self.expert = expert
         self.spin = spin
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
@@ -210,7 +211,6 @@ class PhysicsMotion:
         q_chosen = q[np.arange(n), choice]
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
 
-
     def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                              T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
                              T_world_finger: np.ndarray) -> np.ndarray | None:
@@ -226,8 +226,6 @@ class PhysicsMotion:
         """
         if self.spin is None:
             return None
-        from tracker.symmetry import spin_transforms
-
         angle = self.spin.most_likely_spin(T_world_object, T_world_object_prev, T_world_object_prev2,
                                            T_world_finger_prev, T_world_finger)
         return spin_transforms(self.spin.axis, self.spin.p_object_centre, np.array([angle]))[0]

@@ -24,18 +24,18 @@ from predictors.geometry import inside_mesh
 
 
 def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, points: int = 4000,
-                            tolerance: float = 0.01) -> np.ndarray | None:
+                            tolerance: float = 0.03) -> np.ndarray | None:
     """The axis about which the mesh is rotationally symmetric, if it has one.
 
     The candidates are the principal axes of inertia through the volume centroid; an axis counts when
     turning the solid by 37°, 71° and 113° about it changes which of ``points`` random points lie inside
-    for at most ``tolerance`` of the points inside (a 32-sided cylinder: 0.3 %; a cube about its face axis:
-    about 10 %).
+    for at most ``tolerance`` of the points inside (seed 0: a 32-sided cylinder about its axis 0–0.9 %; a
+    cube, or a square prism about its long axis, 24–36 %).
 
     Args:
         mesh: a closed mesh.
         rng: draws the test points.
-        points: how many test points, uniform in the bounding box.
+        points: how many test points, uniform in a cube about the centroid as wide as the mesh's diagonal.
         tolerance: the largest share of disagreeing points.
 
     Returns:
