@@ -51,7 +51,7 @@ class SilhouetteRenderer:
     farther from the camera than the true one, where the silhouette is smaller: on 4 development trials
     per object (seeds 100/101, 8 frames each) by 2.4–3.4 mm on average along the horizontal viewing
     direction, 1.2–1.8 mm after the erosion; the true pose's IoU rose from 0.91–0.93 to 0.94–0.95
-    (``erode=False`` gives the plain fill).
+    (bench/silhouette_bias.py; ``erode=False`` gives the plain fill).
 
     Args:
         mesh: the object's mesh in its own frame.
