@@ -3,8 +3,6 @@ proposal (tracker/filter.py)."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import trimesh

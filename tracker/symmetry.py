@@ -21,6 +21,8 @@ import numpy as np
 import trimesh
 
 from predictors.geometry import inside_mesh
+from predictors.physics import rotation_from_rotvec
+from predictors.se3 import transform_from_rotation_translation
 
 
 def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, points: int = 4000,
@@ -52,21 +54,13 @@ def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, 
         axis = axis / np.linalg.norm(axis)
         worst = 0.0
         for angle in np.radians([37.0, 71.0, 113.0]):
-            turned = centre + (p - centre) @ _rotation_about(axis, angle).T
+            turned = centre + (p - centre) @ rotation_from_rotvec(angle * axis).T
             worst = max(worst, float(np.mean(inside_mesh(mesh, turned) != inside)) / float(np.mean(inside)))
             if worst > tolerance:
                 break
         if worst <= tolerance:
             return axis if axis[np.argmax(np.abs(axis))] > 0 else -axis  # one sign: its largest entry positive
     return None
-
-
-def _rotation_about(axis: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
-    """Rotation matrices about a unit axis (Rodrigues), array, shape (..., 3, 3)."""
-    angle = np.asarray(angle, dtype=float)
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
 
 
 def spin_transforms(axis: np.ndarray, p_object_centre: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -81,12 +75,8 @@ def spin_transforms(axis: np.ndarray, p_object_centre: np.ndarray, angle: np.nda
         array, shape (S, 4, 4): ``T_object_turned``, so that ``T_world_object @ T_object_turned`` is the
         turned pose.
     """
-    R = _rotation_about(np.asarray(axis, dtype=float), np.atleast_1d(angle))
-    out = np.zeros(R.shape[:-2] + (4, 4))
-    out[..., :3, :3] = R
-    out[..., :3, 3] = p_object_centre - R @ p_object_centre
-    out[..., 3, 3] = 1.0
-    return out
+    R = rotation_from_rotvec(np.atleast_1d(angle)[:, None] * np.asarray(axis, dtype=float))
+    return transform_from_rotation_translation(R, p_object_centre - R @ p_object_centre)
 
 
 class SpinConditioner:
