@@ -19,32 +19,30 @@ import numpy as np
 SHIFTS = np.linspace(-0.010, 0.010, 21)
 
 
-def _iou(rendered: np.ndarray, observation) -> float:
-    visible = ~observation.unknown
-    r, m = rendered.astype(bool), observation.object_mask
-    return float(np.sum(r & m & visible) / max(1, np.sum((r | m) & visible)))
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sets", nargs="+")
     parser.add_argument("--trials", type=int, default=4)
     args = parser.parse_args()
     from predictors.trial import load_trial, trial_dirs
+    from tracker.likelihood import SilhouetteLikelihood
     from tracker.segmentation import OccluderRenderer, Segmenter
-    from tracker.silhouette import SilhouetteRenderer, _erode_4
+    from tracker.silhouette import SilhouetteRenderer
     from tracker.video import read_video
+
+    fills = {"plain": 0, "eroded once": 1, "eroded twice": 2}
 
     print(f"{'set':<20} {'fill':<14} {'bias (mm)':>10} {'sd (mm)':>8} {'IoU at truth':>13}")
     for s in args.sets:
-        results = {"plain": [], "eroded once": [], "eroded twice": []}
+        results = {name: [] for name in fills}
         for path in trial_dirs(s)[: args.trials]:
             trial = load_trial(path)
             frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width,
                                 height=trial.camera.height)
             occluders = OccluderRenderer(trial.camera, trial.finger, base_xyz=trial.meta["arm"]["base_xyz"])
             segmenter = Segmenter(trial.camera, np.asarray(trial.meta["object"]["color"]), occluders=occluders)
-            plain = SilhouetteRenderer(trial.mesh, trial.camera, erode=False)
+            likelihoods = {name: SilhouetteLikelihood(SilhouetteRenderer(trial.mesh, trial.camera, erosions=k))
+                           for name, k in fills.items()}
             truth = trial.ground_truth()
             p_world_camera = np.asarray(trial.camera.T_world_camera)[:3, 3]
             for k in range(5, len(frames), 20):
@@ -54,10 +52,8 @@ def main() -> int:
                 away /= np.linalg.norm(away)
                 T = np.repeat(truth[k][None], len(SHIFTS), axis=0)
                 T[:, :3, 3] += SHIFTS[:, None] * away
-                masks = plain.render_batch(T)
-                for name, m in (("plain", masks), ("eroded once", _erode_4(masks)),
-                                ("eroded twice", _erode_4(_erode_4(masks)))):
-                    iou = [_iou(x, observation) for x in m]
+                for name, likelihood in likelihoods.items():
+                    iou = likelihood.iou(T, observation)
                     results[name].append((SHIFTS[int(np.argmax(iou))] * 1000, iou[len(SHIFTS) // 2]))
         for name, r in results.items():
             bias, at_truth = np.array(r).T

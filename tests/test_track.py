@@ -46,7 +46,7 @@ def test_silhouettes_match_pybullet_tinyrenderer(name, scene_cfg):
 
     T = np.stack([transform_from_exp(np.concatenate([[0.2 + 0.05 * rng.normal(), 0.05 * rng.normal(), 0.05],
                                                       rng.normal(size=3)])) for _ in range(6)])
-    plain = SilhouetteRenderer(obj.mesh, camera, erode=False)
+    plain = SilhouetteRenderer(obj.mesh, camera, erosions=0)
     batch = plain.render_batch(T).astype(bool)
     with PybulletSilhouetteRenderer(obj.mesh, camera) as baseline:
         reference = baseline.render_batch(T).astype(bool)

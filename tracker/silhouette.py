@@ -51,19 +51,19 @@ class SilhouetteRenderer:
     farther from the camera than the true one, where the silhouette is smaller: on 4 development trials
     per object (seeds 100/101, 8 frames each) by 2.4–3.4 mm on average along the horizontal viewing
     direction, 1.2–1.8 mm after the erosion; the true pose's IoU rose from 0.91–0.93 to 0.94–0.95
-    (bench/silhouette_bias.py; ``erode=False`` gives the plain fill).
+    (bench/silhouette_bias.py; ``erosions=0`` gives the plain fill).
 
     Args:
         mesh: the object's mesh in its own frame.
         camera: the camera.
-        erode: erode each silhouette by one pixel.
+        erosions: how many times each silhouette is eroded by one pixel.
     """
 
     SHIFT = SHIFT
 
-    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, erode: bool = True) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, erosions: int = 1) -> None:
         self.camera = camera
-        self.erode = bool(erode)
+        self.erosions = int(erosions)
         self.convex = bool(mesh.is_convex)
         self.vertices = np.asarray(mesh.convex_hull.vertices if self.convex else mesh.vertices, dtype=float)
         self.faces = None if self.convex else np.asarray(mesh.faces)
@@ -137,7 +137,9 @@ class SilhouetteRenderer:
                 image = out[i]
                 for t in tri_uv[i, front[i]]:
                     cv2.fillConvexPoly(image, t, 1, lineType=cv2.LINE_8, shift=SHIFT)
-        return _erode_4(out) if self.erode else out
+        for _ in range(self.erosions):
+            out = _erode_4(out)
+        return out
 
     def render(self, T_world_object: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The silhouette of the object at one pose, over the whole image.
