@@ -138,11 +138,11 @@ class ParticleFilter:
         best = _best(ll) if informative else 0.0
         if informative and self.retry_margin is not None:
             reference = float(np.median(self._recent_best)) if self._recent_best else -np.inf
-            for spread in self.retry_spreads:
+            for widening in self.retry_spreads:
                 if best >= reference - self.retry_margin:
                     break
                 self.retries += 1
-                wider = self._propose(T_world_finger, T_world_finger_next, log_likelihood, spread)
+                wider = self._propose(T_world_finger, T_world_finger_next, log_likelihood, widening)
                 if _best(wider[3]) > best:
                     T_next, log_weight, bad, ll = wider
                     best = _best(ll)
@@ -151,10 +151,9 @@ class ParticleFilter:
             log_weight = log_weight + ll
         log_weight[bad] = -np.inf
         log_weight, _ = normalise_log_weights(log_weight)
-        self.particles = Particles(T_next, p.T_world_object, log_weight)
-        self.last_weighted = (T_next, np.exp(log_weight))
+        w = np.exp(log_weight)
         ess = effective_sample_size(log_weight)
-        estimate = self.estimate()
+        estimate = average_transforms(T_next, w)
         # what the observation cannot see (the spin of a symmetric object) is set from the motion model,
         # given the rest of the estimated motion; the same body-frame turn for every particle
         condition = getattr(self.motion, "condition_unobserved", None)
@@ -162,11 +161,10 @@ class ParticleFilter:
                                                                    T_world_finger_next)
         if T_object_turned is not None:
             T_next = T_next @ T_object_turned
-            self.particles = Particles(T_next, p.T_world_object, log_weight)
-            self.last_weighted = (T_next, np.exp(log_weight))
-            estimate = self.estimate()
+            estimate = average_transforms(T_next, w)
+        self.particles = Particles(T_next, p.T_world_object, log_weight)
+        self.last_weighted = (T_next, w)
         self._estimates = (estimate, self._estimates[0])
-        w = np.exp(log_weight)
         spread = float(np.sqrt(np.sum(w * np.sum((T_next[:, :3, 3] - estimate[:3, 3]) ** 2, axis=1))))
         resampled = ess < self.resample_fraction * len(p)
         if resampled:
