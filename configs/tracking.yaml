@@ -19,6 +19,11 @@ own_motion_fraction: 0.0    # share of candidates around each particle's own las
                             # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
 condition_spin: true        # after each step, a symmetric object's spin (invisible) becomes the expert's most
                             # likely spin given the estimated translation and tilt (tracker/symmetry.py)
+spin_model: quasi_static    # while it stands on an end and the finger touches it: the spin for which the table's
+                            # friction has no moment about the finger (tracker/quasi_static.py); else, and with
+                            # "energy" always, the Boltzmann expert's most likely spin
+finger_mu: 0.25             # the finger's friction coefficient for quasi_static: the object rolls on the finger when
+                            # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f
 physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
   finger_model: surface     # contact on the surface, not on 128 particles: spinning a cylinder moves no surface
   C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)

@@ -13,6 +13,9 @@ from predictors.errors import BadInput
 from predictors.yamlfile import dataclass_from_mapping, read_yaml_mapping
 
 
+SPIN_MODELS = ("quasi_static", "energy")
+
+
 @dataclass(frozen=True)
 class MotionSettings:
     """How the filter's motion model proposes; see configs/tracking.yaml for how each value was set.
@@ -27,6 +30,9 @@ class MotionSettings:
         own_motion_fraction: share of the candidates drawn around each particle's own last motion.
         condition_spin: give a rotationally symmetric object's unobservable spin its most likely value
             given the rest of the estimated motion (tracker/symmetry.py).
+        spin_model: ``quasi_static`` (the moment balance about the finger, tracker/quasi_static.py, where it
+            applies, else the expert) or ``energy`` (the Boltzmann expert's most likely spin always).
+        finger_mu: the finger's friction coefficient, for whether the finger sticks (quasi_static).
         physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
         source: the file these came from (for the expert's error messages).
     """
@@ -41,6 +47,8 @@ class MotionSettings:
     sigma_tilt: float = 0.015
     own_motion_fraction: float = 0.0
     condition_spin: bool = True
+    spin_model: str = "quasi_static"
+    finger_mu: float = 0.25
     physics: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
 
@@ -61,6 +69,8 @@ def load_motion_settings(path: str | os.PathLike | None = None) -> MotionSetting
         raise BadInput(where, "physics must be a mapping of configs/predictors/physics.yaml keys")
     settings = dataclass_from_mapping(MotionSettings, raw, where, exclude=frozenset({"physics", "source"}))
     settings = dataclasses.replace(settings, physics=physics, source=str(where))
+    if settings.spin_model not in SPIN_MODELS:
+        raise BadInput(where, f"spin_model must be one of {', '.join(SPIN_MODELS)}, got {settings.spin_model!r}")
     if settings.own_motion_fraction > 1:
         raise BadInput(where, f"own_motion_fraction must be in [0, 1], got {settings.own_motion_fraction}")
     return settings

@@ -160,7 +160,15 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         # the test points are part of the object's geometry, not of the run: their own fixed seed
         axis = symmetry_axis_from_mesh(mesh, rng=np.random.default_rng(0))
         if axis is not None:
-            spin = SpinConditioner(expert, axis, np.asarray(mesh.center_mass, dtype=float))
+            centre = np.asarray(mesh.center_mass, dtype=float)
+            spin = SpinConditioner(expert, axis, centre)
+            if s.spin_model == "quasi_static":
+                from predictors.finger_contact import FingerContact
+                from tracker.quasi_static import QuasiStaticSpin
+
+                contact = expert.surface_contact if expert.surface_contact is not None else FingerContact(mesh, finger)
+                spin = QuasiStaticSpin(mesh, axis, centre, contact, spin, mu=config.C_f / config.gravity,
+                                       finger_mu=s.finger_mu, contact_gap=config.finger_contact)
     proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
                                                                   s.sigma_vertical),
                     sigma_rotation=(s.sigma_tilt, s.sigma_tilt, s.sigma_rotation), own_motion_fraction=s.own_motion_fraction, spin=spin)
