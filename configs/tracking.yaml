@@ -25,6 +25,7 @@ spin_model: quasi_static    # while it stands on an end and the finger touches i
 finger_mu: 0.25             # the finger's friction coefficient for quasi_static: the object rolls on the finger when
                             # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f
 physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
+  C_f: 4.4
   finger_model: surface     # contact on the surface, not on 128 particles: spinning a cylinder moves no surface
   C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)
   finger_contact: 0.005     # m: tracked poses are off by 1-3 mm, so the contact must not hinge on 2 mm

@@ -69,6 +69,8 @@ class StepResult:
         best_log_likelihood: the largest log-likelihood among the particles (0 when uninformative).
         spread: metres, the weighted RMS distance of the particles' positions from the mean.
         resampled: whether the particles were resampled.
+        T_world_object_best: array, shape (4, 4), the particle with the largest log-likelihood (the mean
+            pose when uninformative).
     """
 
     T_world_object: np.ndarray
@@ -77,6 +79,7 @@ class StepResult:
     best_log_likelihood: float
     spread: float
     resampled: bool
+    T_world_object_best: np.ndarray | None = None
 
 
 class ParticleFilter:
@@ -170,7 +173,8 @@ class ParticleFilter:
         if resampled:
             idx = systematic_resample(w, self.rng)
             self.particles = Particles(T_next[idx], p.T_world_object[idx], np.full(len(p), -np.log(len(p))))
-        return StepResult(estimate, ess, informative, best, spread, resampled)
+        T_best = T_next[int(np.nanargmax(np.where(np.isfinite(ll), ll, -np.inf)))] if informative else estimate
+        return StepResult(estimate, ess, informative, best, spread, resampled, T_best)
 
     def _propose(self, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
                  log_likelihood: Callable[[np.ndarray], np.ndarray] | None, spread: float

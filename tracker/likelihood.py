@@ -4,12 +4,16 @@ log p(z | x) = sharpness · IoU(S(x), O) over the pixels that are not hidden, wh
 silhouette and O the object's pixels in the frame. Pixels hidden by the arm or finger are left out of
 both the intersection and the union, so occlusion neither confirms nor contradicts a particle; a frame
 without any object pixels gives every particle the same likelihood (no information).
+
+With ``creases``, the object's internal edges add their chamfer term (tracker/creases.py):
+log p(z | x) = sharpness · IoU − weight · mean crease distance to the frame's edges.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from tracker.creases import CreaseLikelihood
 from tracker.segmentation import Observation
 from tracker.silhouette import SilhouetteRenderer
 
@@ -20,11 +24,14 @@ class SilhouetteLikelihood:
     Args:
         renderer: draws the object's silhouette.
         sharpness: log-likelihood gained per unit of IoU (higher trusts the image more).
+        creases: the internal-edge term, used for observations that carry ``edge_distance``; None: IoU only.
     """
 
-    def __init__(self, renderer: SilhouetteRenderer, *, sharpness: float = 40.0) -> None:
+    def __init__(self, renderer: SilhouetteRenderer, *, sharpness: float = 40.0,
+                 creases: CreaseLikelihood | None = None) -> None:
         self.renderer = renderer
         self.sharpness = float(sharpness)
+        self.creases = creases
 
     def iou(self, T_world_object: np.ndarray, observation: Observation) -> np.ndarray:
         """Visible-pixel IoU of each pose's silhouette with the observed silhouette.
@@ -62,4 +69,7 @@ class SilhouetteLikelihood:
         """
         if not observation.informative:
             return np.zeros(len(T_world_object))
-        return self.sharpness * self.iou(T_world_object, observation)
+        ll = self.sharpness * self.iou(T_world_object, observation)
+        if self.creases is not None and observation.edge_distance is not None:
+            ll = ll + self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
+        return ll

@@ -28,11 +28,14 @@ class Observation:
             colour): a silhouette there is neither confirmed nor contradicted.
         informative: False when the frame shows no object at all (a black frame, a hidden or lost object):
             the filter then treats the frame as no information.
+        edge_distance: array, shape (H, W), float32: each pixel's distance to the frame's nearest edge
+            (``tracker.creases.edge_distance_from_rgb``), or None when not computed.
     """
 
     object_mask: np.ndarray
     unknown: np.ndarray
     informative: bool
+    edge_distance: np.ndarray | None = None
 
 
 def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_distance: float = 0.18,
@@ -183,10 +186,12 @@ class Segmenter:
         occluders: draws the arm and finger, or None to assume nothing hides the object.
         min_pixels: fewer object pixels than this make a frame uninformative.
         dilate: pixels by which the occluders' silhouette is grown (model and calibration error).
+        edges: also measure each pixel's distance to the frame's edges (for ``tracker.creases``).
     """
 
     def __init__(self, camera: Camera, color: np.ndarray, *, occluders: OccluderRenderer | None = None,
-                 min_pixels: int = 12, dilate: int = 2) -> None:
+                 min_pixels: int = 12, dilate: int = 2, edges: bool = False) -> None:
+        self.edges = bool(edges)
         self.camera = camera
         self.color = np.asarray(color, dtype=float)
         self.occluders = occluders
@@ -214,4 +219,9 @@ class Segmenter:
             unknown = occ.astype(bool) & ~mask
         else:
             unknown = np.zeros((H, W), bool)
-        return Observation(mask, unknown, int(mask.sum()) >= self.min_pixels)
+        edge_distance = None
+        if self.edges:
+            from tracker.creases import edge_distance_from_rgb
+
+            edge_distance = edge_distance_from_rgb(rgb)
+        return Observation(mask, unknown, int(mask.sum()) >= self.min_pixels, edge_distance)

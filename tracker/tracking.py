@@ -10,6 +10,7 @@ import trimesh
 
 from predictors.trial import Camera, FingerGeometry
 from tracker.filter import ParticleFilter
+from tracker.creases import CreaseLikelihood
 from tracker.likelihood import SilhouetteLikelihood
 from tracker.motion import MotionModel
 from tracker.motion_config import MotionSettings, load_motion_settings
@@ -49,7 +50,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
           color: np.ndarray, motion: MotionModel, n_particles: int, rng: np.random.Generator,
           joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float = 40.0,
           log_particles: bool = False, on_step: Callable[[int], None] | None = None,
-          renderer: SilhouetteRenderer | None = None, retry_iou_drop: float | None = 0.04) -> Track:
+          renderer: SilhouetteRenderer | None = None, retry_iou_drop: float | None = 0.04,
+          crease_weight: float = 2.0) -> Track:
     """Run the particle filter over the frames (or open-loop when ``frames`` is None).
 
     Args:
@@ -73,6 +75,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
             passes its pybullet baseline).
         retry_iou_drop: propose a step again, wider, when its best IoU falls this far below the recent
             frames' (:class:`tracker.filter.ParticleFilter`'s retry); None never retries.
+        crease_weight: nats per pixel of the internal-edge term (tracker/creases.py); 0: silhouette only.
 
     Returns:
         The :class:`Track`.
@@ -83,9 +86,10 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     likelihood = segmenter = None
     if frames is not None:
         renderer = renderer if renderer is not None else SilhouetteRenderer(mesh, camera)
-        likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness)
+        creases = CreaseLikelihood(mesh, camera, weight=crease_weight) if crease_weight > 0 else None
+        likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness, creases=creases)
         occluders = OccluderRenderer(camera, finger, base_xyz=base_xyz if joints is not None else None)
-        segmenter = Segmenter(camera, color, occluders=occluders)
+        segmenter = Segmenter(camera, color, occluders=occluders, edges=creases is not None)
     out = np.empty((n, 4, 4))
     out[0] = np.asarray(T_world_object_initial, dtype=float)
     ess = np.full(n, float(n_particles))
@@ -105,7 +109,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         result = pf.step(T_world_finger[k - 1], T_world_finger[k], log_likelihood)
         out[k] = result.T_world_object
         ess[k], informative[k], spread[k] = result.ess, result.informative, result.spread
-        best_iou[k] = result.best_log_likelihood / sharpness if result.informative else 0.0
+        if result.informative:
+            best_iou[k] = likelihood.iou(result.T_world_object_best[None], observation)[0]
         if log_particles:
             # the particles before resampling, with their weights, are what the estimate came from
             particles[k], weights[k] = pf.last_weighted

@@ -1,0 +1,117 @@
+"""The object's creases in the image: what its silhouette cannot show.
+
+A cylinder tilting towards or away from the camera keeps nearly the same silhouette (development
+cylinder, seed 103 trial 14: the true pose, tilted 23°, and the track, tilted 10°, differ by 0.02 in IoU,
+in the track's favour), but the rim between its top and its side — an edge *inside* the silhouette, where
+the two faces are lit differently — moves. :class:`CreaseLikelihood` scores how close the mesh's visible
+internal creases (edges between two faces both turned towards the camera, with a dihedral angle of at least
+``min_angle``) fall to the image's edges: the chamfer distance to the frame's Canny edges, truncated, as in
+edge-based model tracking.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import trimesh
+
+from predictors.trial import Camera
+from tracker.silhouette import pixels_from_points
+
+
+def crease_samples_from_mesh(mesh: trimesh.Trimesh, *, min_angle: float = np.radians(30.0),
+                             spacing: float = 0.002) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points along the mesh's sharp edges, with the normals of the two faces that meet there.
+
+    Args:
+        mesh: the object's mesh, object frame.
+        min_angle: radians: edges whose faces meet at a smaller angle are left out (a cylinder's side facets).
+        spacing: metres between samples along an edge.
+
+    Returns:
+        p_object_samples: array, shape (S, 3). n_object_a, n_object_b: array, shape (S, 3), unit normals.
+    """
+    sharp = np.asarray(mesh.face_adjacency_angles) >= min_angle
+    edges = np.asarray(mesh.face_adjacency_edges)[sharp]
+    faces = np.asarray(mesh.face_adjacency)[sharp]
+    v = np.asarray(mesh.vertices, dtype=float)
+    normals = np.asarray(mesh.face_normals, dtype=float)
+    points, na, nb = [], [], []
+    for (i, j), (fa, fb) in zip(edges, faces):
+        k = max(int(np.ceil(np.linalg.norm(v[j] - v[i]) / spacing)), 1)
+        s = (np.arange(k) + 0.5) / k
+        points.append(v[i] + s[:, None] * (v[j] - v[i]))
+        na.append(np.broadcast_to(normals[fa], (k, 3)))
+        nb.append(np.broadcast_to(normals[fb], (k, 3)))
+    if not points:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(points), np.concatenate(na), np.concatenate(nb)
+
+
+def edge_distance_from_rgb(rgb: np.ndarray, *, low: int = 20, high: int = 50, cap: float = 4.0) -> np.ndarray:
+    """Each pixel's distance to the nearest Canny edge of the frame, truncated at ``cap``.
+
+    Args:
+        rgb: array, shape (H, W, 3), uint8.
+
+    Returns:
+        array, shape (H, W), float32, pixels.
+    """
+    edges = cv2.Canny(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), low, high)
+    distance = cv2.distanceTransform((edges == 0).astype(np.uint8), cv2.DIST_L2, 3)
+    return np.minimum(distance, cap).astype(np.float32)
+
+
+class CreaseLikelihood:
+    """log p(image edges | pose) from the visible creases' chamfer distance.
+
+    Args:
+        mesh: the object's mesh.
+        camera: the camera.
+        weight: nats per pixel of mean distance.
+        cap: pixels: distances are truncated here (an edge the detector missed costs no more than this).
+        prior_samples: a pose with few visible samples is pulled towards ``cap / 2`` as if it had this many
+            more at that distance (so that hiding every crease is neither rewarded nor punished).
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, weight: float = 2.0, cap: float = 4.0,
+                 prior_samples: float = 4.0) -> None:
+        self.camera = camera
+        self.p_object_samples, self.n_object_a, self.n_object_b = crease_samples_from_mesh(mesh)
+        self.weight = float(weight)
+        self.cap = float(cap)
+        self.prior_samples = float(prior_samples)
+        self.p_world_camera = np.asarray(camera.T_world_camera, dtype=float)[:3, 3]
+
+    def mean_distance(self, T_world_object: np.ndarray, edge_distance: np.ndarray, unknown: np.ndarray) -> np.ndarray:
+        """Mean truncated distance of each pose's visible crease samples to the image's edges.
+
+        Args:
+            T_world_object: array, shape (N, 4, 4).
+            edge_distance: array, shape (H, W), from :func:`edge_distance_from_rgb`.
+            unknown: array, shape (H, W), bool: hidden pixels (the finger and arm), not counted.
+
+        Returns:
+            array, shape (N,), pixels.
+        """
+        T = np.asarray(T_world_object, dtype=float)
+        if len(self.p_object_samples) == 0:
+            return np.full(len(T), 0.5 * self.cap)
+        R = T[:, :3, :3]
+        p_world = np.einsum("nij,sj->nsi", R, self.p_object_samples) + T[:, None, :3, 3]
+        to_camera = self.p_world_camera - p_world
+        seen = ((np.einsum("nij,sj,nsi->ns", R, self.n_object_a, to_camera) > 0)
+                & (np.einsum("nij,sj,nsi->ns", R, self.n_object_b, to_camera) > 0))
+        uv, z = pixels_from_points(self.camera, p_world)
+        px = np.round(uv).astype(np.int64)
+        h, w = edge_distance.shape
+        inside = (z > 0) & (px[..., 0] >= 0) & (px[..., 0] < w) & (px[..., 1] >= 0) & (px[..., 1] < h)
+        x, y = np.clip(px[..., 0], 0, w - 1), np.clip(px[..., 1], 0, h - 1)
+        counted = seen & inside & ~unknown[y, x]
+        d = np.where(counted, edge_distance[y, x], 0.0)
+        n = counted.sum(axis=1)
+        return (d.sum(axis=1) + 0.5 * self.cap * self.prior_samples) / (n + self.prior_samples)
+
+    def log_likelihood(self, T_world_object: np.ndarray, edge_distance: np.ndarray, unknown: np.ndarray) -> np.ndarray:
+        """array, shape (N,): −weight × :meth:`mean_distance`."""
+        return -self.weight * self.mean_distance(T_world_object, edge_distance, unknown)
