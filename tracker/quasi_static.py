@@ -160,11 +160,15 @@ def spin_from_moment_balance(d: np.ndarray, p_contact: np.ndarray, p_support: np
 
 
 class QuasiStaticSpin:
-    """Gives a symmetric object standing on an end the spin of :func:`spin_from_moment_balance`.
+    """Gives a symmetric object the spin that slow pushing on a table gives it, where that is known.
 
-    While the axis stands within ``tilt_limit`` of the vertical and the finger touches the object, the
-    spin comes from the moment balance about the contact, given the estimated translation; otherwise
-    (no contact, tipping, lying on its side) from ``fallback``, the Boltzmann expert's most likely spin.
+    - Standing on an end (axis within ``tilt_limit`` of the vertical) with the finger touching it: it rolls
+      on the finger when the push force fits the finger's friction cone (:func:`sticks`), else the spin of
+      :func:`spin_from_moment_balance`, given the estimated translation.
+    - Lying on its side (axis within ``tilt_limit`` of the horizontal): it rolls on the table without
+      slipping (:func:`rolling_on_table_spin`).
+    - Otherwise (no contact, tipping over, falling) ``fallback``'s spin, the Boltzmann expert's most likely.
+
     It has the interface of :class:`tracker.symmetry.SpinConditioner`.
 
     Args:
@@ -184,35 +188,52 @@ class QuasiStaticSpin:
                  mu: float, finger_mu: float, contact_gap: float = 0.005, tilt_limit: float = np.radians(5.0)) -> None:
         self.axis = np.asarray(axis, dtype=float)
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
+        self.p_object_vertices = np.asarray(mesh.vertices, dtype=float)
         self.contact = contact
         self.fallback = fallback
         self.mu = float(mu)
         self.finger_mu = float(finger_mu)
         self.contact_gap = float(contact_gap)
+        self.sin_tilt_limit = float(np.sin(tilt_limit))
         self.cos_tilt_limit = float(np.cos(tilt_limit))
         self.p_object_outlines = support_outlines_from_mesh(mesh, self.axis, self.p_object_centre)
-        self.steps_balanced = 0  # steps that took the quasi-static spin (the rest took the fallback's)
-        self.steps_slipping = 0  # of those, steps where the finger slipped
+        # steps per regime, for the record
+        self.steps = {"rolls on the finger": 0, "slides on the finger": 0, "rolls on the table": 0, "fallback": 0}
 
     def most_likely_spin(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                          T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
                          T_world_finger: np.ndarray) -> float:
-        """The turn about the axis of ``T_world_object`` that balances the table's moment about the finger.
+        """The turn about the axis of ``T_world_object`` that gives the step its quasi-static spin.
 
         Args and return as :meth:`tracker.symmetry.SpinConditioner.most_likely_spin`.
         """
         T, T_prev = np.asarray(T_world_object, dtype=float), np.asarray(T_world_object_prev, dtype=float)
-        up = T[:3, :3] @ self.axis
-        up_prev = T_prev[:3, :3] @ self.axis
-        depth, p_object_contact, _ = self.contact.contact(T_prev, T_world_finger_prev)
+        up, up_prev = T[:3, :3] @ self.axis, T_prev[:3, :3] @ self.axis
         p_world_axis = T[:3, :3] @ self.p_object_centre + T[:3, 3]
         p_world_axis_prev = T_prev[:3, :3] @ self.p_object_centre + T_prev[:3, 3]
-        d = (p_world_axis - p_world_axis_prev)[:2]
-        if (min(abs(up[2]), abs(up_prev[2])) < self.cos_tilt_limit or float(depth) < -self.contact_gap
-                or float(np.linalg.norm(d)) < 1e-7):
-            return self.fallback.most_likely_spin(T, T_prev, T_world_object_prev2, T_world_finger_prev,
-                                                  T_world_finger)
-        self.steps_balanced += 1
+        d = p_world_axis - p_world_axis_prev
+        R_step = T[:3, :3] @ T_prev[:3, :3].T
+        if float(np.linalg.norm(d[:2])) > 1e-7:
+            if max(abs(up[2]), abs(up_prev[2])) <= self.sin_tilt_limit:
+                self.steps["rolls on the table"] += 1
+                p_world = self.p_object_vertices @ T_prev[:3, :3].T + T_prev[:3, 3]
+                radius = float(p_world_axis_prev[2] - p_world[:, 2].min())
+                omega = rolling_on_table_spin(d, up, radius)
+                return omega - _turn_about(R_step, up)
+            if min(abs(up[2]), abs(up_prev[2])) >= self.cos_tilt_limit:
+                omega = self._standing_spin(T_prev, T_world_finger_prev, T_world_finger, p_world_axis_prev, d[:2],
+                                            _turn_about(R_step, np.array([0.0, 0.0, 1.0])))
+                if omega is not None:
+                    return (omega - _turn_about(R_step, np.array([0.0, 0.0, 1.0]))) / float(up[2])
+        self.steps["fallback"] += 1
+        return self.fallback.most_likely_spin(T, T_prev, T_world_object_prev2, T_world_finger_prev, T_world_finger)
+
+    def _standing_spin(self, T_prev: np.ndarray, T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray,
+                       p_world_axis_prev: np.ndarray, d: np.ndarray, omega_now: float) -> float | None:
+        """The spin about the vertical of an object standing on an end, or None when the finger is not touching."""
+        depth, p_object_contact, _ = self.contact.contact(T_prev, T_world_finger_prev)
+        if float(depth) < -self.contact_gap:
+            return None
         # the end that stands on the table: the outline lower in the world
         p_world_ends = [p @ T_prev[:3, :3].T + T_prev[:3, 3] for p in self.p_object_outlines]
         p_world_support = min(p_world_ends, key=lambda p: float(p[:, 2].mean()))
@@ -222,12 +243,36 @@ class QuasiStaticSpin:
         p_support = p_world_support[:, :2] - o
         weight = pressure_with_centre(p_support - p_support.mean(axis=0),
                                       self.mu * max(height, 0.0) * d / np.linalg.norm(d))
-        R_step = T[:3, :3] @ T_prev[:3, :3].T
-        omega_now = float(np.arctan2(R_step[1, 0] - R_step[0, 1], R_step[0, 0] + R_step[1, 1]))  # about the vertical
         p_contact = p_world_contact[:2] - o
         u = (T_world_finger[:3, 3] - T_world_finger_prev[:3, 3])[:2]
         omega = rolling_spin(d, u, p_contact)
-        if not sticks(d, omega, p_contact, p_support, weight, finger_mu=self.finger_mu):
-            omega = spin_from_moment_balance(d, p_contact, p_support, weight, near=omega_now)
-            self.steps_slipping += 1
-        return (omega - omega_now) / float(up[2])
+        if sticks(d, omega, p_contact, p_support, weight, finger_mu=self.finger_mu):
+            self.steps["rolls on the finger"] += 1
+            return omega
+        self.steps["slides on the finger"] += 1
+        return spin_from_moment_balance(d, p_contact, p_support, weight, near=omega_now)
+
+
+def rolling_on_table_spin(d: np.ndarray, axis: np.ndarray, radius: float) -> float:
+    """The turn about a lying object's axis that rolls it on the table without slipping.
+
+    The line it touches the table along lies ``radius`` below the axis; rolling leaves it at rest, so the
+    axis's motion across itself is ``omega (axis × z) radius``.
+
+    Args:
+        d: array, shape (3,), the axis point's translation in the step.
+        axis: array, shape (3,), the (nearly horizontal) axis, world frame.
+        radius: metres, the axis's height above the table.
+
+    Returns:
+        radians per step, about ``axis``.
+    """
+    across = np.cross(axis, [0.0, 0.0, 1.0])
+    return float(d @ across) / (max(radius, 1e-6) * float(across @ across))
+
+
+def _turn_about(R: np.ndarray, axis: np.ndarray) -> float:
+    """The angle of rotation ``R`` about a unit ``axis`` (its rotation vector's component along it)."""
+    from scipy.spatial.transform import Rotation
+
+    return float(Rotation.from_matrix(R).as_rotvec() @ axis)
