@@ -51,7 +51,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
           joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float = 40.0,
           log_particles: bool = False, on_step: Callable[[int], None] | None = None,
           renderer: SilhouetteRenderer | None = None, retry_iou_drop: float | None = 0.04,
-          crease_weight: float = 2.0) -> Track:
+          crease_weight: float = 4.0) -> Track:
     """Run the particle filter over the frames (or open-loop when ``frames`` is None).
 
     Args:
