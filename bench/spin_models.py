@@ -1,0 +1,100 @@
+"""How well each spin model explains the real world's spin of pushed upright symmetric objects.
+
+    python bench/spin_models.py SET... [--seed 0]
+
+The silhouette cannot show a cylinder's spin about its axis, so the tracker takes it from a model
+(tracker/quasi_static.py, tracker/symmetry.py). Here every model is given the *true* poses of each step
+in which the object stands upright (axis within 2° of the vertical at both ends of the step), moves at
+least 0.2 mm, and touches the finger; it returns the spin it would give the step, and the spins are summed
+over the trial. Printed per model: the per-step RMS error and the mean and worst error of the summed spin
+per trial (radians), and how many trials end more than 0.6 rad off (about 14 mm of E_t on our cylinder).
+The models, all the tracker's own classes:
+
+- ``quasi-static``: the tracker's (rolls on the finger when the push fits its friction cone, else zero
+  table moment about the contact; pressure shifted by the push);
+- ``rolling``: always rolls on the finger; ``moment``: always the zero-moment spin (shifted pressure);
+  ``moment, even pressure``: the same with the pressure spread evenly round the rim;
+- ``expert``: the Boltzmann expert's most likely spin given the rest of the step (``spin_model: energy``);
+- ``none``: no spin.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sets", nargs="+")
+    parser.add_argument("--seed", type=int, default=0, help="draws the expert's points")
+    args = parser.parse_args()
+
+    from predictors.trial import load_trial, trial_dirs
+    from tracker.motion_config import load_motion_settings
+    from tracker.quasi_static import QuasiStaticSpin
+    from tracker.symmetry import spin_transforms
+    from tracker.tracking import motion_model
+
+    settings = load_motion_settings()
+    names = ["quasi-static", "rolling", "moment", "moment, even pressure", "expert", "none"]
+    step_errors: dict[str, list[float]] = {k: [] for k in names}
+    trial_errors: dict[str, list[float]] = {k: [] for k in names}
+    for s in args.sets:
+        for path in trial_dirs(s):
+            trial = load_trial(path)
+            model = motion_model("physics", trial.mesh, trial.finger, rng=np.random.default_rng(args.seed),
+                                 settings=settings)
+            final = model.spin
+            if not isinstance(final, QuasiStaticSpin):
+                print(f"{path}: not a symmetric object with the quasi-static spin; skipped", file=sys.stderr)
+                continue
+
+            def variant(**changes) -> QuasiStaticSpin:
+                kw = dict(mu=final.mu, finger_mu=final.finger_mu, contact_gap=final.contact_gap)
+                kw.update(changes)
+                return QuasiStaticSpin(trial.mesh, final.axis, final.p_object_centre, final.contact, final.fallback, **kw)
+
+            spins = {"quasi-static": final, "rolling": variant(finger_mu=np.inf), "moment": variant(finger_mu=-1.0),
+                     "moment, even pressure": variant(finger_mu=-1.0, mu=0.0), "expert": final.fallback}
+            T, Tf = trial.ground_truth(), trial.T_world_finger
+            total = {k: 0.0 for k in names}
+            used = 0
+            for t in range(1, len(T) - 1):
+                up = T[t:t + 2, :3, :3] @ final.axis
+                moved = np.linalg.norm(T[t + 1, :2, 3] - T[t, :2, 3])
+                if np.min(np.abs(up[:, 2])) < np.cos(np.radians(2.0)) or moved < 2e-4:
+                    continue
+                depth, _, _ = final.contact.contact(T[t], Tf[t])
+                if float(depth) < -final.contact_gap:
+                    continue
+                used += 1
+                R_step = T[t + 1, :3, :3] @ T[t, :3, :3].T
+                true = float(np.arctan2(R_step[1, 0] - R_step[0, 1], R_step[0, 0] + R_step[1, 1]))
+                for name in names:
+                    if name == "none":
+                        predicted = 0.0
+                    else:
+                        # the spin the model would give the true pose: the truth's plus the model's turn
+                        turn = spins[name].most_likely_spin(T[t + 1], T[t], T[t - 1], Tf[t], Tf[t + 1])
+                        T_turned = T[t + 1] @ spin_transforms(final.axis, final.p_object_centre, np.array([turn]))[0]
+                        R_model = T_turned[:3, :3] @ T[t, :3, :3].T
+                        predicted = float(np.arctan2(R_model[1, 0] - R_model[0, 1], R_model[0, 0] + R_model[1, 1]))
+                    step_errors[name].append(predicted - true)
+                    total[name] += predicted - true
+            if used:
+                for name in names:
+                    trial_errors[name].append(abs(total[name]))
+    n = len(trial_errors["none"])
+    print(f"{n} trials, {len(step_errors['none'])} upright steps in contact")
+    print(f"{'model':<24} {'step RMS (rad)':>15} {'trial mean |sum| (rad)':>23} {'worst':>7} {'> 0.6 rad':>10}")
+    for name in names:
+        e, a = np.asarray(step_errors[name]), np.asarray(trial_errors[name])
+        print(f"{name:<24} {np.sqrt(np.mean(e ** 2)):>15.4f} {a.mean():>23.3f} {a.max():>7.2f} {int(np.sum(a > 0.6)):>6}/{n}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
