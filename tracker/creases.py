@@ -16,7 +16,7 @@ import numpy as np
 import trimesh
 
 from predictors.trial import Camera
-from tracker.silhouette import pixels_from_points
+from predictors.se3 import invert_transform
 
 
 def crease_samples_from_mesh(mesh: trimesh.Trimesh, *, min_angle: float = np.radians(30.0),
@@ -82,6 +82,9 @@ class CreaseLikelihood:
         self.cap = float(cap)
         self.prior_samples = float(prior_samples)
         self.p_world_camera = np.asarray(camera.T_world_camera, dtype=float)[:3, 3]
+        self.T_camera_world = invert_transform(np.asarray(camera.T_world_camera, dtype=float))
+        self._offset_a = np.einsum("si,si->s", self.p_object_samples, self.n_object_a)
+        self._offset_b = np.einsum("si,si->s", self.p_object_samples, self.n_object_b)
 
     def mean_distance(self, T_world_object: np.ndarray, edge_distance: np.ndarray, unknown: np.ndarray) -> np.ndarray:
         """Mean truncated distance of each pose's visible crease samples to the image's edges.
@@ -97,18 +100,29 @@ class CreaseLikelihood:
         T = np.asarray(T_world_object, dtype=float)
         if len(self.p_object_samples) == 0:
             return np.full(len(T), 0.5 * self.cap)
-        R = T[:, :3, :3]
-        p_world = np.einsum("nij,sj->nsi", R, self.p_object_samples) + T[:, None, :3, 3]
-        to_camera = self.p_world_camera - p_world
-        seen = ((np.einsum("nij,sj,nsi->ns", R, self.n_object_a, to_camera) > 0)
-                & (np.einsum("nij,sj,nsi->ns", R, self.n_object_b, to_camera) > 0))
-        uv, z = pixels_from_points(self.camera, p_world)
-        px = np.round(uv).astype(np.int64)
+        R, t = T[:, :3, :3], T[:, :3, 3]
+        # a face turns towards the camera when the camera, in the object's frame, lies in front of it:
+        # (c_object − p) · n > 0, one matrix product per face side
+        p_object_camera = np.einsum("nji,nj->ni", R, self.p_world_camera - t)  # (N, 3)
+        seen = ((p_object_camera @ self.n_object_a.T > self._offset_a)
+                & (p_object_camera @ self.n_object_b.T > self._offset_b))  # (N, S)
+        T_camera_object = self.T_camera_world @ T
+        n_poses, n_samples = len(T), len(self.p_object_samples)
+        # one matrix product for all poses: (N·3, 3) @ (3, S)
+        p_camera = ((T_camera_object[:, :3, :3].reshape(-1, 3) @ self.p_object_samples.T).reshape(n_poses, 3, n_samples)
+                    + T_camera_object[:, :3, 3:])
+        z = p_camera[:, 2]
+        inverse_z = 1.0 / np.maximum(z, 1e-6)
+        K = self.camera.K
+        x = K[0, 0] * p_camera[:, 0] * inverse_z + K[0, 2]
+        y = K[1, 1] * p_camera[:, 1] * inverse_z + K[1, 2]
         h, w = edge_distance.shape
-        inside = (z > 0) & (px[..., 0] >= 0) & (px[..., 0] < w) & (px[..., 1] >= 0) & (px[..., 1] < h)
-        x, y = np.clip(px[..., 0], 0, w - 1), np.clip(px[..., 1], 0, h - 1)
-        counted = seen & inside & ~unknown[y, x]
-        d = np.where(counted, edge_distance[y, x], 0.0)
+        inside = (z > 0) & (x > -0.5) & (x < w - 0.5) & (y > -0.5) & (y < h - 0.5)
+        # the nearest pixel (truncation is rounding inside the image); hidden pixels read as NaN
+        pixel = np.where(inside, (y + 0.5).astype(np.int64) * w + (x + 0.5).astype(np.int64), 0)
+        value = np.where(unknown, np.nan, edge_distance).ravel()[pixel]
+        counted = seen & inside & ~np.isnan(value)
+        d = np.where(counted, value, 0.0)
         n = counted.sum(axis=1)
         return (d.sum(axis=1) + 0.5 * self.cap * self.prior_samples) / (n + self.prior_samples)
 

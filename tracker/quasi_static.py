@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
 
 
 def support_outlines_from_mesh(mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, *,
@@ -273,6 +274,4 @@ def rolling_on_table_spin(d: np.ndarray, axis: np.ndarray, radius: float) -> flo
 
 def _turn_about(R: np.ndarray, axis: np.ndarray) -> float:
     """The angle of rotation ``R`` about a unit ``axis`` (its rotation vector's component along it)."""
-    from scipy.spatial.transform import Rotation
-
     return float(Rotation.from_matrix(R).as_rotvec() @ axis)
