@@ -1,6 +1,6 @@
 """How well each spin model explains the real world's spin of pushed upright symmetric objects.
 
-    python bench/spin_models.py SET... [--seed 0]
+    python bench/spin_models.py SET... [--seed 0] [--finger-mu MU]
 
 The silhouette cannot show a cylinder's spin about its axis, so the tracker takes it from a model
 (tracker/quasi_static.py, tracker/symmetry.py). Here every model is given the *true* poses of each step
@@ -21,6 +21,7 @@ The models, all the tracker's own classes:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 import numpy as np
@@ -30,6 +31,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sets", nargs="+")
     parser.add_argument("--seed", type=int, default=0, help="draws the expert's points")
+    parser.add_argument("--finger-mu", type=float, default=None, help="instead of configs/tracking.yaml's finger_mu")
     args = parser.parse_args()
 
     from predictors.trial import load_trial, trial_dirs
@@ -39,6 +41,8 @@ def main() -> int:
     from tracker.tracking import motion_model
 
     settings = load_motion_settings()
+    if args.finger_mu is not None:
+        settings = dataclasses.replace(settings, finger_mu=args.finger_mu)
     names = ["quasi-static", "rolling", "moment", "moment, even pressure", "expert", "none"]
     step_errors: dict[str, list[float]] = {k: [] for k in names}
     trial_errors: dict[str, list[float]] = {k: [] for k in names}

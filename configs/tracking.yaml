@@ -23,9 +23,14 @@ spin_model: quasi_static    # while it stands on an end and the finger touches i
                             # friction has no moment about the finger (tracker/quasi_static.py); else, and with
                             # "energy" always, the Boltzmann expert's most likely spin
 finger_mu: 0.25             # the finger's friction coefficient for quasi_static: the object rolls on the finger when
-                            # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f
+                            # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f;
+                            # on ground truth (bench/spin_models.py --finger-mu, seeds 102/103) 0.2 / 0.25 / 0.4 leave
+                            # the summed spin 0.22 / 0.23 / 0.25 rad off per trial on average
 physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
-  C_f: 4.4
+  C_f: 4.4                  # table friction (physics.yaml: 4.0, mu 0.41): at 4.4 (mu 0.45) the expert tilts an upright
+                            # cylinder rather than slide it from a push ~78 mm high instead of ~86 mm. Seeds 102 / 103,
+                            # final tracker: 4.0 -> 4.48 / 5.55 mm, 19 / 17 of 20 never lost; 4.4 -> 4.57 / 5.19 mm,
+                            # 20 / 18 (4.8, with the spin model alone: 15 of 20 on seed 103, against 16 at 4.4)
   finger_model: surface     # contact on the surface, not on 128 particles: spinning a cylinder moves no surface
   C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)
   finger_contact: 0.005     # m: tracked poses are off by 1-3 mm, so the contact must not hinge on 2 mm

@@ -1,11 +1,16 @@
-"""The spin of a pushed object standing on its base, from the quasi-static mechanics of pushing.
+"""The spin of a pushed symmetric object, from the quasi-static mechanics of pushing on a table.
 
-A fingertip is a point contact: it pushes through one point and cannot twist. When the push is slow enough
-for inertia not to matter (quasi-static; Mason 1986), the table's Coulomb friction on the object's base
-must therefore have **zero moment about the finger's contact point**. Given the base's translation in a
-step — which the silhouette shows — that one condition fixes the spin about the vertical, which for a
-rotationally symmetric object the silhouette cannot show. It holds whether the finger sticks or slides
-on the object, so it needs no finger friction coefficient.
+The silhouette cannot show a cylinder's spin about its axis, so the tracker must take it from mechanics,
+given the translation the silhouette does show. When the push is slow enough for inertia not to matter
+(quasi-static; Mason 1986):
+
+- **Standing on an end, pushed by the finger.** The fingertip is a point contact: it cannot twist, so the
+  table's Coulomb friction on the base has **zero moment about the contact point**, whether the finger
+  sticks or slides. If the force the finger must then supply fits its friction cone (coefficient
+  ``finger_mu``) for the motion that *rolls the object along the finger* (no slide at the contact), the
+  finger sticks and that is the spin; otherwise it slides, and the zero-moment condition alone fixes the
+  spin.
+- **Lying on its side.** It rolls on the table without slipping.
 
 The table's normal pressure is not uniform: the push, applied at height h, tips the pressure toward the
 leading edge, moving its centre by h · F / (m g) = mu h in the push's direction when the object slides
@@ -13,10 +18,14 @@ leading edge, moving its centre by h · F / (m g) = mu h in the push's direction
 The support is the base's outline (its convex hull's boundary), where a rigid base on a rigid table
 bears its load, with an exponential pressure profile whose centre sits at that shift.
 
-Measured on the 40 development cylinders (seeds 102 and 103, ground-truth poses, upright steps with the
-finger in contact): the accumulated spin per trial is off by 0.35 rad on average (per step RMS 0.006 rad),
-against 0.58 rad for the Boltzmann expert's most likely spin (tracker/symmetry.py, seed 102 only), 0.37
-for rolling without slipping, and 1.40 for a uniformly loaded disk.
+Measured on the 40 development cylinders (seeds 102 and 103; ground-truth poses of the 3551 steps in which
+the cylinder stands upright, moves and touches the finger; ``python bench/spin_models.py dev3_cylinder
+dev4_cylinder``): summed over a trial, the spin of :class:`QuasiStaticSpin` (roll on the finger when the
+push fits the finger's friction cone, else the moment balance) is off by 0.23 rad on average (worst 0.81),
+against 0.37 for always rolling, 0.36 for always the moment balance, 0.57 for the moment balance under an
+evenly loaded rim, 0.65 for the Boltzmann expert's most likely spin (tracker/symmetry.py) and 0.91 for no
+spin. Both models over-predict the spin of low pushes (20–40 mm high), which is where the tracks that still
+drift come from.
 """
 
 from __future__ import annotations
