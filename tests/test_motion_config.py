@@ -30,6 +30,8 @@ def test_the_shipped_settings_reach_the_filter_and_its_expert():
     ("candidates: 0\n", "candidates must be a positive integer"),
     ("sigma_vertical: -1\n", "sigma_vertical must be a non-negative number"),
     ("own_motion_fraction: 2\n", "own_motion_fraction must be in"),
+    ("spin_model: magic\n", "spin_model must be one of quasi_static, energy"),
+    ("finger_mu: -1\n", "finger_mu must be a non-negative number"),
     ("wobble: 1\n", "unknown key wobble"),
     ("physics: 3\n", "physics must be a mapping"),
 ])

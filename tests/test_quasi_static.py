@@ -128,3 +128,21 @@ def test_the_conditioner_takes_the_regime_the_pose_is_in():
     # standing, the finger far away: the Boltzmann expert decides
     spin.most_likely_spin(T1, T0, T0, _pose([0.2, 0.2, 0.2]), _pose([0.2, 0.2, 0.2]))
     assert spin.steps["fallback"] == 1
+
+
+def test_the_tracker_s_cylinder_gets_the_quasi_static_spin_unless_configured_otherwise():
+    import dataclasses
+
+    from tracker.motion_config import load_motion_settings
+    from tracker.tracking import motion_model
+
+    settings = load_motion_settings()
+    model = motion_model("physics", CYLINDER, FINGER, rng=np.random.default_rng(0), settings=settings)
+    assert isinstance(model.spin, QuasiStaticSpin)
+    assert model.spin.mu == pytest.approx(settings.physics["C_f"] / 9.81)
+    energy = motion_model("physics", CYLINDER, FINGER, rng=np.random.default_rng(0),
+                          settings=dataclasses.replace(settings, spin_model="energy"))
+    assert type(energy.spin) is SpinConditioner
+    box = motion_model("physics", trimesh.creation.box(extents=(0.1, 0.07, 0.05)), FINGER,
+                       rng=np.random.default_rng(0), settings=settings)
+    assert box.spin is None

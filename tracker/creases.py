@@ -74,7 +74,7 @@ class CreaseLikelihood:
             more at that distance (so that hiding every crease is neither rewarded nor punished).
     """
 
-    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, weight: float = 2.0, cap: float = 4.0,
+    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, weight: float = 4.0, cap: float = 4.0,
                  prior_samples: float = 4.0) -> None:
         self.camera = camera
         self.p_object_samples, self.n_object_a, self.n_object_b = crease_samples_from_mesh(mesh)
