@@ -26,7 +26,8 @@ class Track:
         T_world_object: array, shape (T+1, 4, 4), the weighted mean pose per step (step 0: the initial pose).
         ess: array, shape (T+1,), the effective sample size after weighting.
         informative: array, shape (T+1,), bool: the frame carried information about the object.
-        best_iou: array, shape (T+1,), the best particle's visible-pixel IoU (0 when uninformative).
+        best_iou: array, shape (T+1,), the visible-pixel IoU of the particle the likelihood ranks best (0 when
+            uninformative).
         spread: array, shape (T+1,), metres, the particles' weighted RMS distance from the mean.
         particles: array, shape (T+1, N, 4, 4), or None when not logged.
         weights: array, shape (T+1, N), or None.
