@@ -103,14 +103,14 @@ class CreaseLikelihood:
         R, t = T[:, :3, :3], T[:, :3, 3]
         # a face turns towards the camera when the camera, in the object's frame, lies in front of it:
         # (c_object − p) · n > 0, one matrix product per face side
+        # (products written out over the 3 coordinates: a BLAS matrix product here starts threads that, in
+        # the bootstrap's two worker processes, doubled the CPU time)
         p_object_camera = np.einsum("nji,nj->ni", R, self.p_world_camera - t)  # (N, 3)
-        seen = ((p_object_camera @ self.n_object_a.T > self._offset_a)
-                & (p_object_camera @ self.n_object_b.T > self._offset_b))  # (N, S)
+        seen = ((_times(p_object_camera, self.n_object_a.T) > self._offset_a)
+                & (_times(p_object_camera, self.n_object_b.T) > self._offset_b))  # (N, S)
         T_camera_object = self.T_camera_world @ T
-        n_poses, n_samples = len(T), len(self.p_object_samples)
-        # one matrix product for all poses: (N·3, 3) @ (3, S)
-        p_camera = ((T_camera_object[:, :3, :3].reshape(-1, 3) @ self.p_object_samples.T).reshape(n_poses, 3, n_samples)
-                    + T_camera_object[:, :3, 3:])
+        p_camera = (_times(T_camera_object[:, :3, :3].reshape(-1, 3), self.p_object_samples.T).reshape(len(T), 3, -1)
+                    + T_camera_object[:, :3, 3:])  # (N, 3, S)
         z = p_camera[:, 2]
         inverse_z = 1.0 / np.maximum(z, 1e-6)
         K = self.camera.K
@@ -129,3 +129,8 @@ class CreaseLikelihood:
     def log_likelihood(self, T_world_object: np.ndarray, edge_distance: np.ndarray, unknown: np.ndarray) -> np.ndarray:
         """array, shape (N,): −weight × :meth:`mean_distance`."""
         return -self.weight * self.mean_distance(T_world_object, edge_distance, unknown)
+
+
+def _times(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` for b of shape (3, S), as three broadcast multiply-adds (no BLAS threads). Shape (M, S)."""
+    return a[:, :1] * b[0] + a[:, 1:2] * b[1] + a[:, 2:3] * b[2]
