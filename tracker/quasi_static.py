@@ -231,10 +231,11 @@ class QuasiStaticSpin:
                 omega = rolling_on_table_spin(d, up, radius)
                 return omega - _turn_about(R_step, up)
             if min(abs(up[2]), abs(up_prev[2])) >= self.cos_tilt_limit:
+                omega_now = _turn_about(R_step, np.array([0.0, 0.0, 1.0]))
                 omega = self._standing_spin(T_prev, T_world_finger_prev, T_world_finger, p_world_axis_prev, d[:2],
-                                            _turn_about(R_step, np.array([0.0, 0.0, 1.0])))
+                                            omega_now)
                 if omega is not None:
-                    return (omega - _turn_about(R_step, np.array([0.0, 0.0, 1.0]))) / float(up[2])
+                    return (omega - omega_now) / float(up[2])
         self.steps["fallback"] += 1
         return self.fallback.most_likely_spin(T, T_prev, T_world_object_prev2, T_world_finger_prev, T_world_finger)
 
