@@ -3,7 +3,10 @@
     python bench/track_accuracy.py SET... [--particles 200] [--motion physics] [--dropout 40 70] [--jobs 2]
 
 For each set (a directory of trials with video) prints the mean E_t over all frames and trials, the worst
-frame, and how many trials were never lost (E_t < 2 cm at every frame). With ``--dropout A B`` frames
+frame, and how many trials were never lost (E_t < 2 cm at every frame). For a rotationally symmetric
+object (the cylinder) it also prints both figures with the track's spin about the object's own axis
+replaced by the true spin: what the tracker gets right of what the camera can see, since turning a
+uniformly coloured cylinder about its axis changes no pixel, while E_t counts it. With ``--dropout A B`` frames
 A..B (inclusive) are replaced by black frames and E_t at frame B is reported too. The tracker sees only
 the video, the camera, the finger, the joints and the initial pose; ground truth is read here, after.
 """
@@ -23,6 +26,7 @@ LOST = 0.02  # metres
 def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
     from predictors.trial import load_trial
+    from tracker.symmetry import spin_between, spin_transforms, symmetry_axis_from_mesh
     from tracker.tracking import motion_model, track
     from tracker.video import read_video
 
@@ -36,8 +40,17 @@ def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                    color=np.asarray(trial.meta["object"]["color"]), motion=motion_model(motion, trial.mesh, trial.finger, rng=rng),
                    n_particles=particles, rng=rng, joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
-    E, _ = errors_and_ranges(result.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
-    return {"trial": trial.name, "object": trial.meta["object"]["name"], "E": E}
+    T_true = trial.ground_truth()
+    E, _ = errors_and_ranges(result.T_world_object, T_true, metric_points(trial.mesh))
+    # a symmetric object's spin about its axis, which no silhouette shows, taken from the truth
+    E_seen = None
+    axis = symmetry_axis_from_mesh(trial.mesh, rng=np.random.default_rng(0))
+    if axis is not None:
+        centre = np.asarray(trial.mesh.center_mass, dtype=float)
+        twist = spin_between(result.T_world_object, T_true, axis)
+        T_spun = result.T_world_object @ spin_transforms(axis, centre, twist)
+        E_seen, _ = errors_and_ranges(T_spun, T_true, metric_points(trial.mesh))
+    return {"trial": trial.name, "object": trial.meta["object"]["name"], "E": E, "E_seen": E_seen}
 
 
 def main() -> int:
@@ -68,6 +81,10 @@ def main() -> int:
             if dropout:
                 line += f" {np.mean(E[:, dropout[1]]) * 1000:>16.1f}"
             print(line + (f"  lost: {' '.join(worst)}" if worst else ""), flush=True)
+            if all(r["E_seen"] is not None for r in results):
+                seen = np.stack([r["E_seen"] for r in results])
+                print(f"{'  spin from the truth':<28} {len(results):>6} {seen.mean() * 1000:>14.2f}"
+                      f" {seen.max() * 1000:>15.1f} {int(np.sum(seen.max(axis=1) < LOST)):>5}/{len(results):<5}", flush=True)
     return 0
 
 

@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.trial import FingerGeometry
 from tracker.filter import ParticleFilter
 from tracker.motion import ConstantVelocityMotion, PhysicsMotion
-from tracker.symmetry import SpinConditioner, spin_transforms, symmetry_axis_from_mesh
+from tracker.symmetry import SpinConditioner, spin_between, spin_transforms, symmetry_axis_from_mesh
 
 FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)
 CYLINDER = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)
@@ -33,6 +34,21 @@ def test_a_spin_transform_turns_about_the_axis_through_the_centre():
     M = spin_transforms(np.array([0.0, 0.0, 1.0]), centre, np.array([0.0, np.pi / 2]))
     assert np.allclose(M[0], np.eye(4))
     assert np.allclose(M[1, :3, :3] @ (centre + [0.01, 0, 0]) + M[1, :3, 3], centre + [0, 0.01, 0])
+
+
+def test_spin_between_finds_the_twist_and_ignores_the_tilt():
+    rng = np.random.default_rng(3)
+    axis, centre = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.01])
+    T_a = np.tile(np.eye(4), (5, 1, 1))
+    T_a[:, :3, :3] = Rotation.random(5, random_state=rng.integers(1 << 31)).as_matrix()
+    T_a[:, :3, 3] = rng.normal(scale=0.1, size=(5, 3))
+    twist = rng.uniform(-3.0, 3.0, size=5)
+    tilt = np.tile(np.eye(4), (5, 1, 1))
+    tilt[:, :3, :3] = Rotation.from_rotvec(np.c_[rng.uniform(-0.3, 0.3, size=(5, 2)), np.zeros(5)]).as_matrix()
+    T_b = T_a @ spin_transforms(axis, centre, twist) @ tilt
+    # a tilt about an axis across the symmetry axis, after the twist, is the swing: it leaves the twist
+    assert np.allclose(spin_between(T_a, T_b, axis), twist)
+    assert np.allclose(spin_between(T_a, T_a @ tilt, axis), 0.0)
 
 
 def _at(x: float, y: float = 0.0, z: float = 0.05) -> np.ndarray:

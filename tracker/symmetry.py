@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from predictors.geometry import inside_mesh
 from predictors.physics import rotation_from_rotvec
@@ -77,6 +78,26 @@ def spin_transforms(axis: np.ndarray, p_object_centre: np.ndarray, angle: np.nda
     """
     R = rotation_from_rotvec(np.atleast_1d(angle)[:, None] * np.asarray(axis, dtype=float))
     return transform_from_rotation_translation(R, p_object_centre - R @ p_object_centre)
+
+
+def spin_between(T_world_a: np.ndarray, T_world_b: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The turn about a symmetric object's own axis that takes pose a closest to pose b (its twist).
+
+    The relative rotation R_a_b = R_a^T R_b splits into a swing (which tilts the axis) and a twist about
+    it; the twist is the part the silhouette of a symmetric object cannot see.
+
+    Args:
+        T_world_a, T_world_b: array, shape (N, 4, 4).
+        axis: array, shape (3,), unit, object frame.
+
+    Returns:
+        array, shape (N,), radians in (-pi, pi]: ``T_world_a @ spin_transforms(axis, c, twist)`` has
+        pose b's spin.
+    """
+    R_a_b = np.swapaxes(T_world_a[:, :3, :3], -1, -2) @ T_world_b[:, :3, :3]
+    q = Rotation.from_matrix(R_a_b).as_quat()  # (x, y, z, w)
+    twist = 2.0 * np.arctan2(q[:, :3] @ np.asarray(axis, dtype=float), q[:, 3])
+    return (twist + np.pi) % (2.0 * np.pi) - np.pi
 
 
 class SpinConditioner:
