@@ -10,12 +10,19 @@ over the trial. Printed per model: the per-step RMS error and the mean and worst
 per trial (radians), and how many trials end more than 0.6 rad off (about 14 mm of E_t on our cylinder).
 The models, all the tracker's own classes:
 
-- ``quasi-static``: the tracker's (rolls on the finger when the push fits its friction cone, else zero
-  table moment about the contact; pressure shifted by the push);
+- ``tracker``: the tracker's, as configs/tracking.yaml sets it (``spin_limits``);
+- ``friction cone``: rolls on the finger when the push fits its friction cone, else zero table moment
+  about the contact (pressure shifted by the push); ``mean of the limits``: the mean of those two spins;
 - ``rolling``: always rolls on the finger; ``moment``: always the zero-moment spin (shifted pressure);
   ``moment, even pressure``: the same with the pressure spread evenly round the rim;
 - ``expert``: the Boltzmann expert's most likely spin given the rest of the step (``spin_model: energy``);
 - ``none``: no spin.
+
+With ``--simulate WORLD`` (``real``, ``virtual`` or a profile's path) a row ``pybullet WORLD`` is added: one
+step of a rigid-body simulation in that world, started at the true pose and velocity with the arm
+following its recorded joints, and its spin taken. A diagnostic, not a tracker model: with the real world's
+own (hidden) parameters it shows how much of the spin a model *could* get from the pose and the finger
+alone; ``WORLD:com-on-axis`` does the same with the centre of mass moved to the geometric centre.
 """
 
 from __future__ import annotations
@@ -27,11 +34,65 @@ import sys
 import numpy as np
 
 
+def _yaw(R: np.ndarray) -> float:
+    """The turn of a rotation about the world's vertical (radians)."""
+    return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
+
+
+class _StepSimulator:
+    """One step of a pybullet push, started at a given pose and velocity (``--simulate``)."""
+
+    def __init__(self, world_name: str, trial) -> None:
+        from sim.objects import load_object
+        from sim.scene import PushScene, load_scene_config
+        from sim.worlds import load_world
+
+        if trial.joints is None:
+            raise SystemExit(f"{trial.path}: --simulate needs joints.txt")
+        name, _, option = world_name.partition(":")
+        world = load_world(name)
+        if option == "com-on-axis":
+            world = dataclasses.replace(world, com_offsets={}, com_seed=None, com_offset_radius=0.0)
+        elif option:
+            raise SystemExit(f"--simulate {world_name}: unknown option {option!r} (com-on-axis)")
+        cfg = load_scene_config()
+        self.substeps = int(round(world.physics_hz * float(trial.meta["dt"])))
+        self.dt = float(trial.meta["dt"])
+        self.scene = PushScene(world, load_object(trial.meta["object"]["name"]), cfg)
+        self.scene.build(trial.ground_truth()[0], trial.joints[0])
+
+    def close(self) -> None:
+        self.scene.close()
+
+    def spin(self, T_prev: np.ndarray, T: np.ndarray, q_arm: np.ndarray, q_arm_next: np.ndarray) -> float:
+        """The simulated turn about the vertical from pose T over one step, the arm going q_arm -> q_arm_next."""
+        from scipy.spatial.transform import Rotation
+
+        from predictors.se3 import pq_from_transform
+        from sim._pybullet import pb
+
+        scene, c = self.scene, self.scene.client
+        T_world_com, T_world_com_prev = T @ scene.T_object_com, T_prev @ scene.T_object_com
+        p, q = pq_from_transform(T_world_com)
+        pb.resetBasePositionAndOrientation(scene.body, p.tolist(), q.tolist(), physicsClientId=c)
+        v = (T_world_com[:3, 3] - T_world_com_prev[:3, 3]) / self.dt
+        w = Rotation.from_matrix(T_world_com[:3, :3] @ T_world_com_prev[:3, :3].T).as_rotvec() / self.dt
+        pb.resetBaseVelocity(scene.body, v.tolist(), w.tolist(), physicsClientId=c)
+        for j, (a, b) in enumerate(zip(q_arm, q_arm_next)):
+            pb.resetJointState(scene.arm, j, float(a), float((b - a) / self.dt), physicsClientId=c)
+        for i in range(1, self.substeps + 1):
+            scene.command_joints(q_arm + (q_arm_next - q_arm) * i / self.substeps)
+            scene.step()
+        return _yaw(scene.object_pose()[:3, :3] @ T[:3, :3].T)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sets", nargs="+")
     parser.add_argument("--seed", type=int, default=0, help="draws the expert's points")
     parser.add_argument("--finger-mu", type=float, default=None, help="instead of configs/tracking.yaml's finger_mu")
+    parser.add_argument("--simulate", nargs="*", default=[], metavar="WORLD",
+                        help="add one-step pybullet simulations in these worlds (diagnostic)")
     args = parser.parse_args()
 
     from predictors.trial import load_trial, trial_dirs
@@ -43,7 +104,9 @@ def main() -> int:
     settings = load_motion_settings()
     if args.finger_mu is not None:
         settings = dataclasses.replace(settings, finger_mu=args.finger_mu)
-    names = ["quasi-static", "rolling", "moment", "moment, even pressure", "expert", "none"]
+    simulated = [f"pybullet {w}" for w in args.simulate]
+    names = ["tracker", "friction cone", "mean of the limits", "rolling", "moment", "moment, even pressure", "expert",
+             "none", *simulated]
     step_errors: dict[str, list[float]] = {k: [] for k in names}
     trial_errors: dict[str, list[float]] = {k: [] for k in names}
     for s in args.sets:
@@ -57,13 +120,15 @@ def main() -> int:
                 continue
 
             def variant(**changes) -> QuasiStaticSpin:
-                kw = dict(mu=final.mu, finger_mu=final.finger_mu, contact_gap=final.contact_gap)
+                kw = dict(mu=final.mu, finger_mu=final.finger_mu, limits="cone", contact_gap=final.contact_gap)
                 kw.update(changes)
                 return QuasiStaticSpin(trial.mesh, final.axis, final.p_object_centre, final.contact, final.fallback, **kw)
 
-            spins = {"quasi-static": final, "rolling": variant(finger_mu=np.inf), "moment": variant(finger_mu=-1.0),
+            spins = {"tracker": final, "friction cone": variant(), "mean of the limits": variant(limits="mean"),
+                     "rolling": variant(finger_mu=np.inf), "moment": variant(finger_mu=-1.0),
                      "moment, even pressure": variant(finger_mu=-1.0, mu=0.0), "expert": final.fallback}
             T, Tf = trial.ground_truth(), trial.T_world_finger
+            simulators = {f"pybullet {w}": _StepSimulator(w, trial) for w in args.simulate}
             total = {k: 0.0 for k in names}
             used = 0
             for t in range(1, len(T) - 1):
@@ -75,19 +140,21 @@ def main() -> int:
                 if float(depth) < -final.contact_gap:
                     continue
                 used += 1
-                R_step = T[t + 1, :3, :3] @ T[t, :3, :3].T
-                true = float(np.arctan2(R_step[1, 0] - R_step[0, 1], R_step[0, 0] + R_step[1, 1]))
+                true = _yaw(T[t + 1, :3, :3] @ T[t, :3, :3].T)
                 for name in names:
                     if name == "none":
                         predicted = 0.0
+                    elif name in simulators:
+                        predicted = simulators[name].spin(T[t - 1], T[t], trial.joints[t], trial.joints[t + 1])
                     else:
                         # the spin the model would give the true pose: the truth's plus the model's turn
                         turn = spins[name].most_likely_spin(T[t + 1], T[t], T[t - 1], Tf[t], Tf[t + 1])
                         T_turned = T[t + 1] @ spin_transforms(final.axis, final.p_object_centre, np.array([turn]))[0]
-                        R_model = T_turned[:3, :3] @ T[t, :3, :3].T
-                        predicted = float(np.arctan2(R_model[1, 0] - R_model[0, 1], R_model[0, 0] + R_model[1, 1]))
+                        predicted = _yaw(T_turned[:3, :3] @ T[t, :3, :3].T)
                     step_errors[name].append(predicted - true)
                     total[name] += predicted - true
+            for simulator in simulators.values():
+                simulator.close()
             if used:
                 for name in names:
                     trial_errors[name].append(abs(total[name]))

@@ -22,6 +22,11 @@ condition_spin: true        # after each step, a symmetric object's spin (invisi
 spin_model: quasi_static    # while it stands on an end and the finger touches it: the spin for which the table's
                             # friction has no moment about the finger (tracker/quasi_static.py); else, and with
                             # "energy" always, the Boltzmann expert's most likely spin
+spin_limits: cone           # quasi_static, standing: the finger's friction cone picks rolling or the zero-moment
+                            # spin; "mean" takes their mean. On ground truth (bench/spin_models.py, seeds 102/103)
+                            # the mean is closer (0.20 against 0.25 rad of summed spin per trial), but tracking
+                            # did not follow: seeds 102+103, filter seeds 0 / 1, mean E_t 4.88 / 5.14 mm and 36 / 35
+                            # of 40 never lost, against 4.78 / 5.15 mm and 37 / 37 with the cone
 finger_mu: 0.25             # the finger's friction coefficient for quasi_static: the object rolls on the finger when
                             # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f;
                             # on ground truth (bench/spin_models.py --finger-mu, seeds 102/103) 0.2 / 0.25 / 0.4 leave

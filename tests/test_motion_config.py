@@ -32,6 +32,7 @@ def test_the_shipped_settings_reach_the_filter_and_its_expert():
     ("own_motion_fraction: 2\n", "own_motion_fraction must be in"),
     ("spin_model: magic\n", "spin_model must be one of quasi_static, energy"),
     ("finger_mu: -1\n", "finger_mu must be a non-negative number"),
+    ("spin_limits: halfway\n", "spin_limits must be one of cone, mean"),
     ("wobble: 1\n", "unknown key wobble"),
     ("physics: 3\n", "physics must be a mapping"),
 ])

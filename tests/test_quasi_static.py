@@ -94,13 +94,13 @@ def test_a_lying_cylinder_rolls_on_the_table_without_slipping():
     assert np.isclose(v @ across, 0.0, atol=1e-12)
 
 
-def _conditioner() -> QuasiStaticSpin:
+def _conditioner(limits: str = "cone") -> QuasiStaticSpin:
     config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005})
     expert = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=32)
     axis = np.array([0.0, 0.0, 1.0])
     fallback = SpinConditioner(expert, axis, np.zeros(3))
     return QuasiStaticSpin(CYLINDER, axis, np.zeros(3), FingerContact(CYLINDER, FINGER), fallback,
-                           mu=0.4, finger_mu=0.25)
+                           mu=0.4, finger_mu=0.25, limits=limits)
 
 
 def _pose(xyz, R_world_object=np.eye(3)) -> np.ndarray:
@@ -130,6 +130,24 @@ def test_the_conditioner_takes_the_regime_the_pose_is_in():
     assert spin.steps["fallback"] == 1
 
 
+def test_the_mean_of_the_limits_lies_halfway_between_rolling_and_the_zero_moment_spin():
+    # standing, pushed 1 mm along +x by a finger 5 cm behind the axis that drags 0.6 mm along +y
+    T0, T1 = _pose([0.0, 0.0, 0.05]), _pose([0.001, 0.0, 0.05])
+    F0, F1 = _pose([-0.05, 0.0, 0.06]), _pose([-0.049, 0.0006, 0.06])
+    rolling = _conditioner(limits="cone")
+    rolling.finger_mu = np.inf
+    moment = _conditioner(limits="cone")
+    moment.finger_mu = -1.0
+    mean = _conditioner(limits="mean")
+    turns = [c.most_likely_spin(T1, T0, T0, F0, F1) for c in (rolling, moment, mean)]
+    assert rolling.steps["rolls on the finger"] == 1 and moment.steps["slides on the finger"] == 1
+    assert mean.steps["between the limits"] == 1
+    assert abs(turns[0] - turns[1]) > 1e-3  # the two limits differ here
+    assert turns[2] == pytest.approx(0.5 * (turns[0] + turns[1]))
+    with pytest.raises(ValueError, match="limits must be one of"):
+        _conditioner(limits="halfway")
+
+
 def test_the_tracker_s_cylinder_gets_the_quasi_static_spin_unless_configured_otherwise():
     import dataclasses
 
@@ -140,6 +158,7 @@ def test_the_tracker_s_cylinder_gets_the_quasi_static_spin_unless_configured_oth
     model = motion_model("physics", CYLINDER, FINGER, rng=np.random.default_rng(0), settings=settings)
     assert isinstance(model.spin, QuasiStaticSpin)
     assert model.spin.mu == pytest.approx(settings.physics["C_f"] / 9.81)
+    assert model.spin.limits == settings.spin_limits
     energy = motion_model("physics", CYLINDER, FINGER, rng=np.random.default_rng(0),
                           settings=dataclasses.replace(settings, spin_model="energy"))
     assert type(energy.spin) is SpinConditioner

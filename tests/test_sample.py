@@ -24,5 +24,8 @@ def test_sample_is_reproduced_by_record(tmp_path):
     again = record_set(tmp_path, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=1,
                        video=False)[0]
     committed = load_trial(SAMPLE / "trial_0000")
-    np.testing.assert_allclose(load_trial(again).ground_truth(), committed.ground_truth(), atol=1e-6)
-    np.testing.assert_allclose(load_trial(again).T_world_finger, committed.T_world_finger, atol=1e-6)
+    # to 1e-5, not to the last digit: other numpy / scipy builds' rounding (a fresh install's) grew to
+    # 1.04e-6 over this trial (2026-12-16), while the world's changes move it by more: table friction
+    # 0.45 -> 0.46 by 2.8e-4, finger friction 0.30 -> 0.31 by 5.0e-4, masses 1 % heavier by 2.5e-5
+    np.testing.assert_allclose(load_trial(again).ground_truth(), committed.ground_truth(), atol=1e-5)
+    np.testing.assert_allclose(load_trial(again).T_world_finger, committed.T_world_finger, atol=1e-5)

@@ -11,6 +11,7 @@ from typing import Any
 from configs import config_path
 from predictors.errors import BadInput
 from predictors.yamlfile import dataclass_from_mapping, read_yaml_mapping
+from tracker.quasi_static import LIMITS as SPIN_LIMITS
 
 
 SPIN_MODELS = ("quasi_static", "energy")
@@ -32,7 +33,9 @@ class MotionSettings:
             given the rest of the estimated motion (tracker/symmetry.py).
         spin_model: ``quasi_static`` (the moment balance about the finger, tracker/quasi_static.py, where it
             applies, else the expert) or ``energy`` (the Boltzmann expert's most likely spin always).
-        finger_mu: the finger's friction coefficient, for whether the finger sticks (quasi_static).
+        spin_limits: how quasi_static chooses a standing object's spin between rolling on the finger and
+            the zero-moment spin: ``cone`` (the finger's friction cone decides) or ``mean`` (their mean).
+        finger_mu: the finger's friction coefficient, for whether the finger sticks (``cone``).
         physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
         source: the file these came from (for the expert's error messages).
     """
@@ -48,6 +51,7 @@ class MotionSettings:
     own_motion_fraction: float = 0.0
     condition_spin: bool = True
     spin_model: str = "quasi_static"
+    spin_limits: str = "cone"
     finger_mu: float = 0.25
     physics: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
@@ -71,6 +75,8 @@ def load_motion_settings(path: str | os.PathLike | None = None) -> MotionSetting
     settings = dataclasses.replace(settings, physics=physics, source=str(where))
     if settings.spin_model not in SPIN_MODELS:
         raise BadInput(where, f"spin_model must be one of {', '.join(SPIN_MODELS)}, got {settings.spin_model!r}")
+    if settings.spin_limits not in SPIN_LIMITS:
+        raise BadInput(where, f"spin_limits must be one of {', '.join(SPIN_LIMITS)}, got {settings.spin_limits!r}")
     if settings.own_motion_fraction > 1:
         raise BadInput(where, f"own_motion_fraction must be in [0, 1], got {settings.own_motion_fraction}")
     return settings

@@ -169,12 +169,16 @@ def spin_from_moment_balance(d: np.ndarray, p_contact: np.ndarray, p_support: np
     return float(a - moment[i] * (b - a) / (moment[i + 1] - moment[i]))
 
 
+LIMITS = ("cone", "mean")
+
+
 class QuasiStaticSpin:
     """Gives a symmetric object the spin that slow pushing on a table gives it, where that is known.
 
-    - Standing on an end (axis within ``tilt_limit`` of the vertical) with the finger touching it: it rolls
-      on the finger when the push force fits the finger's friction cone (:func:`sticks`), else the spin of
-      :func:`spin_from_moment_balance`, given the estimated translation.
+    - Standing on an end (axis within ``tilt_limit`` of the vertical) with the finger touching it, given the
+      estimated translation: with ``limits="cone"`` it rolls on the finger when the push force fits the
+      finger's friction cone (:func:`sticks`), else the spin of :func:`spin_from_moment_balance`; with
+      ``limits="mean"`` the mean of those two spins.
     - Lying on its side (axis within ``tilt_limit`` of the horizontal): it rolls on the table without
       slipping (:func:`rolling_on_table_spin`).
     - Otherwise (no contact, tipping over, falling) ``fallback``'s spin, the Boltzmann expert's most likely.
@@ -188,14 +192,20 @@ class QuasiStaticSpin:
         contact: the finger's contact with the surface (``predictors.finger_contact.FingerContact``).
         fallback: the conditioner for every other step.
         mu: the table's friction coefficient, for the pressure's shift.
-        finger_mu: the finger's friction coefficient, for whether the finger sticks.
+        finger_mu: the finger's friction coefficient, for whether the finger sticks (``limits="cone"``).
+        limits: how the standing spin is chosen between its two limits, rolling on the finger and the
+            zero-moment spin: ``"cone"``, the one the finger's friction cone allows; ``"mean"``, their mean.
         contact_gap: metres: a finger this far from the surface still touches it (tracked poses are off
             by millimetres).
         tilt_limit: radians.
     """
 
     def __init__(self, mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, contact, fallback, *,
-                 mu: float, finger_mu: float, contact_gap: float = 0.005, tilt_limit: float = np.radians(5.0)) -> None:
+                 mu: float, finger_mu: float, limits: str = "cone", contact_gap: float = 0.005,
+                 tilt_limit: float = np.radians(5.0)) -> None:
+        if limits not in LIMITS:
+            raise ValueError(f"limits must be one of {', '.join(LIMITS)}, got {limits!r}")
+        self.limits = limits
         self.axis = np.asarray(axis, dtype=float)
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
         self.p_object_vertices = np.asarray(mesh.vertices, dtype=float)
@@ -208,7 +218,8 @@ class QuasiStaticSpin:
         self.cos_tilt_limit = float(np.cos(tilt_limit))
         self.p_object_outlines = support_outlines_from_mesh(mesh, self.axis, self.p_object_centre)
         # steps per regime, for the record
-        self.steps = {"rolls on the finger": 0, "slides on the finger": 0, "rolls on the table": 0, "fallback": 0}
+        self.steps = {"rolls on the finger": 0, "slides on the finger": 0, "between the limits": 0,
+                      "rolls on the table": 0, "fallback": 0}
 
     def most_likely_spin(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                          T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
@@ -257,6 +268,9 @@ class QuasiStaticSpin:
         p_contact = p_world_contact[:2] - o
         u = (T_world_finger[:3, 3] - T_world_finger_prev[:3, 3])[:2]
         omega = rolling_spin(d, u, p_contact)
+        if self.limits == "mean":
+            self.steps["between the limits"] += 1
+            return 0.5 * (omega + spin_from_moment_balance(d, p_contact, p_support, weight, near=omega_now))
         if sticks(d, omega, p_contact, p_support, weight, finger_mu=self.finger_mu):
             self.steps["rolls on the finger"] += 1
             return omega

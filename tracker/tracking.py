@@ -174,7 +174,8 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
 
                 contact = expert.surface_contact if expert.surface_contact is not None else FingerContact(mesh, finger)
                 spin = QuasiStaticSpin(mesh, axis, centre, contact, spin, mu=config.C_f / config.gravity,
-                                       finger_mu=s.finger_mu, contact_gap=config.finger_contact)
+                                       finger_mu=s.finger_mu, limits=s.spin_limits,
+                                       contact_gap=config.finger_contact)
     proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
                                                                   s.sigma_vertical),
                     sigma_rotation=(s.sigma_tilt, s.sigma_tilt, s.sigma_rotation), own_motion_fraction=s.own_motion_fraction, spin=spin)
