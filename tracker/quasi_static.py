@@ -18,14 +18,16 @@ leading edge, moving its centre by h · F / (m g) = mu h in the push's direction
 The support is the base's outline (its convex hull's boundary), where a rigid base on a rigid table
 bears its load, with an exponential pressure profile whose centre sits at that shift.
 
-Measured on the 40 development cylinders (seeds 102 and 103; ground-truth poses of the 3551 steps in which
-the cylinder stands upright, moves and touches the finger; ``python bench/spin_models.py dev3_cylinder
-dev4_cylinder``): summed over a trial, the spin of :class:`QuasiStaticSpin` (roll on the finger when the
-push fits the finger's friction cone, else the moment balance) is off by 0.23 rad on average (worst 0.81),
-against 0.37 for always rolling, 0.36 for always the moment balance, 0.57 for the moment balance under an
-evenly loaded rim, 0.65 for the Boltzmann expert's most likely spin (tracker/symmetry.py) and 0.91 for no
-spin. Both models over-predict the spin of low pushes (20–40 mm high), which is where the tracks that still
-drift come from.
+Measured on the 40 development cylinders (seeds 102 and 103, recorded 2026-12-16; ground-truth poses of the
+3558 steps in which the cylinder stands upright, moves and touches the finger; ``python bench/spin_models.py
+dev3_cylinder dev4_cylinder``): summed over a trial, the spin of :class:`QuasiStaticSpin` with the friction
+cone deciding is off by 0.25 rad on average (worst 0.68), against 0.37 for always rolling, 0.36 for always
+the moment balance, 0.56 for the moment balance under an evenly loaded rim, 0.61 for the Boltzmann
+expert's most likely spin (tracker/symmetry.py) and 0.92 for no spin; the mean of the two limits
+(``limits="mean"``) 0.20, which did not make the tracks better (configs/tracking.yaml). Much of what is left
+depends on the real cylinder's centre of mass, 5 mm off its axis and unknown to the tracker: the real
+world's own simulation, run one step from each true pose, is off by 0.14 rad with it and by 0.25 with the
+centre of mass moved to the axis (``--simulate real real:com-on-axis``), no better than the rule.
 """
 
 from __future__ import annotations
