@@ -22,7 +22,9 @@ With ``--simulate WORLD`` (``real``, ``virtual`` or a profile's path) a row ``py
 step of a rigid-body simulation in that world, started at the true pose and velocity with the arm
 following its recorded joints, and its spin taken. A diagnostic, not a tracker model: with the real world's
 own (hidden) parameters it shows how much of the spin a model *could* get from the pose and the finger
-alone; ``WORLD:com-on-axis`` does the same with the centre of mass moved to the geometric centre.
+alone; ``WORLD:com-on-axis`` does the same with the centre of mass moved to the geometric centre, and
+``WORLD:com-of-OTHER`` with OTHER's centres of mass (``virtual:com-of-real``: the mis-tuned world, but
+the real objects' centres of mass).
 """
 
 from __future__ import annotations
@@ -53,8 +55,12 @@ class _StepSimulator:
         world = load_world(name)
         if option == "com-on-axis":
             world = dataclasses.replace(world, com_offsets={}, com_seed=None, com_offset_radius=0.0)
+        elif option.startswith("com-of-"):
+            other = load_world(option[len("com-of-"):])
+            world = dataclasses.replace(world, com_offsets=other.com_offsets, com_seed=other.com_seed,
+                                        com_offset_radius=other.com_offset_radius)
         elif option:
-            raise SystemExit(f"--simulate {world_name}: unknown option {option!r} (com-on-axis)")
+            raise SystemExit(f"--simulate {world_name}: unknown option {option!r} (com-on-axis, com-of-WORLD)")
         cfg = load_scene_config()
         self.substeps = int(round(world.physics_hz * float(trial.meta["dt"])))
         self.dt = float(trial.meta["dt"])

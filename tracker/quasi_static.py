@@ -27,7 +27,9 @@ expert's most likely spin (tracker/symmetry.py) and 0.92 for no spin; the mean o
 (``limits="mean"``) 0.20, which did not make the tracks better (configs/tracking.yaml). Much of what is left
 depends on the real cylinder's centre of mass, 5 mm off its axis and unknown to the tracker: the real
 world's own simulation, run one step from each true pose, is off by 0.14 rad with it and by 0.25 with the
-centre of mass moved to the axis (``--simulate real real:com-on-axis``), no better than the rule.
+centre of mass moved to the axis (``--simulate real real:com-on-axis``), no better than the rule, while
+the virtual world's wrong friction and masses with the real centre of mass get 0.14
+(``--simulate virtual:com-of-real``).
 """
 
 from __future__ import annotations
