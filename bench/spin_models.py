@@ -41,57 +41,6 @@ def _yaw(R: np.ndarray) -> float:
     return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
 
 
-class _StepSimulator:
-    """One step of a pybullet push, started at a given pose and velocity (``--simulate``)."""
-
-    def __init__(self, world_name: str, trial) -> None:
-        from sim.objects import load_object
-        from sim.scene import PushScene, load_scene_config
-        from sim.worlds import load_world
-
-        if trial.joints is None:
-            raise SystemExit(f"{trial.path}: --simulate needs joints.txt")
-        name, _, option = world_name.partition(":")
-        world = load_world(name)
-        if option == "com-on-axis":
-            world = dataclasses.replace(world, com_offsets={}, com_seed=None, com_offset_radius=0.0)
-        elif option.startswith("com-of-"):
-            other = load_world(option[len("com-of-"):])
-            world = dataclasses.replace(world, com_offsets=other.com_offsets, com_seed=other.com_seed,
-                                        com_offset_radius=other.com_offset_radius)
-        elif option:
-            raise SystemExit(f"--simulate {world_name}: unknown option {option!r} (com-on-axis, com-of-WORLD)")
-        cfg = load_scene_config()
-        self.substeps = int(round(world.physics_hz * float(trial.meta["dt"])))
-        self.dt = float(trial.meta["dt"])
-        self.scene = PushScene(world, load_object(trial.meta["object"]["name"]), cfg)
-        self.scene.build(trial.ground_truth()[0], trial.joints[0])
-
-    def close(self) -> None:
-        self.scene.close()
-
-    def spin(self, T_prev: np.ndarray, T: np.ndarray, q_arm: np.ndarray, q_arm_next: np.ndarray) -> float:
-        """The simulated turn about the vertical from pose T over one step, the arm going q_arm -> q_arm_next."""
-        from scipy.spatial.transform import Rotation
-
-        from predictors.se3 import pq_from_transform
-        from sim._pybullet import pb
-
-        scene, c = self.scene, self.scene.client
-        T_world_com, T_world_com_prev = T @ scene.T_object_com, T_prev @ scene.T_object_com
-        p, q = pq_from_transform(T_world_com)
-        pb.resetBasePositionAndOrientation(scene.body, p.tolist(), q.tolist(), physicsClientId=c)
-        v = (T_world_com[:3, 3] - T_world_com_prev[:3, 3]) / self.dt
-        w = Rotation.from_matrix(T_world_com[:3, :3] @ T_world_com_prev[:3, :3].T).as_rotvec() / self.dt
-        pb.resetBaseVelocity(scene.body, v.tolist(), w.tolist(), physicsClientId=c)
-        for j, (a, b) in enumerate(zip(q_arm, q_arm_next)):
-            pb.resetJointState(scene.arm, j, float(a), float((b - a) / self.dt), physicsClientId=c)
-        for i in range(1, self.substeps + 1):
-            scene.command_joints(q_arm + (q_arm_next - q_arm) * i / self.substeps)
-            scene.step()
-        return _yaw(scene.object_pose()[:3, :3] @ T[:3, :3].T)
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sets", nargs="+")
@@ -102,6 +51,8 @@ def main() -> int:
     args = parser.parse_args()
 
     from predictors.trial import load_trial, trial_dirs
+    from predictors.errors import BadInput
+    from sim.step import StepSimulator, world_from_spec
     from tracker.motion_config import load_motion_settings
     from tracker.quasi_static import QuasiStaticSpin
     from tracker.symmetry import spin_transforms
@@ -110,6 +61,11 @@ def main() -> int:
     settings = load_motion_settings()
     if args.finger_mu is not None:
         settings = dataclasses.replace(settings, finger_mu=args.finger_mu)
+    try:
+        for w in args.simulate:
+            world_from_spec(w)
+    except (ValueError, BadInput) as exc:
+        raise SystemExit(f"--simulate: {exc}") from None
     simulated = [f"pybullet {w}" for w in args.simulate]
     names = ["tracker", "friction cone", "mean of the limits", "rolling", "moment", "moment, even pressure", "expert",
              "none", *simulated]
@@ -134,7 +90,7 @@ def main() -> int:
                      "rolling": variant(finger_mu=np.inf), "moment": variant(finger_mu=-1.0),
                      "moment, even pressure": variant(finger_mu=-1.0, mu=0.0), "expert": final.fallback}
             T, Tf = trial.ground_truth(), trial.T_world_finger
-            simulators = {f"pybullet {w}": _StepSimulator(w, trial) for w in args.simulate}
+            simulators = {f"pybullet {w}": StepSimulator(world_from_spec(w), trial) for w in args.simulate}
             total = {k: 0.0 for k in names}
             used = 0
             for t in range(1, len(T) - 1):
@@ -151,7 +107,8 @@ def main() -> int:
                     if name == "none":
                         predicted = 0.0
                     elif name in simulators:
-                        predicted = simulators[name].spin(T[t - 1], T[t], trial.joints[t], trial.joints[t + 1])
+                        T_next = simulators[name].step(T[t - 1], T[t], trial.joints[t], trial.joints[t + 1])
+                        predicted = _yaw(T_next[:3, :3] @ T[t, :3, :3].T)
                     else:
                         # the spin the model would give the true pose: the truth's plus the model's turn
                         turn = spins[name].most_likely_spin(T[t + 1], T[t], T[t - 1], Tf[t], Tf[t + 1])
