@@ -50,8 +50,8 @@ def main() -> int:
                         help="add one-step pybullet simulations in these worlds (diagnostic)")
     args = parser.parse_args()
 
-    from predictors.trial import load_trial, trial_dirs
     from predictors.errors import BadInput
+    from predictors.trial import load_trial, trial_dirs
     from sim.step import StepSimulator, world_from_spec
     from tracker.motion_config import load_motion_settings
     from tracker.quasi_static import QuasiStaticSpin
