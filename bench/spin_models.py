@@ -36,11 +36,6 @@ import sys
 import numpy as np
 
 
-def _yaw(R: np.ndarray) -> float:
-    """The turn of a rotation about the world's vertical (radians)."""
-    return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sets", nargs="+")
@@ -51,6 +46,7 @@ def main() -> int:
     args = parser.parse_args()
 
     from predictors.errors import BadInput
+    from predictors.se3 import turn_about_vertical
     from predictors.trial import load_trial, trial_dirs
     from sim.step import StepSimulator, world_from_spec
     from tracker.motion_config import load_motion_settings
@@ -102,18 +98,18 @@ def main() -> int:
                 if float(depth) < -final.contact_gap:
                     continue
                 used += 1
-                true = _yaw(T[t + 1, :3, :3] @ T[t, :3, :3].T)
+                true = float(turn_about_vertical(T[t + 1, :3, :3] @ T[t, :3, :3].T))
                 for name in names:
                     if name == "none":
                         predicted = 0.0
                     elif name in simulators:
                         T_next = simulators[name].step(T[t - 1], T[t], trial.joints[t], trial.joints[t + 1])
-                        predicted = _yaw(T_next[:3, :3] @ T[t, :3, :3].T)
+                        predicted = float(turn_about_vertical(T_next[:3, :3] @ T[t, :3, :3].T))
                     else:
                         # the spin the model would give the true pose: the truth's plus the model's turn
                         turn = spins[name].most_likely_spin(T[t + 1], T[t], T[t - 1], Tf[t], Tf[t + 1])
                         T_turned = T[t + 1] @ spin_transforms(final.axis, final.p_object_centre, np.array([turn]))[0]
-                        predicted = _yaw(T_turned[:3, :3] @ T[t, :3, :3].T)
+                        predicted = float(turn_about_vertical(T_turned[:3, :3] @ T[t, :3, :3].T))
                     step_errors[name].append(predicted - true)
                     total[name] += predicted - true
             for simulator in simulators.values():

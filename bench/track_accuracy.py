@@ -26,7 +26,7 @@ LOST = 0.02  # metres
 def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
     from predictors.trial import load_trial
-    from tracker.symmetry import spin_between, spin_transforms, symmetry_axis_from_mesh
+    from tracker.symmetry import symmetry_axis_from_mesh, with_spin_of
     from tracker.tracking import motion_model, track
     from tracker.video import read_video
 
@@ -36,19 +36,20 @@ def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[
         a, b = dropout
         frames = [np.zeros_like(f) if a <= k <= b else f for k, f in enumerate(frames)]
     rng = np.random.default_rng(seed)
+    model = motion_model(motion, trial.mesh, trial.finger, rng=rng)
     result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                   color=np.asarray(trial.meta["object"]["color"]), motion=motion_model(motion, trial.mesh, trial.finger, rng=rng),
+                   color=np.asarray(trial.meta["object"]["color"]), motion=model,
                    n_particles=particles, rng=rng, joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
     T_true = trial.ground_truth()
     E, _ = errors_and_ranges(result.T_world_object, T_true, metric_points(trial.mesh))
     # a symmetric object's spin about its axis, which no silhouette shows, taken from the truth
     E_seen = None
-    axis = symmetry_axis_from_mesh(trial.mesh, rng=np.random.default_rng(0))
+    spin = getattr(model, "spin", None)  # the physics motion model has found the axis already
+    axis = spin.axis if spin is not None else symmetry_axis_from_mesh(trial.mesh, rng=np.random.default_rng(0))
     if axis is not None:
         centre = np.asarray(trial.mesh.center_mass, dtype=float)
-        twist = spin_between(result.T_world_object, T_true, axis)
-        T_spun = result.T_world_object @ spin_transforms(axis, centre, twist)
+        T_spun = with_spin_of(result.T_world_object, T_true, axis, centre)
         E_seen, _ = errors_and_ranges(T_spun, T_true, metric_points(trial.mesh))
     return {"trial": trial.name, "object": trial.meta["object"]["name"], "E": E, "E_seen": E_seen}
 

@@ -27,18 +27,19 @@ LOST = 0.02  # metres
 
 def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
+    from predictors.se3 import transform_from_rotation_translation, turn_about_vertical
     from predictors.trial import load_trial
     from sim.step import StepSimulator, world_from_spec
     from tracker.quasi_static import QuasiStaticSpin
-    from tracker.symmetry import spin_between, spin_transforms
+    from tracker.symmetry import spin_between, with_spin_of
     from tracker.tracking import motion_model, track
     from tracker.video import read_video
 
     class SimulatedSpin(QuasiStaticSpin):
         """QuasiStaticSpin with the standing spin from a simulated step."""
 
-        def __init__(self, base: QuasiStaticSpin, simulator: StepSimulator, joints: np.ndarray) -> None:
-            super().__init__(trial.mesh, base.axis, base.p_object_centre, base.contact, base.fallback, mu=base.mu,
+        def __init__(self, mesh, base: QuasiStaticSpin, simulator: StepSimulator, joints: np.ndarray) -> None:
+            super().__init__(mesh, base.axis, base.p_object_centre, base.contact, base.fallback, mu=base.mu,
                              finger_mu=base.finger_mu, contact_gap=base.contact_gap)
             self.simulator, self.joints, self.t = simulator, joints, 0
             self._prev2 = None
@@ -53,13 +54,11 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
                 return None
             self.steps["rolls on the finger"] += 1
             starts = []
-            for T in (self._prev2, T_prev):  # levelled about the axis point, yaw kept
-                c = T[:3, :3] @ self.p_object_centre + T[:3, 3]
-                yaw = float(np.arctan2(T[1, 0] - T[0, 1], T[0, 0] + T[1, 1]))
-                L = np.eye(4)
-                L[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
-                L[:3, 3] = c - L[:3, :3] @ self.p_object_centre
-                starts.append(L)
+            for T in (self._prev2, T_prev):  # levelled about the axis point, its turn about the vertical kept
+                yaw = float(turn_about_vertical(T[:3, :3]))
+                R = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+                p_world_axis = T[:3, :3] @ self.p_object_centre + T[:3, 3]
+                starts.append(transform_from_rotation_translation(R, p_world_axis - R @ self.p_object_centre))
             shift = np.zeros(3)
             shift[2] = -float((self.p_object_vertices @ starts[1][:3, :3].T + starts[1][:3, 3])[:, 2].min())
             n_world = (T_prev[:3, :3] @ n_object)[:2]
@@ -68,8 +67,7 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
             for L in starts:
                 L[:3, 3] += shift
             T_next = self.simulator.step(starts[0], starts[1], self.joints[self.t - 1], self.joints[self.t])
-            R = T_next[:3, :3] @ starts[1][:3, :3].T
-            return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
+            return float(turn_about_vertical(T_next[:3, :3] @ starts[1][:3, :3].T))
 
     trial = load_trial(path)
     frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
@@ -78,7 +76,7 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     if not isinstance(motion.spin, QuasiStaticSpin):
         raise SystemExit(f"{path}: not a symmetric object with the quasi-static spin")
     simulator = StepSimulator(world_from_spec(world_spec), trial)
-    motion.spin = SimulatedSpin(motion.spin, simulator, trial.joints)
+    motion.spin = SimulatedSpin(trial.mesh, motion.spin, simulator, trial.joints)
     result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                    color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=particles, rng=rng,
@@ -88,10 +86,10 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     points = metric_points(trial.mesh)
     E, _ = errors_and_ranges(T, T_true, points)
     axis, centre = motion.spin.axis, motion.spin.p_object_centre
-    twist = spin_between(T, T_true, axis)
-    E_seen, _ = errors_and_ranges(T @ spin_transforms(axis, centre, twist), T_true, points)
+    E_seen, _ = errors_and_ranges(with_spin_of(T, T_true, axis, centre), T_true, points)
     upright = bool(np.min(np.abs((T_true[:, :3, :3] @ axis)[:, 2])) > np.cos(np.radians(10.0)))
-    return {"E": E, "E_seen": E_seen, "final_twist": abs(float(twist[-1])) if upright else None}
+    final_twist = abs(float(spin_between(T[-1:], T_true[-1:], axis)[0])) if upright else None
+    return {"E": E, "E_seen": E_seen, "final_twist": final_twist}
 
 
 def main() -> int:

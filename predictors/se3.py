@@ -268,3 +268,18 @@ def tilt_angle(T_world_object: np.ndarray) -> np.ndarray:
         array, shape (...).
     """
     return np.arccos(np.clip(np.asarray(T_world_object)[..., 2, 2], -1.0, 1.0))
+
+
+def turn_about_vertical(R: np.ndarray) -> np.ndarray:
+    """The turn of rotations about the world's vertical: the angle of their projection onto the x-y plane.
+
+    Exact for a rotation about z; for one that also tilts, the part of it that turns the horizontal.
+
+    Args:
+        R: array, shape (..., 3, 3).
+
+    Returns:
+        array, shape (...), radians in (-π, π].
+    """
+    R = np.asarray(R, dtype=float)
+    return np.arctan2(R[..., 1, 0] - R[..., 0, 1], R[..., 0, 0] + R[..., 1, 1])

@@ -76,3 +76,11 @@ def test_tum_rejects_nan(tmp_path):
 
     with pytest.raises(BadInput, match="pose 1: NaN"):
         read_tum(tmp_path / "x.txt")
+
+
+def test_the_turn_about_the_vertical_of_a_rotation_about_z_is_its_angle(rng):
+    angle = rng.uniform(-3.0, 3.0, size=6)
+    T = se3.transform_from_exp(np.c_[np.zeros((6, 3)), np.zeros((6, 2)), angle])
+    np.testing.assert_allclose(se3.turn_about_vertical(T[:, :3, :3]), angle, atol=1e-12)
+    # a tilt about x alone turns nothing about the vertical
+    assert se3.turn_about_vertical(se3.transform_from_exp(np.array([0, 0, 0, 0.4, 0, 0]))[:3, :3]) == pytest.approx(0.0)

@@ -12,7 +12,8 @@ from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.trial import FingerGeometry
 from tracker.filter import ParticleFilter
 from tracker.motion import ConstantVelocityMotion, PhysicsMotion
-from tracker.symmetry import SpinConditioner, spin_between, spin_transforms, symmetry_axis_from_mesh
+from tracker.symmetry import (SpinConditioner, spin_between, spin_transforms, symmetry_axis_from_mesh,
+                              with_spin_of)
 
 FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)
 CYLINDER = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)
@@ -49,6 +50,8 @@ def test_spin_between_finds_the_twist_and_ignores_the_tilt():
     # a tilt about an axis across the symmetry axis, after the twist, is the swing: it leaves the twist
     assert np.allclose(spin_between(T_a, T_b, axis), twist)
     assert np.allclose(spin_between(T_a, T_a @ tilt, axis), 0.0)
+    # a given b's spin: b's twist, not its tilt
+    assert np.allclose(with_spin_of(T_a, T_b, axis, centre), T_a @ spin_transforms(axis, centre, twist))
 
 
 def _at(x: float, y: float = 0.0, z: float = 0.05) -> np.ndarray:

@@ -100,6 +100,21 @@ def spin_between(T_world_a: np.ndarray, T_world_b: np.ndarray, axis: np.ndarray)
     return (twist + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def with_spin_of(T_world_a: np.ndarray, T_world_b: np.ndarray, axis: np.ndarray,
+                 p_object_centre: np.ndarray) -> np.ndarray:
+    """Poses a, each turned about its own axis to have the spin of pose b (a's tilt and position kept).
+
+    Args:
+        T_world_a, T_world_b: array, shape (N, 4, 4).
+        axis: array, shape (3,), unit, object frame.
+        p_object_centre: array, shape (3,), a point on the axis, object frame.
+
+    Returns:
+        array, shape (N, 4, 4).
+    """
+    return T_world_a @ spin_transforms(axis, p_object_centre, spin_between(T_world_a, T_world_b, axis))
+
+
 class SpinConditioner:
     """Sets the unobservable spin of a symmetric object to its most likely value given the rest of the motion.
 
