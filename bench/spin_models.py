@@ -61,7 +61,8 @@ def main() -> int:
         for w in args.simulate:
             world_from_spec(w)
     except (ValueError, BadInput) as exc:
-        raise SystemExit(f"--simulate: {exc}") from None
+        print(f"spin_models: --simulate: {exc}", file=sys.stderr)
+        return 2
     simulated = [f"pybullet {w}" for w in args.simulate]
     names = ["tracker", "friction cone", "mean of the limits", "rolling", "moment", "moment, even pressure", "expert",
              "none", *simulated]

@@ -106,16 +106,20 @@ def main() -> int:
 
     try:
         world_from_spec(args.world)
+        sets = {s: [str(p) for p in trial_dirs(s)] for s in args.sets}
     except (ValueError, BadInput) as exc:
-        raise SystemExit(f"--world: {exc}") from None
+        print(f"track_simulated_spin: {exc}", file=sys.stderr)
+        return 2
     print(f"standing spin simulated in {args.world}; particles={args.particles} seed={args.seed}")
     print(f"{'set':<28} {'trials':>6} {'mean E_t (mm)':>14} {'worst E_t (mm)':>15} {'never lost':>11}"
           f" {'upright: final spin error (rad)':>32}")
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for s in args.sets:
-            paths = [str(p) for p in trial_dirs(s)]
-            results = list(pool.map(track_one, paths, [args.world] * len(paths), [args.particles] * len(paths),
-                                    [args.seed] * len(paths)))
+        for s, paths in sets.items():
+            results = []
+            for r in pool.map(track_one, paths, [args.world] * len(paths), [args.particles] * len(paths),
+                              [args.seed] * len(paths)):
+                results.append(r)
+                print(f"{Path(s).name}: {len(results)}/{len(paths)} tracked", file=sys.stderr, flush=True)
             E, seen = np.stack([r["E"] for r in results]), np.stack([r["E_seen"] for r in results])
             twists = [r["final_twist"] for r in results if r["final_twist"] is not None]
             print(f"{Path(s).name:<28} {len(results):>6} {E.mean() * 1000:>14.2f} {E.max() * 1000:>15.1f}"
