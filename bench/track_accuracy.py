@@ -63,17 +63,26 @@ def main() -> int:
     parser.add_argument("--dropout", type=int, nargs=2, default=None, metavar=("A", "B"))
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
+    from predictors.errors import BadInput
     from predictors.trial import trial_dirs
 
+    try:
+        sets = {s: [str(p) for p in trial_dirs(s)] for s in args.sets}
+    except BadInput as exc:
+        print(f"track_accuracy: {exc}", file=sys.stderr)
+        return 2
     dropout = tuple(args.dropout) if args.dropout else None
     print(f"motion={args.motion} particles={args.particles} seed={args.seed} dropout={dropout}")
     print(f"{'set':<28} {'trials':>6} {'mean E_t (mm)':>14} {'worst E_t (mm)':>15} {'never lost':>11}"
           + (f" {'E_t at ' + str(dropout[1]) + ' (mm)':>16}" if dropout else ""))
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for s in args.sets:
-            paths = [str(p) for p in trial_dirs(s)]
-            results = list(pool.map(track_one, paths, [args.particles] * len(paths), [args.motion] * len(paths),
-                                    [args.seed] * len(paths), [dropout] * len(paths)))
+        for s, paths in sets.items():
+            try:
+                results = list(pool.map(track_one, paths, [args.particles] * len(paths), [args.motion] * len(paths),
+                                        [args.seed] * len(paths), [dropout] * len(paths)))
+            except BadInput as exc:  # a trial that will not load: say which, as the CLI does
+                print(f"track_accuracy: {exc}", file=sys.stderr)
+                return 2
             E = np.stack([r["E"] for r in results])
             kept = int(np.sum(E.max(axis=1) < LOST))
             worst = [f"{r['trial']}:{r['E'].max() * 1000:.0f}" for r in results if r["E"].max() >= LOST]
