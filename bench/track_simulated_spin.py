@@ -124,10 +124,18 @@ def main() -> int:
             twists = [r["final_twist"] for r in results if r["final_twist"] is not None]
             print(f"{Path(s).name:<28} {len(results):>6} {E.mean() * 1000:>14.2f} {E.max() * 1000:>15.1f}"
                   f" {int(np.sum(E.max(axis=1) < LOST)):>5}/{len(results):<5}"
-                  f" {np.mean(twists) if twists else float('nan'):>12.3f} ({len(twists)} trials)", flush=True)
+                  f" {np.mean(twists) if twists else float('nan'):>12.3f} ({len(twists)} trials)"
+                  + _lost(paths, E), flush=True)
             print(f"{'  spin from the truth':<28} {len(results):>6} {seen.mean() * 1000:>14.2f}"
-                  f" {seen.max() * 1000:>15.1f} {int(np.sum(seen.max(axis=1) < LOST)):>5}/{len(results):<5}", flush=True)
+                  f" {seen.max() * 1000:>15.1f} {int(np.sum(seen.max(axis=1) < LOST)):>5}/{len(results):<5}"
+                  + _lost(paths, seen), flush=True)
     return 0
+
+
+def _lost(paths: list[str], E: np.ndarray) -> str:
+    """The lost trials and their worst frames, as bench/track_accuracy.py lists them."""
+    lost = [f"{Path(p).name}:{e.max() * 1000:.0f}" for p, e in zip(paths, E) if e.max() >= LOST]
+    return f"  lost: {' '.join(lost)}" if lost else ""
 
 
 if __name__ == "__main__":

@@ -19,10 +19,21 @@ def world_from_spec(spec: str) -> WorldProfile:
 
     Args:
         spec: ``WORLD`` (``real``, ``virtual`` or a profile's path), ``WORLD:com-on-axis`` (every centre of
-            mass at the geometric centre) or ``WORLD:com-of-OTHER`` (OTHER's centres of mass).
+            mass at the geometric centre), ``WORLD:com-of-OTHER`` (OTHER's centres of mass) or
+            ``WORLD:com-OBJECT=X,Y,Z`` (OBJECT's centre of mass X, Y, Z metres from its geometric centre, in
+            its frame; the others as in WORLD).
     """
     name, _, option = spec.partition(":")
     world = load_world(name)
+    if option.startswith("com-") and "=" in option:
+        obj, _, values = option[len("com-"):].partition("=")
+        try:
+            offset = np.array([float(v) for v in values.split(",")])
+        except ValueError:
+            offset = np.zeros(0)
+        if not obj or offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"{spec}: com-OBJECT=X,Y,Z needs an object name and three finite numbers")
+        return dataclasses.replace(world, com_offsets={**world.com_offsets, obj: offset})
     if option == "com-on-axis":
         return dataclasses.replace(world, com_offsets={}, com_seed=None, com_offset_radius=0.0)
     if option.startswith("com-of-"):

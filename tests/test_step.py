@@ -22,6 +22,17 @@ def test_world_variants_move_only_the_centres_of_mass():
         world_from_spec("real:heavy")
 
 
+def test_a_world_variant_can_place_one_objects_centre_of_mass():
+    real = load_world("real")
+    moved = world_from_spec("real:com-cylinder=0.001,-0.002,0.0")
+    np.testing.assert_array_equal(moved.com_offset("cylinder"), [0.001, -0.002, 0.0])
+    np.testing.assert_array_equal(moved.com_offset("box"), real.com_offset("box"))
+    assert moved.ground_friction == real.ground_friction
+    for bad in ("real:com-cylinder=1,2", "real:com-=1,2,3", "real:com-cylinder=1,nan,3", "real:com-cylinder=a,b,c"):
+        with pytest.raises(ValueError, match="three finite numbers"):
+            world_from_spec(bad)
+
+
 def test_a_step_from_the_true_pose_in_the_recording_world_lands_near_the_next_true_pose():
     from pathlib import Path
 
