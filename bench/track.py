@@ -43,7 +43,7 @@ class _BaselineRenderer:
 
 def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baseline: bool, seed: int = 0) -> float:
     rng = np.random.default_rng(seed)
-    motion = motion_model("physics", trial.mesh, trial.finger, rng=rng)
+    motion = motion_model("physics", trial.mesh, trial.finger, rng=rng, trial=trial)
     renderer = _BaselineRenderer(trial.mesh, trial.camera) if baseline else None
     n = n_frames + 1
     start = time.perf_counter()

@@ -36,7 +36,7 @@ def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[
         a, b = dropout
         frames = [np.zeros_like(f) if a <= k <= b else f for k, f in enumerate(frames)]
     rng = np.random.default_rng(seed)
-    model = motion_model(motion, trial.mesh, trial.finger, rng=rng)
+    model = motion_model(motion, trial.mesh, trial.finger, rng=rng, trial=trial)
     result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                    color=np.asarray(trial.meta["object"]["color"]), motion=model,

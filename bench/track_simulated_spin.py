@@ -1,16 +1,16 @@
-"""Tracking accuracy with a standing symmetric object's spin taken from a one-step simulation (diagnostic).
+"""Tracking accuracy with a standing symmetric object's spin simulated in a world of one's choice (diagnostic).
 
     python bench/track_simulated_spin.py SET... --world virtual:com-of-real [--particles 200] [--seed 0] [--jobs 2]
 
-The silhouette cannot show a cylinder's spin about its axis; the tracker takes it from quasi-static
-mechanics (tracker/quasi_static.py). Here, while the object stands and the finger touches it, the spin of
-each step comes instead from one step of a pybullet simulation in ``--world`` (see sim/step.py for the
-``:com-on-axis`` and ``:com-of-OTHER`` variants), started at the filter's estimate — levelled, set on the
-table and moved to just touch the finger, since the estimate is off by millimetres — with the arm
-following its recorded joints. With ``virtual:com-of-real`` this is an oracle: the virtual world's wrong
-friction and masses, but the real objects' (hidden) centres of mass. It shows what the tracks would gain
-from a known centre of mass, not something the tracker can do. Printed per set as in
-bench/track_accuracy.py, plus the spin error at the last frame of the trials that stay upright.
+The silhouette cannot show a cylinder's spin about its axis. While the object stands and the finger
+touches it, the shipped tracker takes that spin from one step of a pybullet simulation in the virtual
+world with the centre of mass calibrated in configs/tracking.yaml (tracker/simulated_spin.py), and from
+quasi-static mechanics otherwise (tracker/quasi_static.py). This runs the same tracker with the step
+simulated in ``--world`` instead (see sim/step.py for the ``:com-on-axis``, ``:com-of-OTHER`` and
+``:com-OBJECT=X,Y,Z`` variants). With ``virtual:com-of-real`` it is an oracle: the virtual world's wrong
+friction and masses, but the real objects' hidden centres of mass — what a perfectly calibrated centre
+of mass would give, not something the tracker can do. Printed per set as in bench/track_accuracy.py,
+plus the spin error at the last frame of the trials that stay upright.
 """
 
 from __future__ import annotations
@@ -27,47 +27,13 @@ LOST = 0.02  # metres
 
 def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
-    from predictors.se3 import transform_from_rotation_translation, turn_about_vertical
     from predictors.trial import load_trial
     from sim.step import StepSimulator, world_from_spec
     from tracker.quasi_static import QuasiStaticSpin
+    from tracker.simulated_spin import SimulatedSpin
     from tracker.symmetry import spin_between, with_spin_of
     from tracker.tracking import motion_model, track
     from tracker.video import read_video
-
-    class SimulatedSpin(QuasiStaticSpin):
-        """QuasiStaticSpin with the standing spin from a simulated step."""
-
-        def __init__(self, mesh, base: QuasiStaticSpin, simulator: StepSimulator, joints: np.ndarray) -> None:
-            super().__init__(mesh, base.axis, base.p_object_centre, base.contact, base.fallback, mu=base.mu,
-                             finger_mu=base.finger_mu, contact_gap=base.contact_gap)
-            self.simulator, self.joints, self.t = simulator, joints, 0
-            self._prev2 = None
-
-        def most_likely_spin(self, T, T_prev, T_prev2, T_finger_prev, T_finger):
-            self._prev2, self.t = T_prev2, self.t + 1  # called once per filter step
-            return super().most_likely_spin(T, T_prev, T_prev2, T_finger_prev, T_finger)
-
-        def _standing_spin(self, T_prev, T_world_finger_prev, T_world_finger, p_world_axis_prev, d, omega_now):
-            depth, _, n_object = self.contact.contact(T_prev, T_world_finger_prev)
-            if float(depth) < -self.contact_gap:
-                return None
-            self.steps["rolls on the finger"] += 1
-            starts = []
-            for T in (self._prev2, T_prev):  # levelled about the axis point, its turn about the vertical kept
-                yaw = float(turn_about_vertical(T[:3, :3]))
-                R = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-                p_world_axis = T[:3, :3] @ self.p_object_centre + T[:3, 3]
-                starts.append(transform_from_rotation_translation(R, p_world_axis - R @ self.p_object_centre))
-            shift = np.zeros(3)
-            shift[2] = -float((self.p_object_vertices @ starts[1][:3, :3].T + starts[1][:3, 3])[:, 2].min())
-            n_world = (T_prev[:3, :3] @ n_object)[:2]
-            if np.linalg.norm(n_world) > 1e-9:  # just touching the finger
-                shift[:2] = -float(depth) * n_world / np.linalg.norm(n_world)
-            for L in starts:
-                L[:3, 3] += shift
-            T_next = self.simulator.step(starts[0], starts[1], self.joints[self.t - 1], self.joints[self.t])
-            return float(turn_about_vertical(T_next[:3, :3] @ starts[1][:3, :3].T))
 
     trial = load_trial(path)
     frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
@@ -75,13 +41,14 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     motion = motion_model("physics", trial.mesh, trial.finger, rng=rng)
     if not isinstance(motion.spin, QuasiStaticSpin):
         raise SystemExit(f"{path}: not a symmetric object with the quasi-static spin")
-    simulator = StepSimulator(world_from_spec(world_spec), trial)
-    motion.spin = SimulatedSpin(trial.mesh, motion.spin, simulator, trial.joints)
+    # the shipped tracker's simulated spin (tracker/simulated_spin.py), in the world asked for
+    motion.spin = SimulatedSpin(trial.mesh, motion.spin, StepSimulator(world_from_spec(world_spec), trial),
+                                trial.T_world_finger, trial.joints)
     result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                    color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=particles, rng=rng,
                    joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
-    simulator.close()
+    motion.spin.close()
     T_true, T = trial.ground_truth(), result.T_world_object
     points = metric_points(trial.mesh)
     E, _ = errors_and_ranges(T, T_true, points)

@@ -19,9 +19,11 @@ own_motion_fraction: 0.0    # share of candidates around each particle's own las
                             # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
 condition_spin: true        # after each step, a symmetric object's spin (invisible) becomes the expert's most
                             # likely spin given the estimated translation and tilt (tracker/symmetry.py)
-spin_model: quasi_static    # while it stands on an end and the finger touches it: the spin for which the table's
-                            # friction has no moment about the finger (tracker/quasi_static.py); else, and with
-                            # "energy" always, the Boltzmann expert's most likely spin
+spin_model: simulated       # while it stands on an end and the finger touches it: for an object in centres_of_mass,
+                            # one step simulated in spin_world from the estimate (tracker/simulated_spin.py); else
+                            # ("quasi_static" always) the spin for which the table's friction has no moment about
+                            # the finger (tracker/quasi_static.py); otherwise, and with "energy" always, the
+                            # Boltzmann expert's most likely spin
 spin_limits: cone           # quasi_static, standing: the finger's friction cone picks rolling or the zero-moment
                             # spin; "mean" takes their mean. On ground truth (bench/spin_models.py, seeds 102/103)
                             # the mean is closer (0.20 against 0.25 rad of summed spin per trial), but tracking
@@ -31,6 +33,12 @@ finger_mu: 0.25             # the finger's friction coefficient for quasi_static
                             # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f;
                             # on ground truth (bench/spin_models.py --finger-mu, seeds 102/103) 0.2 / 0.25 / 0.4 leave
                             # the summed spin 0.22 / 0.23 / 0.25 rad off per trial on average
+spin_world: virtual         # the mis-tuned simulator (configs/worlds/virtual.yaml), with the centres of mass below
+centres_of_mass:            # metres from the geometric centre, object frame; calibrated from tracks, never from truth
+  cylinder: [0.0007, -0.0049, 0.0]  # python bench/com_fit.py dev3_cylinder dev4_cylinder: the shipped tracker's tracks
+                            # (video only) of 40 development pushes (seeds 102, 103), each tilted step simulated with
+                            # 116 candidates; the quadratic fit's minimum across the axis, (0.66, -4.91) mm. Along the
+                            # axis the fit is flat and lands outside its grid (20 mm), so it is left at the centre
 physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
   C_f: 4.4                  # table friction (physics.yaml: 4.0, mu 0.41): at 4.4 (mu 0.45) the expert tilts an upright
                             # cylinder rather than slide it from a push ~78 mm high instead of ~86 mm. Seeds 102 / 103,

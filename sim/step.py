@@ -1,4 +1,8 @@
-"""One step of a push, simulated from a given object pose and velocity (a diagnostic of the spin models)."""
+"""One step of a push, simulated from a given object pose and velocity.
+
+The tracker takes a standing symmetric object's spin, which no silhouette shows, from such a step
+(tracker/simulated_spin.py); the benches use it to compare spin models and to fit centres of mass.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from predictors.se3 import pq_from_transform
 from sim._pybullet import pb
-from sim.objects import load_object
+from sim.objects import ObjectSpec, builtin_object_names, load_object
 from sim.scene import PushScene, load_scene_config
 from sim.worlds import WorldProfile, load_world
 
@@ -45,6 +49,24 @@ def world_from_spec(spec: str) -> WorldProfile:
     return world
 
 
+def object_of_trial(trial) -> ObjectSpec:
+    """The object a trial pushed, as the simulator builds it: the built-in object of that name (with its
+    collision primitive), else the trial's own mesh, colliding as its convex hull.
+
+    Raises:
+        ValueError: an object that is not built in and has no positive mass in meta.json.
+    """
+    meta = trial.meta["object"]
+    name = str(meta["name"])
+    if name in builtin_object_names():
+        return load_object(name)
+    mass = meta.get("mass")
+    if not isinstance(mass, (int, float)) or not np.isfinite(mass) or mass <= 0:
+        raise ValueError(f"{trial.path}: simulating object {name!r} needs its mass in meta.json")
+    color = tuple(float(c) for c in meta.get("color", (0.5, 0.5, 0.5)))
+    return ObjectSpec(name, trial.mesh, float(mass), color, "mesh", source=str(trial.path))
+
+
 class StepSimulator:
     """One step of a trial's push in a world, started wherever it is asked to start.
 
@@ -53,7 +75,10 @@ class StepSimulator:
 
     Args:
         world: the world profile to simulate in.
-        trial: the trial (``predictors.trial.Trial``, with joints.txt).
+        trial: the trial (``predictors.trial.Trial``, with joints.txt); its ground truth is never read.
+
+    Raises:
+        ValueError: no joints.txt, or an object it cannot build (:func:`object_of_trial`).
     """
 
     def __init__(self, world: WorldProfile, trial) -> None:
@@ -61,8 +86,12 @@ class StepSimulator:
             raise ValueError(f"{trial.path}: simulating its steps needs joints.txt")
         self.dt = float(trial.meta["dt"])
         self.substeps = int(round(world.physics_hz * self.dt))
-        self.scene = PushScene(world, load_object(trial.meta["object"]["name"]), load_scene_config())
-        self.scene.build(trial.ground_truth()[0], trial.joints[0])
+        cfg = load_scene_config()
+        base = trial.meta.get("arm", {}).get("base_xyz")
+        if base is not None:  # where this trial's arm stood
+            cfg = {**cfg, "arm": {**cfg["arm"], "base_xyz": [float(v) for v in base]}}
+        self.scene = PushScene(world, object_of_trial(trial), cfg)
+        self.scene.build(trial.T_world_object_initial, trial.joints[0])
 
     def close(self) -> None:
         self.scene.close()

@@ -35,6 +35,11 @@ def test_the_shipped_settings_reach_the_filter_and_its_expert():
     ("spin_limits: halfway\n", "spin_limits must be one of cone, mean"),
     ("wobble: 1\n", "unknown key wobble"),
     ("physics: 3\n", "physics must be a mapping"),
+    ("centres_of_mass: [1, 2, 3]\n", "centres_of_mass must map object names"),
+    ("centres_of_mass:\n  cylinder: [0.001, 0.002]\n", r"centres_of_mass\.cylinder must be \[x, y, z\]"),
+    ("centres_of_mass:\n  cylinder: [0.001, .nan, 0.0]\n", r"centres_of_mass\.cylinder must be \[x, y, z\]"),
+    ("centres_of_mass:\n  cylinder: [true, 0.0, 0.0]\n", r"centres_of_mass\.cylinder must be \[x, y, z\]"),
+    ("spin_world: 3\n", "spin_world must be a string"),
 ])
 def test_bad_settings_name_the_file(tmp_path, text, message):
     path = tmp_path / "tracking.yaml"

@@ -295,7 +295,8 @@ def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, mod
     rng = _rng(seed, _TRACK, index)
     camera = trial.camera
     frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height)
-    motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model)
+    motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model,
+                          trial=trial)
     base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0])
     result = track(frames, camera=camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,

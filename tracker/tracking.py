@@ -124,7 +124,7 @@ MOTIONS = ("physics", "poe", "cv")
 
 
 def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
-                 model: str | None = None, settings: MotionSettings | None = None) -> MotionModel:
+                 model: str | None = None, settings: MotionSettings | None = None, trial=None) -> MotionModel:
     """The filter's motion model by name.
 
     Args:
@@ -135,6 +135,9 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         rng: draws the expert's points.
         model: a saved model (.npz), for ``poe``.
         settings: the proposal and the expert's constants (default: configs/tracking.yaml).
+        trial: the trial being tracked (``predictors.trial.Trial``), for ``spin_model: simulated``, which
+            simulates its object, arm and finger; without it, or without its joints, that falls back to
+            ``quasi_static``.
 
     Raises:
         BadInput: an unknown kind, ``poe`` without what it needs, or a bad configuration.
@@ -168,7 +171,7 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         if axis is not None:
             centre = np.asarray(mesh.center_mass, dtype=float)
             spin = SpinConditioner(expert, axis, centre)
-            if s.spin_model == "quasi_static":
+            if s.spin_model in ("quasi_static", "simulated"):
                 from predictors.finger_contact import FingerContact
                 from tracker.quasi_static import QuasiStaticSpin
 
@@ -176,6 +179,8 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
                 spin = QuasiStaticSpin(mesh, axis, centre, contact, spin, mu=config.C_f / config.gravity,
                                        finger_mu=s.finger_mu, limits=s.spin_limits,
                                        contact_gap=config.finger_contact)
+            if s.spin_model == "simulated":
+                spin = _simulated_spin(spin, mesh, trial, s) or spin
     proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
                                                                   s.sigma_vertical),
                     sigma_rotation=(s.sigma_tilt, s.sigma_tilt, s.sigma_rotation), own_motion_fraction=s.own_motion_fraction, spin=spin)
@@ -185,3 +190,34 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
 
         return ProductMotion(expert, PoEModel.load(model), mesh, finger, **proposal)
     return PhysicsMotion(expert, expert.p_object_centroid, **proposal)
+
+
+def _simulated_spin(base, mesh: trimesh.Trimesh, trial, settings: MotionSettings):
+    """``base`` with the standing spin simulated (tracker/simulated_spin.py), or None when the trial cannot
+    be simulated: none given, no joints, or an object without a calibrated centre of mass.
+
+    Raises:
+        BadInput: ``spin_world`` is not a world profile.
+    """
+    if trial is None or trial.joints is None:
+        return None
+    name = str(trial.meta["object"]["name"])
+    if name not in settings.centres_of_mass:
+        return None
+    import dataclasses
+
+    from predictors.errors import BadInput
+    from sim.step import StepSimulator, world_from_spec
+    from tracker.simulated_spin import SimulatedSpin
+
+    try:
+        world = world_from_spec(settings.spin_world)
+    except ValueError as exc:
+        raise BadInput(settings.source or "configs/tracking.yaml", f"spin_world: {exc}") from None
+    world = dataclasses.replace(world, com_offsets={**world.com_offsets,
+                                                    name: np.asarray(settings.centres_of_mass[name], dtype=float)})
+    try:
+        simulator = StepSimulator(world, trial)
+    except ValueError as exc:
+        raise BadInput(trial.path, str(exc)) from None
+    return SimulatedSpin(mesh, base, simulator, trial.T_world_finger, trial.joints)

@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
 
     def run_filter(observe: bool, label: str):
-        motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model)
+        motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial)
         with Progress(n - 1, label) as bar:
             result = track(frames if observe else None, camera=camera, mesh=trial.mesh, finger=trial.finger,
                            T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,

@@ -1,0 +1,92 @@
+"""tracker/simulated_spin.py: a standing cylinder's spin from one simulated step, given its centre of mass."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from predictors.errors import BadInput
+from predictors.se3 import turn_about_vertical
+from predictors.trial import load_trial
+from sim.objects import load_object
+from sim.record import record_set
+from sim.scene import load_scene_config
+from sim.step import StepSimulator, world_from_spec
+from tracker.motion_config import load_motion_settings
+from tracker.quasi_static import QuasiStaticSpin
+from tracker.simulated_spin import SimulatedSpin
+from tracker.symmetry import spin_transforms
+from tracker.tracking import motion_model
+
+
+@pytest.fixture(scope="module")
+def cylinder_trial(tmp_path_factory):
+    """A real-world push of the upright cylinder, no video (seed 7: it stands all along and turns 2 rad)."""
+    [path] = record_set(tmp_path_factory.mktemp("cylinder"), load_object("cylinder"), world_from_spec("real"),
+                        load_scene_config(), trials=1, seed=7, video=False)
+    return load_trial(path)
+
+
+def _summed_spin_error(spin: SimulatedSpin, trial) -> float:
+    """The spin's error summed over the trial, each step given the true poses before it (radians)."""
+    T, Tf = trial.ground_truth(), trial.T_world_finger
+    total = 0.0
+    for t in range(2, len(T) - 1):
+        turn = spin.most_likely_spin(T[t + 1], T[t], T[t - 1], Tf[t], Tf[t + 1])
+        T_turned = T[t + 1] @ spin_transforms(spin.axis, spin.p_object_centre, np.array([turn]))[0]
+        total += float(turn_about_vertical(T_turned[:3, :3] @ T[t + 1, :3, :3].T))
+    return total
+
+
+def test_with_the_true_centre_of_mass_the_simulated_spin_follows_the_truth(cylinder_trial):
+    base = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=np.random.default_rng(0)).spin
+    assert type(base) is QuasiStaticSpin  # no trial given: nothing to simulate
+    errors = {}
+    for world in ("real", "real:com-on-axis"):
+        spin = SimulatedSpin(cylinder_trial.mesh, base, StepSimulator(world_from_spec(world), cylinder_trial),
+                             cylinder_trial.T_world_finger, cylinder_trial.joints)
+        try:
+            errors[world] = _summed_spin_error(spin, cylinder_trial)
+        finally:
+            spin.close()
+        assert spin.steps["simulated"] > 100  # of 147: standing and touched nearly throughout
+    # measured: -0.16 rad with the recording world's own centre of mass, -0.53 with it moved to the axis,
+    # of a true spin of 2.0 rad; a wrong step index or starting pose gives errors of the order of the spin
+    assert abs(errors["real"]) < 0.25
+    assert abs(errors["real"]) < 0.5 * abs(errors["real:com-on-axis"])
+
+
+def test_the_motion_model_simulates_only_what_it_can(cylinder_trial):
+    shipped = load_motion_settings()
+    assert shipped.spin_model == "simulated" and "cylinder" in shipped.centres_of_mass
+    rng = np.random.default_rng(0)
+    simulated = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, trial=cylinder_trial)
+    assert isinstance(simulated.spin, SimulatedSpin)
+    simulated.spin.close()
+    uncalibrated = dataclasses.replace(shipped, centres_of_mass={})
+    spin = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, settings=uncalibrated,
+                        trial=cylinder_trial).spin
+    assert type(spin) is QuasiStaticSpin
+    no_joints = dataclasses.replace(cylinder_trial, joints=None)
+    spin = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, trial=no_joints).spin
+    assert type(spin) is QuasiStaticSpin
+
+
+def test_a_bad_spin_world_names_the_setting(cylinder_trial):
+    settings = dataclasses.replace(load_motion_settings(), spin_world="virtual:heavy")
+    with pytest.raises(BadInput, match="spin_world: virtual:heavy: unknown option"):
+        motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=np.random.default_rng(0),
+                     settings=settings, trial=cylinder_trial)
+
+
+def test_joints_must_match_the_finger_poses(cylinder_trial):
+    base = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=np.random.default_rng(0)).spin
+    simulator = StepSimulator(world_from_spec("virtual"), cylinder_trial)
+    try:
+        with pytest.raises(ValueError, match="150 joint rows for 151 finger poses"):
+            SimulatedSpin(cylinder_trial.mesh, base, simulator, cylinder_trial.T_world_finger,
+                          cylinder_trial.joints[:-1])
+    finally:
+        simulator.close()
