@@ -1,19 +1,21 @@
-"""Can a symmetric object's hidden centre of mass be found from its pushes? (diagnostic for issue 5)
+"""Calibrate a symmetric object's centre of mass from its pushes (issue 5; configs/tracking.yaml).
 
     python bench/com_fit.py SET... [--world virtual] [--poses tracked|truth] [--steps tilted|upright]
         [--grid 0.003] [--radius 0.009] [--heights -0.006 0 0.006 0.012] [--particles 200] [--seed 0] [--jobs 2]
 
-The tracker cannot see a uniformly coloured cylinder's spin about its axis and takes it from mechanics,
-which the centre of mass governs (docs/track.md). This asks whether the pushes reveal it. The poses of
-every trial (``tracked``: the shipped tracker's track from the video, as bench/track_accuracy.py makes
-it; ``truth``: the ground truth, an upper bound) give its steps in contact with the finger that moved
-the object: ``tilted`` steps (the axis more than 2 deg from vertical: toppling, lying, rolling) or
-``upright`` ones. Each step is simulated once from its pose in ``--world`` (sim/step.py: the arm following
-its recorded joints) for every candidate centre of mass — a grid of ``--grid`` metres across the axis
-within ``--radius``, at each of ``--heights`` along it — and scored by the squared distance of the
-simulated from the next pose: the centroid's, plus the axis's turn times the object's radius. Prints the
-candidates best first, the minimum of a quadratic fitted to all the scores, and, for comparison only, the
-recording world's own centre of mass (read from its profile for that line alone).
+No pixel shows a uniformly coloured cylinder's spin about its axis, and the spin a push gives it depends
+mostly on where its centre of mass lies (docs/track.md). This finds the centre of mass from what the
+camera does show. Each trial's poses (``tracked``: tracked from its video as bench/track_accuracy.py does,
+but with the quasi-static spin of an uncalibrated object, so that the calibration does not lean on what
+it calibrates; ``truth``: the ground truth, an upper bound) give its steps in contact with the finger
+that moved the object: ``tilted`` ones (the axis more than 2 deg from vertical: toppling, lying,
+rolling), where an off-axis centre of mass shows in the motion, or ``upright`` ones, where it barely
+does. Each step is simulated from its pose in ``--world`` (sim/step.py: the arm following its recorded
+joints) for every candidate — a grid of ``--grid`` metres across the axis within ``--radius``, at each
+of ``--heights`` along it — and scored by the squared distance of the simulated from the next pose: the
+centroid's, plus the axis's turn times the object's radius. Prints the candidates best first, the
+minimum of a quadratic fitted to all scores (the calibration), and, for comparison only, the recording
+world's own centre of mass, read from its profile for that line alone.
 """
 
 from __future__ import annotations
@@ -44,15 +46,19 @@ def poses_of(path: str, source: str, particles: int, seed: int) -> np.ndarray:
     trial = load_trial(path)
     if source == "truth":
         return trial.ground_truth()
+    from tracker.motion_config import load_motion_settings
     from tracker.tracking import motion_model, track
     from tracker.video import read_video
 
     frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
     rng = np.random.default_rng(seed)
+    # tracked as an object with no calibrated centre of mass is (configs/tracking.yaml's quasi-static spin):
+    # the calibration must not lean on what it calibrates
+    uncalibrated = dataclasses.replace(load_motion_settings(), spin_model="quasi_static")
+    motion = motion_model("physics", trial.mesh, trial.finger, rng=rng, settings=uncalibrated)
     result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                   color=np.asarray(trial.meta["object"]["color"]),
-                   motion=motion_model("physics", trial.mesh, trial.finger, rng=rng), n_particles=particles,
+                   color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=particles,
                    rng=rng, joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
     return result.T_world_object
 
