@@ -90,3 +90,32 @@ def test_joints_must_match_the_finger_poses(cylinder_trial):
                           cylinder_trial.joints[:-1])
     finally:
         simulator.close()
+
+
+def test_the_simulated_step_and_the_proposal_around_it_follow_the_push(cylinder_trial):
+    from tracker.motion import Particles
+
+    T, Tf = cylinder_trial.ground_truth(), cylinder_trial.T_world_finger
+    motion = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=np.random.default_rng(0),
+                          trial=cylinder_trial)
+    try:
+        # in the recording world the simulated step from the true poses lands on the next true pose; in
+        # the tracker's (virtual, calibrated) world, near it
+        exact = SimulatedSpin(cylinder_trial.mesh, motion.spin, StepSimulator(world_from_spec("real"), cylinder_trial),
+                              Tf, cylinder_trial.joints)
+        for t in (40, 80, 120):
+            moved = np.linalg.norm(T[t + 1, :3, 3] - T[t, :3, 3])
+            assert np.linalg.norm(exact.simulated_step(T[t - 1], T[t], Tf[t], Tf[t + 1])[:3, 3] - T[t + 1, :3, 3]) \
+                < 0.3 * moved
+            assert np.linalg.norm(motion.spin.simulated_step(T[t - 1], T[t], Tf[t], Tf[t + 1])[:3, 3]
+                                  - T[t + 1, :3, 3]) < moved
+        exact.close()
+        n, t = 50, 80
+        particles = Particles(np.repeat(T[t][None], n, axis=0), np.repeat(T[t - 1][None], n, axis=0),
+                              np.full(n, -np.log(n)))
+        T_next, log_w = motion.propose_simulated(particles, Tf[t], Tf[t + 1], rng=np.random.default_rng(1))
+        assert np.all(log_w == 0) and np.all(np.isfinite(T_next))
+        centre = motion.spin.simulated_step(T[t - 1], T[t], Tf[t], Tf[t + 1])[:3, 3]
+        assert np.linalg.norm(T_next[:, :3, 3].mean(axis=0) - centre) < 0.002
+    finally:
+        motion.spin.close()

@@ -118,3 +118,54 @@ def test_a_frame_explained_badly_is_proposed_again_wider(retry):
         assert error < 0.008 and pf.retries >= 1, error
     else:
         assert error > 0.02 and pf.retries == 0, error
+
+
+class _NoDensity:
+    """A flat density over q (stands in for a density expert): only the proposal decides."""
+
+    def log_density(self, T, T_prev, Tf, q):
+        return np.zeros(q.shape[:-1])
+
+    def apply_motion(self, T, q):
+        from tracker.motion import apply_motion_about
+
+        return apply_motion_about(T[..., :3, 3], T, q)
+
+    def most_likely_motion(self, T, T_prev, Tf, *, rng, T_world_finger=None, window_scale=1.0):
+        return np.zeros(6)  # a quasi-static expert that foresees no motion
+
+
+class _SimulatorThatKnows:
+    """Stands in for tracker/simulated_spin.py's simulator: the step it simulates lands on ``target``."""
+
+    axis, p_object_centre = np.array([0.0, 0.0, 1.0]), np.zeros(3)
+
+    def __init__(self, target):
+        self.target, self.calls = target, 0
+
+    def simulated_step(self, T_prev, T, Tf_prev, Tf):
+        self.calls += 1
+        out = np.array(T, dtype=float)
+        out[:3, 3] = self.target
+        return out
+
+    def most_likely_spin(self, *args):
+        return 0.0
+
+
+@pytest.mark.parametrize("simulated", [True, False])
+def test_a_badly_explained_frame_is_proposed_again_around_the_simulated_step(simulated):
+    target = np.array([0.03, 0.0, 0.0])
+    spin = _SimulatorThatKnows(target)
+    motion = PhysicsMotion(_NoDensity(), np.zeros(3), sigma_translation=0.002, sigma_rotation=1e-6, spin=spin)
+    pf = ParticleFilter(motion, np.eye(4), n_particles=100, rng=np.random.default_rng(0), retry_margin=2.0,
+                        retry_spreads=(), retry_simulated=simulated)
+    for _ in range(5):  # at rest: a reference of well explained frames
+        pf.step(np.eye(4), np.eye(4), _jump_likelihood(np.zeros(3)))
+    calls = spin.calls
+    result = pf.step(np.eye(4), np.eye(4), _jump_likelihood(target))
+    error = np.linalg.norm(result.T_world_object[:3, 3] - target)
+    if simulated:
+        assert error < 0.004 and spin.calls == calls + 1 and pf.retries == 1, error
+    else:
+        assert error > 0.02 and spin.calls == calls and pf.retries == 0, error

@@ -98,11 +98,14 @@ class ParticleFilter:
             model did not foresee (a cylinder that topples falls 60° in 4–6 frames). None: never retry.
         retry_spreads: the widening factors.
         retry_window: informative frames in the reference median.
+        retry_simulated: retry first around the motion model's simulated step, when it has one
+            (``propose_simulated``), before widening.
     """
 
     def __init__(self, motion: MotionModel, T_world_object_initial: np.ndarray, *, n_particles: int,
                  rng: np.random.Generator, resample_fraction: float = 0.5, retry_margin: float | None = None,
-                 retry_spreads: tuple[float, ...] = (3.0, 9.0), retry_window: int = 10) -> None:
+                 retry_spreads: tuple[float, ...] = (3.0, 9.0), retry_window: int = 10,
+                 retry_simulated: bool = True) -> None:
         if n_particles < 1:
             raise ValueError("n_particles must be positive")
         self.motion = motion
@@ -111,6 +114,7 @@ class ParticleFilter:
         self.retry_margin = retry_margin
         self.retry_spreads = tuple(float(f) for f in retry_spreads)
         self.retry_window = int(retry_window)
+        self.retry_simulated = bool(retry_simulated)
         self._recent_best: list[float] = []
         self.retries = 0  # steps proposed again, for the record
         T0 = np.broadcast_to(np.asarray(T_world_object_initial, dtype=float), (n_particles, 4, 4)).copy()
@@ -141,12 +145,15 @@ class ParticleFilter:
         best = _best(ll) if informative else 0.0
         if informative and self.retry_margin is not None:
             reference = float(np.median(self._recent_best)) if self._recent_best else -np.inf
-            for widening in self.retry_spreads:
+            # first around a simulated step, where the motion model has a simulator; then wider
+            retries = ([None] if self.retry_simulated and hasattr(self.motion, "propose_simulated") else []) \
+                + list(self.retry_spreads)
+            for widening in retries:
                 if best >= reference - self.retry_margin:
                     break
                 self.retries += 1
                 wider = self._propose(T_world_finger, T_world_finger_next, log_likelihood, widening)
-                if _best(wider[3]) > best:
+                if wider is not None and _best(wider[3]) > best:
                     T_next, log_weight, bad, ll = wider
                     best = _best(ll)
             self._recent_best = (self._recent_best + [best])[-self.retry_window:]
@@ -177,13 +184,20 @@ class ParticleFilter:
         return StepResult(estimate, ess, informative, best, spread, resampled, T_best)
 
     def _propose(self, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
-                 log_likelihood: Callable[[np.ndarray], np.ndarray] | None, spread: float
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+                 log_likelihood: Callable[[np.ndarray], np.ndarray] | None, spread: float | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None:
         """Move the particles and score them: poses (N, 4, 4), log weights before the likelihood (N,),
-        failed particles (N,) bool, and log-likelihoods (N,) or None without an observation."""
+        failed particles (N,) bool, and log-likelihoods (N,) or None without an observation. ``spread``
+        None proposes around the motion model's simulated step instead (None when it has none)."""
         p = self.particles
-        T_next, log_correction = self.motion.propose(p, T_world_finger, T_world_finger_next, rng=self.rng,
-                                                     spread=spread)
+        if spread is None:
+            proposed = self.motion.propose_simulated(p, T_world_finger, T_world_finger_next, rng=self.rng)
+            if proposed is None:
+                return None
+            T_next, log_correction = proposed
+        else:
+            T_next, log_correction = self.motion.propose(p, T_world_finger, T_world_finger_next, rng=self.rng,
+                                                         spread=spread)
         bad = ~np.all(np.isfinite(T_next.reshape(len(p), -1)), axis=1)
         if bad.any():  # a motion model that failed for some particles: keep them where they were
             T_next[bad] = p.T_world_object[bad]

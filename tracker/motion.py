@@ -186,16 +186,22 @@ class PhysicsMotion:
         self.last_q_star = np.zeros(6)
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
-                rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                rng: np.random.Generator, spread: float = 1.0,
+                q_centre: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`MotionModel.propose`; ``q_centre`` (array, shape (6,)) centres the candidates there
+        instead of on the searched q* (:meth:`propose_simulated`)."""
         n, k = len(particles), self.n_candidates
         sigma = self.sigma * spread
         w = particles.weight
         T_mean = average_transforms(particles.T_world_object, w)
         T_mean_prev = average_transforms(particles.T_world_object_prev, w)
-        # a wider proposal searches a wider box too: what it must follow (a fall) lies outside the usual one
-        q_star = np.asarray(self.expert.most_likely_motion(T_mean, T_mean_prev, T_world_finger_next, rng=rng,
-                                                           T_world_finger=T_world_finger, window_scale=spread),
-                            dtype=float)
+        if q_centre is None:
+            # a wider proposal searches a wider box too: what it must follow (a fall) lies outside the usual one
+            q_star = np.asarray(self.expert.most_likely_motion(T_mean, T_mean_prev, T_world_finger_next, rng=rng,
+                                                               T_world_finger=T_world_finger, window_scale=spread),
+                                dtype=float)
+        else:
+            q_star = np.asarray(q_centre, dtype=float)
         self.last_q_star = q_star
         # a mixture proposal g: around q* (where the mean particle's energy is least) and around each
         # particle's own last motion (which covers particles whose contact differs from the mean's)
@@ -210,6 +216,26 @@ class PhysicsMotion:
         choice = _sample_rows(log_r, rng)
         q_chosen = q[np.arange(n), choice]
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
+
+    def propose_simulated(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
+                          *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
+        """Propose around the step a rigid-body simulation gives the weighted mean particle, or None
+        without a simulator (only an object with a simulated spin has one, tracker/simulated_spin.py).
+
+        The expert is quasi-static: once a cylinder tips past its edge, its most likely motion is the whole
+        fall at once, while the real one takes 2–3 frames; a simulation has the inertia the expert lacks.
+        The candidates are drawn around the simulated motion and kept by the same importance resampling, so
+        they remain draws weighted by the expert's density.
+        """
+        simulate = getattr(self.spin, "simulated_step", None)
+        if simulate is None:
+            return None
+        w = particles.weight
+        T_mean = average_transforms(particles.T_world_object, w)
+        T_mean_prev = average_transforms(particles.T_world_object_prev, w)
+        T_next = simulate(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
+        q_centre = motion_between(self.p_object_centre, T_mean, T_next)
+        return self.propose(particles, T_world_finger, T_world_finger_next, rng=rng, q_centre=q_centre)
 
     def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                              T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,

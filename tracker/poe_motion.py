@@ -50,12 +50,14 @@ class ProductMotion(PhysicsMotion):
         self._c_mean = np.zeros(3)
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
-                rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                rng: np.random.Generator, spread: float = 1.0,
+                q_centre: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         T_mean = average_transforms(particles.T_world_object, particles.weight)
         self._step = self.predictor._step_experts(T_mean, T_world_finger[:3, 3], T_world_finger_next[:3, 3],
                                                   self._object, self.T_object_patch)
         self._c_mean = T_mean[:3, :3] @ self.p_object_centre + T_mean[:3, 3]
-        return super().propose(particles, T_world_finger, T_world_finger_next, rng=rng, spread=spread)
+        return super().propose(particles, T_world_finger, T_world_finger_next, rng=rng, spread=spread,
+                               q_centre=q_centre)
 
     def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger: np.ndarray,
                      T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:

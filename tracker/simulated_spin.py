@@ -66,6 +66,21 @@ class SimulatedSpin(QuasiStaticSpin):
         return super().most_likely_spin(T_world_object, T_world_object_prev, T_world_object_prev2,
                                         T_world_finger_prev, T_world_finger)
 
+    def simulated_step(self, T_world_object_prev: np.ndarray, T_world_object: np.ndarray,
+                       T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> np.ndarray:
+        """The pose one step after ``T_world_object`` in the simulation, array, shape (4, 4).
+
+        Started as it is (tilted, toppling, lying), only lifted out of the table if an estimate sinks into
+        it; the finger moves from ``T_world_finger_prev`` to ``T_world_finger``.
+        """
+        T_prev, T = np.array(T_world_object_prev, dtype=float), np.array(T_world_object, dtype=float)
+        lift = -float((self.p_object_vertices @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+        if lift > 0:
+            T_prev[2, 3] += lift
+            T[2, 3] += lift
+        k = self._step_index(T_world_finger_prev, T_world_finger)
+        return self.simulator.step(T_prev, T, self.joints[k - 1], self.joints[k])
+
     def _step_index(self, T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> int:
         """The trial step k whose finger poses are (k − 1, k): the arm's joints are looked up by them."""
         miss = (np.linalg.norm(self.p_world_finger[1:] - T_world_finger[:3, 3], axis=1)
@@ -94,3 +109,4 @@ class SimulatedSpin(QuasiStaticSpin):
         k = self._step_index(T_world_finger_prev, T_world_finger)
         T_next = self.simulator.step(starts[0], starts[1], self.joints[k - 1], self.joints[k])
         return float(turn_about_vertical(T_next[:3, :3] @ starts[1][:3, :3].T))
+
