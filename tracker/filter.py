@@ -98,8 +98,8 @@ class ParticleFilter:
             model did not foresee (a cylinder that topples falls 60° in 4–6 frames). None: never retry.
         retry_spreads: the widening factors.
         retry_window: informative frames in the reference median.
-        retry_simulated: retry first around the motion model's simulated step, when it has one
-            (``propose_simulated``), before widening.
+        retry_simulated: retry first around the motion model's simulated step, when it has one (its
+            ``simulates`` is true; ``propose_simulated``), before widening.
     """
 
     def __init__(self, motion: MotionModel, T_world_object_initial: np.ndarray, *, n_particles: int,
@@ -146,14 +146,14 @@ class ParticleFilter:
         if informative and self.retry_margin is not None:
             reference = float(np.median(self._recent_best)) if self._recent_best else -np.inf
             # first around a simulated step, where the motion model has a simulator; then wider
-            retries = ([None] if self.retry_simulated and hasattr(self.motion, "propose_simulated") else []) \
-                + list(self.retry_spreads)
+            simulates = self.retry_simulated and getattr(self.motion, "simulates", False)
+            retries = ([None] if simulates else []) + list(self.retry_spreads)
             for widening in retries:
                 if best >= reference - self.retry_margin:
                     break
                 self.retries += 1
                 wider = self._propose(T_world_finger, T_world_finger_next, log_likelihood, widening)
-                if wider is not None and _best(wider[3]) > best:
+                if _best(wider[3]) > best:
                     T_next, log_weight, bad, ll = wider
                     best = _best(ll)
             self._recent_best = (self._recent_best + [best])[-self.retry_window:]
@@ -185,16 +185,14 @@ class ParticleFilter:
 
     def _propose(self, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
                  log_likelihood: Callable[[np.ndarray], np.ndarray] | None, spread: float | None
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None:
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """Move the particles and score them: poses (N, 4, 4), log weights before the likelihood (N,),
         failed particles (N,) bool, and log-likelihoods (N,) or None without an observation. ``spread``
-        None proposes around the motion model's simulated step instead (None when it has none)."""
+        None proposes around the motion model's simulated step instead (``propose_simulated``)."""
         p = self.particles
         if spread is None:
-            proposed = self.motion.propose_simulated(p, T_world_finger, T_world_finger_next, rng=self.rng)
-            if proposed is None:
-                return None
-            T_next, log_correction = proposed
+            T_next, log_correction = self.motion.propose_simulated(p, T_world_finger, T_world_finger_next,
+                                                                   rng=self.rng)
         else:
             T_next, log_correction = self.motion.propose(p, T_world_finger, T_world_finger_next, rng=self.rng,
                                                          spread=spread)

@@ -217,23 +217,28 @@ class PhysicsMotion:
         q_chosen = q[np.arange(n), choice]
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
 
+    @property
+    def simulates(self) -> bool:
+        """Whether :meth:`propose_simulated` can run: only an object with a simulated spin has a simulator
+        (tracker/simulated_spin.py)."""
+        return hasattr(self.spin, "simulated_step")
+
     def propose_simulated(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
-                          *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
-        """Propose around the step a rigid-body simulation gives the weighted mean particle, or None
-        without a simulator (only an object with a simulated spin has one, tracker/simulated_spin.py).
+                          *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Propose around the step a rigid-body simulation gives the weighted mean particle (needs
+        :attr:`simulates`).
 
         The expert is quasi-static: once a cylinder tips past its edge, its most likely motion is the whole
         fall at once, while the real one takes 2–3 frames; a simulation has the inertia the expert lacks.
         The candidates are drawn around the simulated motion and kept by the same importance resampling, so
         they remain draws weighted by the expert's density.
         """
-        simulate = getattr(self.spin, "simulated_step", None)
-        if simulate is None:
-            return None
+        if not self.simulates:
+            raise ValueError("this motion model has no simulator (no simulated spin)")
         w = particles.weight
         T_mean = average_transforms(particles.T_world_object, w)
         T_mean_prev = average_transforms(particles.T_world_object_prev, w)
-        T_next = simulate(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
+        T_next = self.spin.simulated_step(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
         q_centre = motion_between(self.p_object_centre, T_mean, T_next)
         return self.propose(particles, T_world_finger, T_world_finger_next, rng=rng, q_centre=q_centre)
 
