@@ -36,7 +36,8 @@ class MotionSettings:
             applies, else the expert), ``energy`` (the Boltzmann expert's most likely spin always) or
             ``simulated`` (quasi_static, but standing in contact one step simulated in ``spin_world``,
             tracker/simulated_spin.py, for an object listed in ``centres_of_mass`` tracked with its arm's
-            joints; quasi_static otherwise).
+            joints, whose filter then also retries a badly explained frame around the simulated step;
+            quasi_static otherwise).
         spin_limits: how quasi_static chooses a standing object's spin between rolling on the finger and
             the zero-moment spin: ``cone`` (the finger's friction cone decides) or ``mean`` (their mean).
         finger_mu: the finger's friction coefficient, for whether the finger sticks (``cone``).
