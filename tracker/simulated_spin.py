@@ -2,14 +2,16 @@
 
 No silhouette shows a uniformly coloured cylinder's spin about its axis; while it stands and the finger
 pushes it, the spin is set mostly by where its centre of mass lies, off the axis by a few millimetres
-(docs/track.md). The quasi-static rule (tracker/quasi_static.py) cannot know that, and neither can a
-simulator. Given the centre of mass — calibrated from earlier tracks of the same object with
+(docs/track.md). The quasi-static rule (tracker/quasi_static.py) cannot know that, nor can a simulator
+that is not told it. Given the centre of mass — calibrated from earlier tracks of the same object with
 ``bench/com_fit.py`` and listed in configs/tracking.yaml — one step of a pybullet simulation (sim/step.py;
 the arm following its recorded joints) started at the filter's estimate gives the spin. The simulator is
 the mis-tuned ``virtual`` world: the wrong friction and masses, as an engineer would guess them, matter
 less than the centre of mass (bench/spin_models.py).
 
-Every other step (lying, tipping, not touched) is :class:`tracker.quasi_static.QuasiStaticSpin`'s.
+Every other step (lying, tipping, not touched) is :class:`tracker.quasi_static.QuasiStaticSpin`'s. The same
+simulator gives the filter's retry its proposal (:meth:`SimulatedSpin.simulated_step`,
+``tracker.motion.PhysicsMotion.propose_simulated``).
 """
 
 from __future__ import annotations
