@@ -27,7 +27,7 @@ def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[
     from predictors.metrics import errors_and_ranges, metric_points
     from predictors.trial import load_trial
     from tracker.symmetry import symmetry_axis_from_mesh, with_spin_of
-    from tracker.tracking import motion_model, track
+    from tracker.tracking import motion_model, track_trial
     from tracker.video import read_video
 
     trial = load_trial(path)
@@ -37,10 +37,7 @@ def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[
         frames = [np.zeros_like(f) if a <= k <= b else f for k, f in enumerate(frames)]
     rng = np.random.default_rng(seed)
     model = motion_model(motion, trial.mesh, trial.finger, rng=rng, trial=trial)
-    result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
-                   T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                   color=np.asarray(trial.meta["object"]["color"]), motion=model,
-                   n_particles=particles, rng=rng, joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
+    result = track_trial(trial, model, n_particles=particles, rng=rng, frames=frames)
     T_true = trial.ground_truth()
     E, _ = errors_and_ranges(result.T_world_object, T_true, metric_points(trial.mesh))
     # a symmetric object's spin about its axis, which no silhouette shows, taken from the truth

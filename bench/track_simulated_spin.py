@@ -32,11 +32,9 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     from tracker.quasi_static import QuasiStaticSpin
     from tracker.simulated_spin import SimulatedSpin
     from tracker.symmetry import spin_between, with_spin_of
-    from tracker.tracking import motion_model, track
-    from tracker.video import read_video
+    from tracker.tracking import motion_model, track_trial
 
     trial = load_trial(path)
-    frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
     rng = np.random.default_rng(seed)
     motion = motion_model("physics", trial.mesh, trial.finger, rng=rng)
     if not isinstance(motion.spin, QuasiStaticSpin):
@@ -44,10 +42,7 @@ def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     # the shipped tracker's simulated spin (tracker/simulated_spin.py), in the world asked for
     motion.spin = SimulatedSpin(trial.mesh, motion.spin, StepSimulator(world_from_spec(world_spec), trial),
                                 trial.T_world_finger, trial.joints)
-    result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
-                   T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                   color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=particles, rng=rng,
-                   joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
+    result = track_trial(trial, motion, n_particles=particles, rng=rng)
     motion.spin.close()
     T_true, T = trial.ground_truth(), result.T_world_object
     points = metric_points(trial.mesh)

@@ -80,14 +80,16 @@ class SimulatedSpin(QuasiStaticSpin):
         if lift > 0:
             T_prev[2, 3] += lift
             T[2, 3] += lift
-        k = self._step_index(T_world_finger_prev, T_world_finger)
-        return self.simulator.step(T_prev, T, self.joints[k - 1], self.joints[k])
+        return self._simulate(T_prev, T, T_world_finger_prev, T_world_finger)
 
-    def _step_index(self, T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> int:
-        """The trial step k whose finger poses are (k − 1, k): the arm's joints are looked up by them."""
+    def _simulate(self, T_world_object_prev: np.ndarray, T_world_object: np.ndarray,
+                  T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> np.ndarray:
+        """One simulated step from these poses, the arm moving through the trial step whose finger poses
+        are (k − 1, k): its joints are looked up by them. Array, shape (4, 4)."""
         miss = (np.linalg.norm(self.p_world_finger[1:] - T_world_finger[:3, 3], axis=1)
                 + np.linalg.norm(self.p_world_finger[:-1] - T_world_finger_prev[:3, 3], axis=1))
-        return int(np.argmin(miss)) + 1
+        k = int(np.argmin(miss)) + 1
+        return self.simulator.step(T_world_object_prev, T_world_object, self.joints[k - 1], self.joints[k])
 
     def _standing_spin(self, T_prev: np.ndarray, T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray,
                        p_world_axis_prev: np.ndarray, d: np.ndarray, omega_now: float) -> float | None:
@@ -108,7 +110,5 @@ class SimulatedSpin(QuasiStaticSpin):
             shift[:2] = -float(depth) * n_world / np.linalg.norm(n_world)
         for L in starts:
             L[:3, 3] += shift
-        k = self._step_index(T_world_finger_prev, T_world_finger)
-        T_next = self.simulator.step(starts[0], starts[1], self.joints[k - 1], self.joints[k])
+        T_next = self._simulate(starts[0], starts[1], T_world_finger_prev, T_world_finger)
         return float(turn_about_vertical(T_next[:3, :3] @ starts[1][:3, :3].T))
-

@@ -120,6 +120,31 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     return Track(out, ess, informative, best_iou, spread, particles, weights)
 
 
+def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.Generator,
+                frames: list[np.ndarray | None] | None = None) -> Track:
+    """Track a recorded trial with :func:`track`, given what the trial holds: its camera, object, finger,
+    arm joints and initial pose.
+
+    Args:
+        trial: the trial (``predictors.trial.Trial``, with video and joints).
+        motion: the motion model.
+        n_particles: particles.
+        rng: the random generator.
+        frames: the frames to track (default: the trial's own video).
+
+    Returns:
+        The :class:`Track`.
+    """
+    if frames is None:
+        from tracker.video import read_video
+
+        frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
+    return track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
+                 T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
+                 color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=n_particles, rng=rng,
+                 joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
+
+
 MOTIONS = ("physics", "poe", "cv")
 
 
