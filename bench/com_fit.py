@@ -47,20 +47,14 @@ def poses_of(path: str, source: str, particles: int, seed: int) -> np.ndarray:
     if source == "truth":
         return trial.ground_truth()
     from tracker.motion_config import load_motion_settings
-    from tracker.tracking import motion_model, track
-    from tracker.video import read_video
+    from tracker.tracking import motion_model, track_trial
 
-    frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
     rng = np.random.default_rng(seed)
     # tracked as an object with no calibrated centre of mass is (configs/tracking.yaml's quasi-static spin):
     # the calibration must not lean on what it calibrates
     uncalibrated = dataclasses.replace(load_motion_settings(), spin_model="quasi_static")
     motion = motion_model("physics", trial.mesh, trial.finger, rng=rng, settings=uncalibrated)
-    result = track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
-                   T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                   color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=particles,
-                   rng=rng, joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"])
-    return result.T_world_object
+    return track_trial(trial, motion, n_particles=particles, rng=rng).T_world_object
 
 
 def score_trial(path: str, T: np.ndarray, world_spec: str, offsets: np.ndarray, steps: str) -> tuple[np.ndarray, int]:
@@ -125,16 +119,18 @@ def quadratic_minimum(offsets: np.ndarray, score: np.ndarray) -> np.ndarray | No
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("sets", nargs="+")
+    parser.add_argument("sets", nargs="+", help="sets (or trials) with video and joints, all of one symmetric object")
     parser.add_argument("--world", default="virtual", help="the simulator the candidates are tried in")
-    parser.add_argument("--poses", choices=("tracked", "truth"), default="tracked")
-    parser.add_argument("--steps", choices=("tilted", "upright"), default="tilted")
-    parser.add_argument("--grid", type=float, default=0.003)
-    parser.add_argument("--radius", type=float, default=0.009)
-    parser.add_argument("--heights", type=float, nargs="+", default=[-0.006, 0.0, 0.006, 0.012])
-    parser.add_argument("--particles", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--poses", choices=("tracked", "truth"), default="tracked",
+                        help="the trials' poses: tracked from their video, or the ground truth (an upper bound)")
+    parser.add_argument("--steps", choices=("tilted", "upright"), default="tilted", help="which steps to score")
+    parser.add_argument("--grid", type=float, default=0.003, help="metres between candidates across the axis")
+    parser.add_argument("--radius", type=float, default=0.009, help="metres: the candidates' reach from the axis")
+    parser.add_argument("--heights", type=float, nargs="+", default=[-0.006, 0.0, 0.006, 0.012],
+                        help="metres along the axis from the geometric centre")
+    parser.add_argument("--particles", type=int, default=200, help="the tracker's particles")
+    parser.add_argument("--seed", type=int, default=0, help="the tracker's random seed")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     args = parser.parse_args()
     from predictors.errors import BadInput
     from predictors.trial import load_trial, trial_dirs
@@ -153,6 +149,17 @@ def main() -> int:
     names = {t.meta["object"]["name"] for t in trials}
     if len(names) != 1:
         print(f"com_fit: the sets hold several objects ({', '.join(sorted(names))}); give one object's sets",
+              file=sys.stderr)
+        return 2
+    from tracker.symmetry import symmetry_axis_from_mesh
+
+    if symmetry_axis_from_mesh(trials[0].mesh, rng=np.random.default_rng(0)) is None:
+        print(f"com_fit: {paths[0]}: object {next(iter(names))!r} has no symmetry axis, so its spin is seen and"
+              " needs no calibration", file=sys.stderr)
+        return 2
+    missing = [p for p, t in zip(paths, trials) if t.joints is None or (args.poses == "tracked" and t.video is None)]
+    if missing:
+        print(f"com_fit: {missing[0]}: needs joints.txt" + (" and a video" if args.poses == "tracked" else ""),
               file=sys.stderr)
         return 2
     offsets = candidates(args.grid, args.radius, args.heights)
