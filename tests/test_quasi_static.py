@@ -130,6 +130,29 @@ def test_the_conditioner_takes_the_regime_the_pose_is_in():
     assert spin.steps["fallback"] == 1
 
 
+def _tipped(angle: float) -> np.ndarray:
+    """The standing cylinder (base on the table at z = 0) tipped by ``angle`` about its rim point at +x."""
+    pivot = np.array([R, 0.0, 0.0])
+    R_tip = rotation_from_rotvec(np.array([0.0, angle, 0.0]))
+    return _pose(pivot + R_tip @ (np.array([0.0, 0.0, 0.05]) - pivot), R_tip)
+
+
+def test_a_tipping_step_s_spin_does_not_depend_on_the_twist_the_proposals_gave_it():
+    from tracker.symmetry import spin_between, spin_transforms
+
+    spin = _conditioner()
+    axis, far = np.array([0.0, 0.0, 1.0]), _pose([0.3, 0.3, 0.3])
+    T0, T1 = _tipped(np.radians(20.0)), _tipped(np.radians(40.0))
+    twisted = T1 @ spin_transforms(axis, np.zeros(3), np.array([0.8]))[0]  # the invisible part, off by 0.8 rad
+    turns = [spin.most_likely_spin(T, T0, _tipped(np.radians(5.0)), far, far) for T in (T1, twisted)]
+    assert spin.steps["fallback"] == 2
+    T_plain = T1 @ spin_transforms(axis, np.zeros(3), np.array([turns[0]]))[0]
+    T_twisted = twisted @ spin_transforms(axis, np.zeros(3), np.array([turns[1]]))[0]
+    np.testing.assert_allclose(T_twisted, T_plain, atol=1e-9)
+    # and it stays within the expert's narrow search of a tip about the rim, which has no twist
+    assert abs(float(spin_between(T0[None], T_plain[None], axis)[0])) <= 0.07
+
+
 def test_the_mean_of_the_limits_lies_halfway_between_rolling_and_the_zero_moment_spin():
     # standing, pushed 1 mm along +x by a finger 5 cm behind the axis that drags 0.6 mm along +y
     T0, T1 = _pose([0.0, 0.0, 0.05]), _pose([0.001, 0.0, 0.05])

@@ -39,6 +39,8 @@ import trimesh
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
+from tracker.symmetry import spin_between, spin_transforms
+
 
 def support_outlines_from_mesh(mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, *,
                                points: int = 72, band: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
@@ -252,6 +254,15 @@ class QuasiStaticSpin:
                 if omega is not None:
                     return (omega - omega_now) / float(up[2])
         self.steps["fallback"] += 1
+        if max(abs(up[2]), abs(up_prev[2])) > self.sin_tilt_limit and \
+                min(abs(up[2]), abs(up_prev[2])) < self.cos_tilt_limit:
+            # Tipping: the fallback searches a narrow window, so centre it on the step without twist (a tip
+            # about its rim), not on the proposals' twist, which nothing observes and the filter's widened
+            # retry draws from a box a radian wide (seed-103 trial 10: one 1.0 rad turn, lost for good)
+            twist = float(spin_between(T_prev[None], T[None], self.axis)[0])
+            T_swing = T @ spin_transforms(self.axis, self.p_object_centre, np.array([-twist]))[0]
+            return -twist + self.fallback.most_likely_spin(T_swing, T_prev, T_world_object_prev2,
+                                                           T_world_finger_prev, T_world_finger)
         return self.fallback.most_likely_spin(T, T_prev, T_world_object_prev2, T_world_finger_prev, T_world_finger)
 
     def _standing_spin(self, T_prev: np.ndarray, T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray,
