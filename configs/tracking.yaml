@@ -23,7 +23,8 @@ spin_model: simulated       # while it stands on an end and the finger touches i
                             # one step simulated in spin_world from the estimate (tracker/simulated_spin.py); else
                             # ("quasi_static" always) the spin for which the table's friction has no moment about
                             # the finger (tracker/quasi_static.py); otherwise, and with "energy" always, the
-                            # Boltzmann expert's most likely spin. With a simulator the filter also retries a badly
+                            # Boltzmann expert's most likely spin (for a tipping step quasi_static and simulated
+                            # search it about the step without twist). With a simulator the filter also retries a badly
                             # explained frame around the simulated step first (tracker/filter.py, docs/track.md)
 spin_limits: cone           # quasi_static, standing: the finger's friction cone picks rolling or the zero-moment
                             # spin; "mean" takes their mean. On ground truth (bench/spin_models.py, seeds 102/103)

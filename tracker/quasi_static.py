@@ -187,7 +187,9 @@ class QuasiStaticSpin:
       ``limits="mean"`` the mean of those two spins.
     - Lying on its side (axis within ``tilt_limit`` of the horizontal): it rolls on the table without
       slipping (:func:`rolling_on_table_spin`).
-    - Otherwise (no contact, tipping over, falling) ``fallback``'s spin, the Boltzmann expert's most likely.
+    - Otherwise (no contact, tipping over, falling) ``fallback``'s spin, the Boltzmann expert's most likely;
+      for a tipping step (neither standing nor lying) searched about the step without twist (a tip about
+      the rim), so that the result does not depend on the twist the filter's proposals gave the estimate.
 
     It has the interface of :class:`tracker.symmetry.SpinConditioner`.
 
