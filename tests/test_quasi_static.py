@@ -153,6 +153,27 @@ def test_a_tipping_step_s_spin_does_not_depend_on_the_twist_the_proposals_gave_i
     assert abs(float(spin_between(T0[None], T_plain[None], axis)[0])) <= 0.07
 
 
+def test_a_lying_cylinder_whose_estimate_wobbles_off_its_side_still_rolls():
+    far = _pose([0.3, 0.3, 0.3])
+
+    def lying(x: float, elevation_deg: float) -> np.ndarray:  # axis along y, raised by the elevation
+        return _pose([x, 0.0, R], rotation_from_rotvec(np.array([np.pi / 2 - np.radians(elevation_deg), 0.0, 0.0])))
+
+    spin = _conditioner()
+    spin.most_likely_spin(lying(0.0015, 1.0), lying(0.0, 0.0), lying(0.0, 0.0), far, far)
+    assert spin.steps["rolls on the table"] == 1
+    # 7° off its side, rolled on by 1.5 mm: still lying, so still rolling
+    turn = spin.most_likely_spin(lying(0.003, 7.0), lying(0.0015, 1.0), lying(0.0, 0.0), far, far)
+    assert spin.steps["rolls on the table"] == 2
+    assert np.isclose(abs(turn), 0.0015 / R, rtol=0.1)
+    # risen past lying_exit (15°) it no longer lies; and an object never seen lying is tipping at 7°
+    spin.most_likely_spin(lying(0.0045, 20.0), lying(0.003, 7.0), lying(0.0015, 1.0), far, far)
+    assert spin.steps["fallback"] == 1
+    fresh = _conditioner()
+    fresh.most_likely_spin(lying(0.003, 7.0), lying(0.0015, 6.0), lying(0.0, 6.0), far, far)
+    assert fresh.steps["fallback"] == 1 and fresh.steps["rolls on the table"] == 0
+
+
 def test_the_mean_of_the_limits_lies_halfway_between_rolling_and_the_zero_moment_spin():
     # standing, pushed 1 mm along +x by a finger 5 cm behind the axis that drags 0.6 mm along +y
     T0, T1 = _pose([0.0, 0.0, 0.05]), _pose([0.001, 0.0, 0.05])

@@ -185,8 +185,8 @@ class QuasiStaticSpin:
       estimated translation: with ``limits="cone"`` it rolls on the finger when the push force fits the
       finger's friction cone (:func:`sticks`), else the spin of :func:`spin_from_moment_balance`; with
       ``limits="mean"`` the mean of those two spins.
-    - Lying on its side (axis within ``tilt_limit`` of the horizontal): it rolls on the table without
-      slipping (:func:`rolling_on_table_spin`).
+    - Lying on its side (axis within ``tilt_limit`` of the horizontal, or, once lying, within
+      ``lying_exit``): it rolls on the table without slipping (:func:`rolling_on_table_spin`).
     - Otherwise (no contact, tipping over, falling) ``fallback``'s spin, the Boltzmann expert's most likely;
       for a tipping step (neither standing nor lying) searched about the step without twist (a tip about
       the rim), so that the result does not depend on the twist the filter's proposals gave the estimate.
@@ -206,11 +206,15 @@ class QuasiStaticSpin:
         contact_gap: metres: a finger this far from the surface still touches it (tracked poses are off
             by millimetres).
         tilt_limit: radians.
+        lying_exit: radians: an object found lying counts as lying until its axis rises this far above the
+            horizontal. Nothing holds a cylinder a few degrees off its side, but a fast-rolling one's
+            estimate wobbles by 5–7°, and a step classed as tipping loses the roll (check trial 15, filter
+            seed 1: 2.1 rad of spin lost in six such steps).
     """
 
     def __init__(self, mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, contact, fallback, *,
                  mu: float, finger_mu: float, limits: str = "cone", contact_gap: float = 0.005,
-                 tilt_limit: float = np.radians(5.0)) -> None:
+                 tilt_limit: float = np.radians(5.0), lying_exit: float = np.radians(15.0)) -> None:
         if limits not in LIMITS:
             raise ValueError(f"limits must be one of {', '.join(LIMITS)}, got {limits!r}")
         self.limits = limits
@@ -224,6 +228,8 @@ class QuasiStaticSpin:
         self.contact_gap = float(contact_gap)
         self.sin_tilt_limit = float(np.sin(tilt_limit))
         self.cos_tilt_limit = float(np.cos(tilt_limit))
+        self.lying_exit = float(lying_exit)
+        self._lying = False  # the last step's estimate lay on its side
         self.p_object_outlines = support_outlines_from_mesh(mesh, self.axis, self.p_object_centre)
         # steps per regime, for the record
         self.steps = {"rolls on the finger": 0, "slides on the finger": 0, "between the limits": 0,
@@ -242,8 +248,10 @@ class QuasiStaticSpin:
         p_world_axis_prev = T_prev[:3, :3] @ self.p_object_centre + T_prev[:3, 3]
         d = p_world_axis - p_world_axis_prev
         R_step = T[:3, :3] @ T_prev[:3, :3].T
+        rise = max(abs(up[2]), abs(up_prev[2]))  # the sine of the axis's elevation, the larger of the two
+        self._lying = rise <= (np.sin(self.lying_exit) if self._lying else self.sin_tilt_limit)
         if float(np.linalg.norm(d[:2])) > 1e-7:
-            if max(abs(up[2]), abs(up_prev[2])) <= self.sin_tilt_limit:
+            if self._lying:
                 self.steps["rolls on the table"] += 1
                 p_world = self.p_object_vertices @ T_prev[:3, :3].T + T_prev[:3, 3]
                 radius = float(p_world_axis_prev[2] - p_world[:, 2].min())
@@ -256,8 +264,7 @@ class QuasiStaticSpin:
                 if omega is not None:
                     return (omega - omega_now) / float(up[2])
         self.steps["fallback"] += 1
-        if max(abs(up[2]), abs(up_prev[2])) > self.sin_tilt_limit and \
-                min(abs(up[2]), abs(up_prev[2])) < self.cos_tilt_limit:
+        if not self._lying and min(abs(up[2]), abs(up_prev[2])) < self.cos_tilt_limit:
             # Tipping: the fallback searches a narrow window, so centre it on the step without twist (a tip
             # about its rim), not on the proposals' twist, which nothing observes and the filter's widened
             # retry draws from a box a radian wide (seed-103 trial 10: one 1.0 rad turn, lost for good)
