@@ -216,6 +216,9 @@ def test_track_dropout_is_no_information_and_the_filter_keeps_predicting(box_tri
     E, _ = errors_and_ranges(T, box_trial.ground_truth(), metric_points(box_trial.mesh))
     assert E[100:].max() < 0.02  # found again after the dropout
     assert len(read_video(tmp_path / "o.mp4", n_frames=len(frames), width=320, height=240)) == len(frames)
+    # written atomically, and as readable as the track (a bare temporary file is private)
+    assert (tmp_path / "o.mp4").stat().st_mode & 0o777 == out.stat().st_mode & 0o777
+    assert not list(tmp_path.glob(".o*"))
 
 
 def test_track_open_loop_needs_no_video(box_trial, tmp_path):

@@ -40,8 +40,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-    import tempfile
     from pathlib import Path
 
     import numpy as np
@@ -146,15 +144,8 @@ def run(args: argparse.Namespace) -> int:
                 draw_wireframe(image, camera, edges, T[k], ORANGE)
             drawn.append(image)
         overlay = Path(args.overlay)
-        overlay.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=overlay.parent, prefix=f".{overlay.stem}.", suffix=overlay.suffix or ".mp4")
-        os.close(fd)
-        try:
+        with atomic_path(overlay, suffix=overlay.suffix or ".mp4") as tmp:
             write_video(tmp, drawn, fps=1.0 / trial.dt)
-            os.replace(tmp, overlay)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
     low = int(np.sum(confidence[1:] < 0.5))
     print(f"wrote {out} ({n} poses); {low} of {n - 1} steps with low confidence (< 0.5)", file=sys.stdout)
     return 0
