@@ -208,8 +208,8 @@ class QuasiStaticSpin:
         tilt_limit: radians.
         lying_exit: radians: an object found lying counts as lying until its axis rises this far above the
             horizontal. Nothing holds a cylinder a few degrees off its side, but a fast-rolling one's
-            estimate wobbles by 5–7°, and a step classed as tipping loses the roll (check trial 15, filter
-            seed 1: 2.1 rad of spin lost in six such steps).
+            estimate wobbles by 5–7°, and a step classed as tipping loses the roll (seed-200 check trial
+            15, filter seed 1: 2.1 rad of spin lost in six such steps).
     """
 
     def __init__(self, mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, contact, fallback, *,
@@ -267,7 +267,7 @@ class QuasiStaticSpin:
         if not self._lying and min(abs(up[2]), abs(up_prev[2])) < self.cos_tilt_limit:
             # Tipping: the fallback searches a narrow window, so centre it on the step without twist (a tip
             # about its rim), not on the proposals' twist, which nothing observes and the filter's widened
-            # retry draws from a box a radian wide (seed-103 trial 10: one 1.0 rad turn, lost for good)
+            # retry draws from a box a radian wide (seed-103 trial 10: one turn of 1.0 rad, kept while it lay)
             twist = float(spin_between(T_prev[None], T[None], self.axis)[0])
             T_swing = T @ spin_transforms(self.axis, self.p_object_centre, np.array([-twist]))[0]
             return -twist + self.fallback.most_likely_spin(T_swing, T_prev, T_world_object_prev2,
