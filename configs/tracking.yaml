@@ -40,7 +40,8 @@ centres_of_mass:            # metres from the geometric centre, object frame; ca
   cylinder: [0.0007, -0.0049, 0.0]  # python bench/com_fit.py dev3_cylinder dev4_cylinder: the shipped tracker's tracks
                             # (video only) of 40 development pushes (seeds 102, 103), each tilted step simulated with
                             # 116 candidates; the quadratic fit's minimum across the axis, (0.66, -4.91) mm. Along the
-                            # axis the fit is flat and lands outside its grid (20 mm), so it is left at the centre
+                            # axis the fit is flat and lands outside its grid (20 mm), so it is left at the centre.
+                            # Rerun with the final tracker's tracks: (0.67, -3.23) mm; kept as is (docs/track.md)
 physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
   C_f: 4.4                  # table friction (physics.yaml: 4.0, mu 0.41): at 4.4 (mu 0.45) the expert tilts an upright
                             # cylinder rather than slide it from a push ~78 mm high instead of ~86 mm. Seeds 102 / 103,
