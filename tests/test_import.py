@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from predictors.geometry import inside_mesh
 from predictors.datasets import HEX_CIRCUMRADIUS, MITPUSH_THICKNESS, read_planar_push, shape_mesh
-from predictors.se3 import invert_transform, transform_points
+from predictors.se3 import invert_transform, transform_points, turn_about_vertical
 from predictors.trial import load_trial
 from tracker.cli import main
 
@@ -26,10 +26,6 @@ FLAT_DISTANCE = HEX_CIRCUMRADIUS * np.cos(np.pi / 6) + PROBE_RADIUS  # 0.0524 + 
 
 def run_cli(*argv: str) -> int:
     return main(["import", *map(str, argv)])
-
-
-def yaw_of(T: np.ndarray) -> np.ndarray:
-    return np.arctan2(T[..., 1, 0], T[..., 0, 0])
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +54,7 @@ def test_sample_becomes_a_trial_on_the_table(hex_trial):
     np.testing.assert_allclose(T_obj[:, 0, 3], np.interp(t_log, o[:, 0], o[:, 1]), atol=1e-8)
     np.testing.assert_allclose(trial.T_world_finger[:, 1, 3], np.interp(t_log, p[:, 0], p[:, 2]), atol=1e-8)
     yaw = np.interp(t_log, o[:, 0], np.unwrap(o[:, 3]))
-    np.testing.assert_allclose(np.angle(np.exp(1j * (yaw_of(T_obj) - yaw))), 0, atol=1e-6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (turn_about_vertical(T_obj[..., :3, :3]) - yaw))), 0, atol=1e-6)
     assert trial.T_world_object_initial == pytest.approx(T_obj[0])
 
 
@@ -149,7 +145,8 @@ def test_omnipush_h5_cut_to_overlap_and_rested_on_the_table(tmp_path):
     T_obj = trial.ground_truth()
     # linear motion is reproduced exactly by linear interpolation and by slerp of a constant turn rate
     np.testing.assert_allclose(T_obj[:, 0, 3], 0.3 + 0.1 * (t - 100), atol=1e-9)
-    np.testing.assert_allclose(np.exp(1j * yaw_of(T_obj)), np.exp(1j * (3.0 + 0.5 * (t - 100))), atol=1e-6)
+    np.testing.assert_allclose(np.exp(1j * turn_about_vertical(T_obj[..., :3, :3])),
+                               np.exp(1j * (3.0 + 0.5 * (t - 100))), atol=1e-6)
     np.testing.assert_allclose(T_obj[:, 2, 3], 0.0, atol=1e-12)
     np.testing.assert_allclose(trial.T_world_finger[:, 0, 3], 0.2 + 0.1 * (t - 100), atol=1e-9)
     np.testing.assert_allclose(trial.T_world_finger[:, 2, 3], 0.02)
