@@ -14,24 +14,9 @@ from predictors.errors import BadInput
 from predictors.predictor import Prediction
 from predictors.trial import Trial
 from sim import katana
-from sim.objects import ObjectSpec, builtin_object_names, load_object
+from sim.objects import object_for_trial
 from sim.scene import PushScene, load_scene_config
 from sim.worlds import WorldProfile, load_world
-
-
-def object_for_trial(trial: Trial) -> ObjectSpec:
-    """The simulator's object: the built-in spec (its collision primitives) when the name is one, else the
-    trial's mesh (as its convex hull) with the mass from meta.json."""
-    obj = trial.meta["object"]
-    mass = obj.get("mass")
-    if not isinstance(mass, (int, float)) or not np.isfinite(mass) or mass <= 0:
-        raise BadInput(trial.path / "meta.json", f"object.mass must be a positive number for the engine, got {mass!r}")
-    name = obj.get("name")
-    if name in builtin_object_names():
-        spec = load_object(name, mass=float(mass))
-        if spec.mesh.vertices.shape == trial.mesh.vertices.shape and np.allclose(spec.mesh.vertices, trial.mesh.vertices):
-            return spec
-    return ObjectSpec(str(name or "object"), trial.mesh, float(mass), (0.9, 0.45, 0.05), "mesh", source=str(trial.path))
 
 
 def finger_pitch(T_world_finger: np.ndarray) -> np.ndarray:

@@ -150,3 +150,24 @@ def load_object(name_or_path: str | os.PathLike, *, mass: float | None = None,
     if color is not None:
         spec.color = tuple(float(c) for c in color)
     return spec
+
+
+def object_for_trial(trial) -> ObjectSpec:
+    """The simulator's object for a trial (``predictors.trial.Trial``): the built-in spec (its collision
+    primitives) when the name is one and the mesh is the built-in one, else the trial's mesh (as its convex
+    hull); either with the mass from meta.json.
+
+    Raises:
+        BadInput: meta.json's object.mass is not a positive number.
+    """
+    obj = trial.meta["object"]
+    mass = obj.get("mass")
+    if not isinstance(mass, (int, float)) or not np.isfinite(mass) or mass <= 0:
+        raise BadInput(trial.path / "meta.json", f"object.mass must be a positive number to simulate it, got {mass!r}")
+    name = obj.get("name")
+    if name in builtin_object_names():
+        spec = load_object(name, mass=float(mass))
+        same = spec.mesh.vertices.shape == trial.mesh.vertices.shape
+        if same and np.allclose(spec.mesh.vertices, trial.mesh.vertices):
+            return spec
+    return ObjectSpec(str(name or "object"), trial.mesh, float(mass), (0.9, 0.45, 0.05), "mesh", source=str(trial.path))

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from predictors.se3 import pq_from_transform
 from sim._pybullet import pb
-from sim.objects import ObjectSpec, builtin_object_names, load_object
+from sim.objects import object_for_trial
 from sim.scene import PushScene, load_scene_config
 from sim.worlds import WorldProfile, load_world
 
@@ -49,24 +49,6 @@ def world_from_spec(spec: str) -> WorldProfile:
     return world
 
 
-def object_of_trial(trial) -> ObjectSpec:
-    """The object a trial pushed, as the simulator builds it: the built-in object of that name (with its
-    collision primitive), else the trial's own mesh, colliding as its convex hull.
-
-    Raises:
-        ValueError: an object that is not built in and has no positive mass in meta.json.
-    """
-    meta = trial.meta["object"]
-    name = str(meta["name"])
-    if name in builtin_object_names():
-        return load_object(name)
-    mass = meta.get("mass")
-    if not isinstance(mass, (int, float)) or not np.isfinite(mass) or mass <= 0:
-        raise ValueError(f"{trial.path}: simulating object {name!r} needs its mass in meta.json")
-    color = tuple(float(c) for c in meta.get("color", (0.5, 0.5, 0.5)))
-    return ObjectSpec(name, trial.mesh, float(mass), color, "mesh", source=str(trial.path))
-
-
 class StepSimulator:
     """One step of a trial's push in a world, started wherever it is asked to start.
 
@@ -78,7 +60,8 @@ class StepSimulator:
         trial: the trial (``predictors.trial.Trial``, with joints.txt); its ground truth is never read.
 
     Raises:
-        ValueError: no joints.txt, or an object it cannot build (:func:`object_of_trial`).
+        ValueError: no joints.txt.
+        BadInput: an object it cannot build (``sim.objects.object_for_trial``).
     """
 
     def __init__(self, world: WorldProfile, trial) -> None:
@@ -90,7 +73,7 @@ class StepSimulator:
         base = trial.meta.get("arm", {}).get("base_xyz")
         if base is not None:  # where this trial's arm stood
             cfg = {**cfg, "arm": {**cfg["arm"], "base_xyz": [float(v) for v in base]}}
-        self.scene = PushScene(world, object_of_trial(trial), cfg)
+        self.scene = PushScene(world, object_for_trial(trial), cfg)
         self.scene.build(trial.T_world_object_initial, trial.joints[0])
 
     def close(self) -> None:

@@ -222,7 +222,7 @@ def _simulated_spin(base, mesh: trimesh.Trimesh, trial, settings: MotionSettings
     be simulated: none given, no joints, or an object without a calibrated centre of mass.
 
     Raises:
-        BadInput: ``spin_world`` is not a world profile.
+        BadInput: ``spin_world`` is not a world profile, or the trial's object cannot be simulated.
     """
     if trial is None or trial.joints is None:
         return None
