@@ -162,14 +162,22 @@ def main() -> int:
         print(f"com_fit: {missing[0]}: needs joints.txt" + (" and a video" if args.poses == "tracked" else ""),
               file=sys.stderr)
         return 2
+    from tracker.progress import Progress
+
     offsets = candidates(args.grid, args.radius, args.heights)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        poses = list(pool.map(poses_of, paths, [args.poses] * len(paths), [args.particles] * len(paths),
-                              [args.seed] * len(paths)))
-        print(f"{len(paths)} trials' poses ({args.poses}); simulating {len(offsets)} candidates in {args.world}",
-              file=sys.stderr, flush=True)
-        results = list(pool.map(score_trial, paths, poses, [args.world] * len(paths), [offsets] * len(paths),
-                                [args.steps] * len(paths)))
+        poses = []
+        with Progress(len(paths), f"com_fit: poses ({args.poses})") as progress:
+            for T in pool.map(poses_of, paths, [args.poses] * len(paths), [args.particles] * len(paths),
+                              [args.seed] * len(paths)):
+                poses.append(T)
+                progress.advance()
+        results = []
+        with Progress(len(paths), f"com_fit: {len(offsets)} candidates simulated in {args.world}") as progress:
+            for r in pool.map(score_trial, paths, poses, [args.world] * len(paths), [offsets] * len(paths),
+                              [args.steps] * len(paths)):
+                results.append(r)
+                progress.advance()
     score = np.sum([r[0] for r in results], axis=0)
     n_steps = sum(r[1] for r in results)
     name = names.pop()

@@ -65,6 +65,7 @@ def main() -> int:
     from predictors.errors import BadInput
     from predictors.trial import trial_dirs
     from sim.step import world_from_spec
+    from tracker.progress import Progress
 
     try:
         world_from_spec(args.world)
@@ -78,10 +79,11 @@ def main() -> int:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for s, paths in sets.items():
             results = []
-            for r in pool.map(track_one, paths, [args.world] * len(paths), [args.particles] * len(paths),
-                              [args.seed] * len(paths)):
-                results.append(r)
-                print(f"{Path(s).name}: {len(results)}/{len(paths)} tracked", file=sys.stderr, flush=True)
+            with Progress(len(paths), f"track {Path(s).name}") as progress:
+                for r in pool.map(track_one, paths, [args.world] * len(paths), [args.particles] * len(paths),
+                                  [args.seed] * len(paths)):
+                    results.append(r)
+                    progress.advance()
             E, seen = np.stack([r["E"] for r in results]), np.stack([r["E_seen"] for r in results])
             twists = [r["final_twist"] for r in results if r["final_twist"] is not None]
             print(f"{Path(s).name:<28} {len(results):>6} {E.mean() * 1000:>14.2f} {E.max() * 1000:>15.1f}"
