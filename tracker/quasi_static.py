@@ -226,9 +226,10 @@ class QuasiStaticSpin:
         self.mu = float(mu)
         self.finger_mu = float(finger_mu)
         self.contact_gap = float(contact_gap)
+        self.tilt_limit, self.lying_exit = float(tilt_limit), float(lying_exit)
         self.sin_tilt_limit = float(np.sin(tilt_limit))
         self.cos_tilt_limit = float(np.cos(tilt_limit))
-        self.lying_exit = float(lying_exit)
+        self.sin_lying_exit = float(np.sin(lying_exit))
         self._lying = False  # the last step's estimate lay on its side
         self.p_object_outlines = support_outlines_from_mesh(mesh, self.axis, self.p_object_centre)
         # steps per regime, for the record
@@ -249,7 +250,7 @@ class QuasiStaticSpin:
         d = p_world_axis - p_world_axis_prev
         R_step = T[:3, :3] @ T_prev[:3, :3].T
         rise = max(abs(up[2]), abs(up_prev[2]))  # the sine of the axis's elevation, the larger of the two
-        self._lying = rise <= (np.sin(self.lying_exit) if self._lying else self.sin_tilt_limit)
+        self._lying = rise <= (self.sin_lying_exit if self._lying else self.sin_tilt_limit)
         if float(np.linalg.norm(d[:2])) > 1e-7:
             if self._lying:
                 self.steps["rolls on the table"] += 1

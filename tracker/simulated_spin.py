@@ -43,7 +43,7 @@ class SimulatedSpin(QuasiStaticSpin):
                  joints: np.ndarray) -> None:
         super().__init__(mesh, base.axis, base.p_object_centre, base.contact, base.fallback, mu=base.mu,
                          finger_mu=base.finger_mu, limits=base.limits, contact_gap=base.contact_gap,
-                         lying_exit=base.lying_exit)
+                         tilt_limit=base.tilt_limit, lying_exit=base.lying_exit)
         self.simulator = simulator
         self.p_world_finger = np.asarray(T_world_finger, dtype=float)[:, :3, 3]
         self.joints = np.asarray(joints, dtype=float)
