@@ -162,22 +162,15 @@ def main() -> int:
         print(f"com_fit: {missing[0]}: needs joints.txt" + (" and a video" if args.poses == "tracked" else ""),
               file=sys.stderr)
         return 2
-    from tracker.progress import Progress
+    from tracker.progress import collect
 
     offsets = candidates(args.grid, args.radius, args.heights)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        poses = []
-        with Progress(len(paths), f"com_fit: poses ({args.poses})") as progress:
-            for T in pool.map(poses_of, paths, [args.poses] * len(paths), [args.particles] * len(paths),
-                              [args.seed] * len(paths)):
-                poses.append(T)
-                progress.advance()
-        results = []
-        with Progress(len(paths), f"com_fit: {len(offsets)} candidates simulated in {args.world}") as progress:
-            for r in pool.map(score_trial, paths, poses, [args.world] * len(paths), [offsets] * len(paths),
-                              [args.steps] * len(paths)):
-                results.append(r)
-                progress.advance()
+        poses = collect(pool.map(poses_of, paths, [args.poses] * len(paths), [args.particles] * len(paths),
+                                 [args.seed] * len(paths)), len(paths), f"com_fit: poses ({args.poses})")
+        results = collect(pool.map(score_trial, paths, poses, [args.world] * len(paths), [offsets] * len(paths),
+                                   [args.steps] * len(paths)),
+                          len(paths), f"com_fit: {len(offsets)} candidates simulated in {args.world}")
     score = np.sum([r[0] for r in results], axis=0)
     n_steps = sum(r[1] for r in results)
     name = names.pop()

@@ -62,7 +62,7 @@ def main() -> int:
     args = parser.parse_args()
     from predictors.errors import BadInput
     from predictors.trial import trial_dirs
-    from tracker.progress import Progress
+    from tracker.progress import collect
 
     try:
         sets = {s: [str(p) for p in trial_dirs(s)] for s in args.sets}
@@ -76,12 +76,9 @@ def main() -> int:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for s, paths in sets.items():
             try:
-                results = []
-                with Progress(len(paths), f"track {Path(s).name}") as progress:
-                    for r in pool.map(track_one, paths, [args.particles] * len(paths), [args.motion] * len(paths),
-                                      [args.seed] * len(paths), [dropout] * len(paths)):
-                        results.append(r)
-                        progress.advance()
+                results = collect(pool.map(track_one, paths, [args.particles] * len(paths),
+                                           [args.motion] * len(paths), [args.seed] * len(paths),
+                                           [dropout] * len(paths)), len(paths), f"track {Path(s).name}")
             except BadInput as exc:  # a trial that will not load: say which, as the CLI does
                 print(f"track_accuracy: {exc}", file=sys.stderr)
                 return 2

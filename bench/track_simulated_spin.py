@@ -65,7 +65,7 @@ def main() -> int:
     from predictors.errors import BadInput
     from predictors.trial import trial_dirs
     from sim.step import world_from_spec
-    from tracker.progress import Progress
+    from tracker.progress import collect
 
     try:
         world_from_spec(args.world)
@@ -78,12 +78,8 @@ def main() -> int:
           f" {'upright: final spin error (rad)':>32}")
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for s, paths in sets.items():
-            results = []
-            with Progress(len(paths), f"track {Path(s).name}") as progress:
-                for r in pool.map(track_one, paths, [args.world] * len(paths), [args.particles] * len(paths),
-                                  [args.seed] * len(paths)):
-                    results.append(r)
-                    progress.advance()
+            results = collect(pool.map(track_one, paths, [args.world] * len(paths), [args.particles] * len(paths),
+                                       [args.seed] * len(paths)), len(paths), f"track {Path(s).name}")
             E, seen = np.stack([r["E"] for r in results]), np.stack([r["E_seen"] for r in results])
             twists = [r["final_twist"] for r in results if r["final_twist"] is not None]
             print(f"{Path(s).name:<28} {len(results):>6} {E.mean() * 1000:>14.2f} {E.max() * 1000:>15.1f}"
