@@ -41,12 +41,12 @@ def candidates(grid: float, radius: float, heights: list[float]) -> np.ndarray:
 
 def poses_of(path: str, source: str, particles: int, seed: int) -> np.ndarray:
     """The trial's poses, array, shape (T+1, 4, 4): tracked from its video, or the ground truth."""
-    from predictors.trial import load_trial
+    from predictors.formats.trial import load_trial
 
     trial = load_trial(path)
     if source == "truth":
         return trial.ground_truth()
-    from tracker.motion_config import load_motion_settings
+    from tracker.settings import load_motion_settings
     from tracker.tracking import motion_model, track_trial
 
     rng = np.random.default_rng(seed)
@@ -59,7 +59,7 @@ def poses_of(path: str, source: str, particles: int, seed: int) -> np.ndarray:
 
 def score_trial(path: str, T: np.ndarray, world_spec: str, offsets: np.ndarray, steps: str) -> tuple[np.ndarray, int]:
     """Each candidate's summed squared step error over the trial (array, shape (M,)) and the steps used."""
-    from predictors.trial import load_trial
+    from predictors.formats.trial import load_trial
     from sim.step import StepSimulator, world_from_spec
     from tracker.tracking import motion_model
 
@@ -133,7 +133,7 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     args = parser.parse_args()
     from predictors.errors import BadInput
-    from predictors.trial import load_trial, trial_dirs
+    from predictors.formats.trial import load_trial, trial_dirs
     from sim.step import world_from_spec
 
     try:
@@ -151,7 +151,7 @@ def main() -> int:
         print(f"com_fit: the sets hold several objects ({', '.join(sorted(names))}); give one object's sets",
               file=sys.stderr)
         return 2
-    from tracker.symmetry import symmetry_axis_from_mesh
+    from tracker.spin.symmetry import symmetry_axis_from_mesh
 
     if symmetry_axis_from_mesh(trials[0].mesh, rng=np.random.default_rng(0)) is None:
         print(f"com_fit: {paths[0]}: object {next(iter(names))!r} has no symmetry axis, so its spin is seen and"
@@ -162,7 +162,7 @@ def main() -> int:
         print(f"com_fit: {missing[0]}: needs joints.txt" + (" and a video" if args.poses == "tracked" else ""),
               file=sys.stderr)
         return 2
-    from tracker.progress import collect
+    from pushtrack.progress import collect
 
     offsets = candidates(args.grid, args.radius, args.heights)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:

@@ -19,7 +19,7 @@ import trimesh
 
 from predictors.datasets import read_planar_push
 from predictors.se3 import invert_transform, transform_points
-from predictors.trial import load_trial
+from predictors.formats.trial import load_trial
 
 
 def contact_table(trial_dir: str, source: str) -> dict[str, np.ndarray]:

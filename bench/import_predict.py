@@ -56,8 +56,8 @@ def main() -> None:
 
     from predictors.physics import load_physics_config
     from predictors.rollout import PhysicsPredictor
-    from predictors.trial import load_trial
-    from predictors.tum import read_tum
+    from predictors.formats.trial import load_trial
+    from predictors.formats.tum import read_tum
 
     trial = load_trial(args.trial)
     T_true = trial.ground_truth()

@@ -37,8 +37,8 @@ def main() -> None:
     sizes = [int(s) for s in args.sizes.split(",")]
 
     from predictors.poe import PoEPredictor, load_poe_settings, train, trial_training_data
-    from predictors.registry import make_predictor
-    from predictors.trial import load_trial, trial_dirs
+    from pushtrack.registry import make_predictor
+    from predictors.formats.trial import load_trial, trial_dirs
     from sim.objects import load_object
     from sim.record import record_set
     from sim.scene import load_scene_config

@@ -23,8 +23,8 @@ def main() -> None:
     parser.add_argument("--particles", type=int, default=256)
     args = parser.parse_args()
 
-    from predictors.registry import make_predictor
-    from predictors.trial import load_trial
+    from pushtrack.registry import make_predictor
+    from predictors.formats.trial import load_trial
     from sim.objects import load_object
     from sim.record import record_set
     from sim.scene import load_scene_config

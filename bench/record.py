@@ -18,7 +18,7 @@ from sim.objects import load_object
 from sim.push import sample_push
 from sim.record import record_set, simulate_push
 from sim.scene import PushScene, load_scene_config
-from sim.video import write_video
+from predictors.formats.video import write_video
 from sim.worlds import load_world
 
 

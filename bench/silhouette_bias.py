@@ -24,11 +24,11 @@ def main() -> int:
     parser.add_argument("sets", nargs="+")
     parser.add_argument("--trials", type=int, default=4)
     args = parser.parse_args()
-    from predictors.trial import load_trial, trial_dirs
-    from tracker.likelihood import SilhouetteLikelihood
-    from tracker.segmentation import OccluderRenderer, Segmenter
-    from tracker.silhouette import SilhouetteRenderer
-    from tracker.video import read_video
+    from predictors.formats.trial import load_trial, trial_dirs
+    from tracker.observation.likelihood import SilhouetteLikelihood
+    from tracker.observation.segmentation import OccluderRenderer, Segmenter
+    from tracker.observation.silhouette import SilhouetteRenderer
+    from predictors.formats.video import read_video
 
     fills = {"plain": 0, "eroded once": 1, "eroded twice": 2}
 

@@ -47,11 +47,11 @@ def main() -> int:
 
     from predictors.errors import BadInput
     from predictors.se3 import turn_about_vertical
-    from predictors.trial import load_trial, trial_dirs
+    from predictors.formats.trial import load_trial, trial_dirs
     from sim.step import StepSimulator, world_from_spec
-    from tracker.motion_config import load_motion_settings
-    from tracker.quasi_static import QuasiStaticSpin
-    from tracker.symmetry import spin_transforms
+    from tracker.settings import load_motion_settings
+    from tracker.spin.quasi_static import QuasiStaticSpin
+    from tracker.spin.symmetry import spin_transforms
     from tracker.tracking import motion_model
 
     settings = load_motion_settings()

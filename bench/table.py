@@ -25,7 +25,7 @@ def main() -> None:
     parser.add_argument("--out", default="pushtrack-table")
     args = parser.parse_args()
     out = Path(args.out)
-    exe = [sys.executable, "-m", "tracker.cli"]
+    exe = [sys.executable, "-m", "pushtrack.cli"]
     rows = {}
     for obj in OBJECTS:
         trials = out / obj

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from predictors.trial import load_trial
-from tracker.silhouette import SilhouetteRenderer
+from predictors.formats.trial import load_trial
+from tracker.observation.silhouette import SilhouetteRenderer
 from tracker.tracking import motion_model, track
-from tracker.video import read_video
+from predictors.formats.video import read_video
 
 
 class _BaselineRenderer:

@@ -25,10 +25,10 @@ LOST = 0.02  # metres
 
 def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
-    from predictors.trial import load_trial
-    from tracker.symmetry import symmetry_axis_from_mesh, with_spin_of
+    from predictors.formats.trial import load_trial
+    from tracker.spin.symmetry import symmetry_axis_from_mesh, with_spin_of
     from tracker.tracking import motion_model, track_trial
-    from tracker.video import read_video
+    from predictors.formats.video import read_video
 
     trial = load_trial(path)
     frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
@@ -61,8 +61,8 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     from predictors.errors import BadInput
-    from predictors.trial import trial_dirs
-    from tracker.progress import collect
+    from predictors.formats.trial import trial_dirs
+    from pushtrack.progress import collect
 
     try:
         sets = {s: [str(p) for p in trial_dirs(s)] for s in args.sets}

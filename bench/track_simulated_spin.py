@@ -27,11 +27,11 @@ LOST = 0.02  # metres
 
 def track_one(path: str, world_spec: str, particles: int, seed: int) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
-    from predictors.trial import load_trial
+    from predictors.formats.trial import load_trial
     from sim.step import StepSimulator, world_from_spec
-    from tracker.quasi_static import QuasiStaticSpin
-    from tracker.simulated_spin import SimulatedSpin
-    from tracker.symmetry import spin_between, with_spin_of
+    from tracker.spin.quasi_static import QuasiStaticSpin
+    from tracker.spin.simulated import SimulatedSpin
+    from tracker.spin.symmetry import spin_between, with_spin_of
     from tracker.tracking import motion_model, track_trial
 
     trial = load_trial(path)
@@ -63,9 +63,9 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     from predictors.errors import BadInput
-    from predictors.trial import trial_dirs
+    from predictors.formats.trial import trial_dirs
     from sim.step import world_from_spec
-    from tracker.progress import collect
+    from pushtrack.progress import collect
 
     try:
         world_from_spec(args.world)

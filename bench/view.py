@@ -30,9 +30,9 @@ def main() -> None:
 
     import viser
 
-    from predictors.tum import read_tum, write_tum
-    from tracker.viewer import SceneViewer
-    from tracker.viewer_scene import build_viewer_scene
+    from predictors.formats.tum import read_tum, write_tum
+    from pushtrack.viewer.server import SceneViewer
+    from pushtrack.viewer.scene import build_viewer_scene
 
     rng = np.random.default_rng(args.seed)
     trial = Path(args.trial)

@@ -1,12 +1,5 @@
-"""pushtrack's data: world profiles, objects, the scene, predictor constants, experiments (YAML)."""
+"""pushtrack's shipped configuration (installed as the package ``pushtrack_configs``): world profiles,
+objects, the scene, predictor constants, tracking settings and experiments, as YAML.
 
-from __future__ import annotations
-
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parent
-
-
-def config_path(*parts: str) -> Path:
-    """The path of a configuration file shipped with pushtrack, e.g. ``config_path("worlds", "real.yaml")``."""
-    return ROOT.joinpath(*parts)
+Read a file through ``predictors.io.config_path("worlds", "real.yaml")``.
+"""

@@ -20,11 +20,11 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation, Slerp
 
-from predictors.atomic import atomic_directory
+from predictors.io import atomic_directory
 from predictors.errors import BadInput
-from predictors.jsonfile import read_json
+from predictors.io import read_json
 from predictors.se3 import transform_from_rotation_translation
-from predictors.trial import FingerGeometry, load_mesh, write_trial_files
+from predictors.formats.trial import FingerGeometry, load_mesh, write_trial_files
 
 #: The MIT push dataset's objects are all 12.7 mm (1/2 inch) thick.
 MITPUSH_THICKNESS = 0.0127

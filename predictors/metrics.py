@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from predictors.physics import sample_volume
+from predictors.physics.particles import sample_volume
 
 N_POINTS = 1000
 POINTS_SEED = 20240521

@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from predictors.trial import Trial
+from predictors.formats.trial import Trial
 
 
 @dataclass

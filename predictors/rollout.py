@@ -12,7 +12,7 @@ import numpy as np
 
 from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
 from predictors.predictor import Prediction
-from predictors.trial import Trial
+from predictors.formats.trial import Trial
 
 
 def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,

@@ -283,3 +283,47 @@ def turn_about_vertical(R: np.ndarray) -> np.ndarray:
     """
     R = np.asarray(R, dtype=float)
     return np.arctan2(R[..., 1, 0] - R[..., 0, 1], R[..., 0, 0] + R[..., 1, 1])
+
+
+def rotation_from_rotvec(r: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula, vectorised and exact near zero.
+
+    Args:
+        r: array, shape (..., 3), rotation vectors.
+
+    Returns:
+        array, shape (..., 3, 3).
+    """
+    r = np.asarray(r, dtype=float)
+    theta2 = np.einsum("...i,...i->...", r, r)
+    theta = np.sqrt(theta2)
+    small = theta2 < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / np.where(small, 1.0, theta2))
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    K = np.zeros(r.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -z, y, -x
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = z, -y, x
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def motion_about_centre(q: np.ndarray, p_world_centre: np.ndarray) -> np.ndarray:
+    """The inertial-frame transform of a candidate motion about a centre: x ↦ R (x − c) + c + t.
+
+    Args:
+        q: array, shape (..., 6), translation and rotation vector.
+        p_world_centre: array, shape (..., 3), broadcastable against q's leading dims.
+
+    Returns:
+        array, shape (..., 4, 4).
+    """
+    q = np.asarray(q, dtype=float)
+    c = np.asarray(p_world_centre, dtype=float)
+    R = rotation_from_rotvec(q[..., 3:])
+    shape = np.broadcast_shapes(q.shape[:-1], c.shape[:-1])
+    M = np.zeros(shape + (4, 4))
+    M[..., :3, :3] = R
+    M[..., :3, 3] = c + q[..., :3] - np.einsum("...ij,...j->...i", R, c)
+    M[..., 3, 3] = 1.0
+    return M

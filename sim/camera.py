@@ -9,7 +9,7 @@ import numpy as np
 from sim._pybullet import pb
 
 from predictors.se3 import invert_transform, transform_from_rotation_translation
-from predictors.trial import Camera
+from predictors.formats.trial import Camera
 
 # OpenGL's camera frame (x right, y up, z backward) from OpenCV's (x right, y down, z forward)
 _R_CV_GL = np.diag([1.0, -1.0, -1.0])

@@ -12,7 +12,7 @@ import numpy as np
 
 from predictors.errors import BadInput
 from predictors.predictor import Prediction
-from predictors.trial import Trial
+from predictors.formats.trial import Trial
 from sim import katana
 from sim.objects import object_for_trial
 from sim.scene import PushScene, load_scene_config

@@ -5,7 +5,7 @@ Axes at zero: J1 +z, J2 −y, J3 −y, J4 +y, J5 −x, so the tool pitch (elevat
 q2 + q3 − q4 and a finger pointing straight down has q4 = q2 + q3 + π/2.
 
 The finger frame has its origin at the tip sphere's centre and its z axis along the rod, pointing back
-towards the flange (predictors.trial.FingerGeometry).
+towards the flange (predictors.formats.trial.FingerGeometry).
 """
 
 from __future__ import annotations

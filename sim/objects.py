@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from configs import config_path
+from predictors.io import config_path
 from predictors.errors import BadInput
-from predictors.trial import load_mesh
-from predictors.yamlfile import read_yaml_mapping
+from predictors.formats.trial import load_mesh
+from predictors.io import read_yaml_mapping
 
 DEFAULT_COLOR = (0.9, 0.45, 0.05)
 
@@ -153,7 +153,7 @@ def load_object(name_or_path: str | os.PathLike, *, mass: float | None = None,
 
 
 def object_for_trial(trial) -> ObjectSpec:
-    """The simulator's object for a trial (``predictors.trial.Trial``): the built-in spec (its collision
+    """The simulator's object for a trial (``predictors.formats.trial.Trial``): the built-in spec (its collision
     primitives) when the name is one and the mesh is the built-in one, else the trial's mesh (as its convex
     hull); either with the mass from meta.json.
 

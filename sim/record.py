@@ -10,14 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from predictors.atomic import atomic_directory
+from predictors.io import atomic_directory
 from predictors.errors import BadInput
-from predictors.trial import FingerGeometry, write_trial_files
+from predictors.formats.trial import FingerGeometry, write_trial_files
 from sim import katana
 from sim.objects import ObjectSpec
 from sim.push import PushPlan, progress_profile, sample_push
 from sim.scene import PushScene
-from sim.video import write_video
+from predictors.formats.video import write_video
 from sim.worlds import WorldProfile
 
 

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 from sim._pybullet import pb
 
-from configs import config_path
+from predictors.io import config_path
 from predictors.errors import BadInput
 from predictors.se3 import invert_transform, pq_from_transform, transform_from_pq
-from predictors.yamlfile import read_yaml_mapping
+from predictors.io import read_yaml_mapping
 from sim import katana
 from sim.camera import PybulletCamera, camera_from_config
 from sim.objects import ObjectSpec

@@ -13,7 +13,7 @@ import trimesh
 from sim._pybullet import pb
 
 from predictors.se3 import pq_from_transform
-from predictors.trial import Camera
+from predictors.formats.trial import Camera
 from sim.camera import PybulletCamera
 
 

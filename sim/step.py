@@ -57,7 +57,7 @@ class StepSimulator:
 
     Args:
         world: the world profile to simulate in.
-        trial: the trial (``predictors.trial.Trial``, with joints.txt); its ground truth is never read.
+        trial: the trial (``predictors.formats.trial.Trial``, with joints.txt); its ground truth is never read.
 
     Raises:
         ValueError: no joints.txt.

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from configs import config_path
+from predictors.io import config_path
 from predictors.errors import BadInput
-from predictors.yamlfile import read_yaml_mapping
+from predictors.io import read_yaml_mapping
 
 _NUMBERS = ("physics_hz", "gravity", "ground_friction", "finger_friction", "restitution", "rolling_friction",
             "spinning_friction", "mass_scale", "com_offset_radius")

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from predictors.tum import read_tum, write_tum
+from predictors.formats.tum import read_tum, write_tum
 
 
 def farthest_pushed_trial(set_path: Path) -> Path:
     """The trial of a set whose object travels farthest (the viewer's tests want to see it move)."""
-    from predictors.trial import trial_dirs
+    from predictors.formats.trial import trial_dirs
 
     def travel(trial: Path) -> float:
         _, T = read_tum(trial / "object.txt")

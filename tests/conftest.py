@@ -20,7 +20,7 @@ from sim.worlds import load_world
 
 def run_cli(*args: str, cwd: str | os.PathLike | None = None) -> subprocess.CompletedProcess:
     """Run ``pushtrack ARGS`` in a subprocess, as a user would."""
-    return subprocess.run([sys.executable, "-m", "tracker.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "pushtrack.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-from predictors.trial import load_trial
+from predictors.formats.trial import load_trial
 from tests.conftest import run_cli, truncate_trial
 
 STEPS = 24
@@ -58,7 +58,7 @@ def _files(folder: Path) -> dict[str, tuple[int, bytes]]:
 
 def test_killed_after_round_0_resumes_without_redoing_it(short_set, tmp_path):
     out = tmp_path / "run"
-    argv = [sys.executable, "-m", "tracker.cli", "bootstrap", str(short_set), "--rounds", "1", "--holdout", "1",
+    argv = [sys.executable, "-m", "pushtrack.cli", "bootstrap", str(short_set), "--rounds", "1", "--holdout", "1",
             "--particles", "40", "--seed", "3", "--out", str(out)]
     process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     report0 = out / "round_0" / "report.json"

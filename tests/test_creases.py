@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 import trimesh
 
-from predictors.physics import rotation_from_rotvec
-from predictors.trial import load_trial
-from tracker.creases import CreaseLikelihood, crease_samples_from_mesh, edge_distance_from_rgb
-from tracker.video import read_video
+from predictors.se3 import rotation_from_rotvec
+from predictors.formats.trial import load_trial
+from tracker.observation.creases import CreaseLikelihood, crease_samples_from_mesh, edge_distance_from_rgb
+from predictors.formats.video import read_video
 
 SAMPLE = Path(__file__).resolve().parents[1] / "recordings" / "sample" / "trial_0000"
 

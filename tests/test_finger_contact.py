@@ -7,10 +7,10 @@ import pytest
 import trimesh
 
 from predictors.errors import BadInput
-from predictors.finger_contact import FingerContact, finger_contact_energy, spheres_from_finger
+from predictors.physics.finger_contact import FingerContact, finger_contact_energy, spheres_from_finger
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.se3 import transform_from_exp
-from predictors.trial import FingerGeometry
+from predictors.formats.trial import FingerGeometry
 
 FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)
 BOX = trimesh.creation.box(extents=(0.1, 0.08, 0.05))
@@ -48,7 +48,7 @@ def test_the_rod_keeps_out_of_the_object_from_above():
 
 
 def test_spinning_a_cylinder_about_its_axis_moves_no_surface_into_the_finger():
-    from predictors.physics import penetration_energy
+    from predictors.physics.energy import penetration_energy
 
     cylinder = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=48)
     T_world_object = finger_at(0.0, 0.0, 0.05)

@@ -15,8 +15,8 @@ from scipy.spatial.transform import Rotation
 from predictors.geometry import inside_mesh
 from predictors.datasets import HEX_CIRCUMRADIUS, MITPUSH_THICKNESS, read_planar_push, shape_mesh
 from predictors.se3 import invert_transform, transform_points, turn_about_vertical
-from predictors.trial import load_trial
-from tracker.cli import main
+from predictors.formats.trial import load_trial
+from pushtrack.cli import main
 
 # one real push of the MIT push dataset (a copy of ../shared/data/mit-push-plywood-hex-sample.json)
 SAMPLE = Path(__file__).parent / "data" / "mit-push-plywood-hex-sample.json"
@@ -225,7 +225,7 @@ def test_predict_and_evaluate_run_on_imported_trials(tmp_path, capsys, rate, ste
     assert run_cli("mitpush", SAMPLE, "--shape", "hex", "--out", out, "--rate", rate) == 0
     assert main(["predict", str(out), "--predictor", "physics", "--particles", "64", "--out",
                  str(tmp_path / "p.txt")]) == 0
-    from predictors.tum import read_tum
+    from predictors.formats.tum import read_tum
 
     t, T = read_tum(tmp_path / "p.txt")
     assert len(T) == steps + 1 and t == pytest.approx(np.arange(steps + 1) / rate)

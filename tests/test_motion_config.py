@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 from predictors.errors import BadInput
-from predictors.trial import FingerGeometry
-from tracker.motion_config import load_motion_settings
+from predictors.formats.trial import FingerGeometry
+from tracker.settings import load_motion_settings
 from tracker.tracking import motion_model
 
 FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)

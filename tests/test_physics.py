@@ -9,11 +9,12 @@ import trimesh
 
 from predictors.errors import BadInput
 from predictors.metrics import metric_points, score_trial
-from predictors.physics import (PhysicsConfig, PhysicsExpert, acceleration_energy, finger_friction_energy,
-                                finger_penetration, friction_energy, gravity_energy, load_physics_config, penetration_energy,
-                                rotation_from_rotvec)
+from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
+from predictors.physics.energy import (acceleration_energy, finger_friction_energy, finger_penetration,
+                                       friction_energy, gravity_energy, penetration_energy)
+from predictors.se3 import rotation_from_rotvec
 from predictors.se3 import transform_from_exp, transform_from_rotation_translation
-from predictors.trial import FingerGeometry, load_trial
+from predictors.formats.trial import FingerGeometry, load_trial
 
 KATANA = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.10)
 PROBE = FingerGeometry(shape="cylinder", radius=0.005, length=0.05)
@@ -177,7 +178,7 @@ def test_log_density_broadcasts_over_poses_and_candidates(expert, rng):
     shared = expert.log_density(poses, poses, T_f, q[0])
     assert shared.shape == (5, 7)
     # many poses at once are chunked internally and give the same values
-    import predictors.physics as physics
+    import predictors.physics.expert as physics
 
     old, physics._CHUNK_ELEMENTS = physics._CHUNK_ELEMENTS, 7 * 128 * 2
     try:

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from predictors.errors import BadInput
-from predictors.physics import motion_about_centre
-from predictors.poe import (PoEModel, PoEPredictor, body_motions_of_candidates, candidates_from_body_motions,
-                            load_poe_settings, maximise, train)
+from predictors.se3 import motion_about_centre
+from predictors.poe import PoEModel, PoEPredictor, load_poe_settings, train
+from predictors.poe.predictor import body_motions_of_candidates, candidates_from_body_motions, maximise
 from predictors.se3 import invert_transform, pq_from_transform, transform_from_exp
-from predictors.trial import load_trial
+from predictors.formats.trial import load_trial
 from tests.conftest import truncate_trial
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tracker.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "pushtrack.cli", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from predictors.trial import load_trial
-from predictors.tum import read_tum
-from tracker.cli import main
+from predictors.formats.trial import load_trial
+from predictors.formats.tum import read_tum
+from pushtrack.cli import main
 
 
 def run(argv: list[str], capsys) -> tuple[int, str, str]:

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 import trimesh
 
-from predictors.finger_contact import FingerContact
-from predictors.physics import PhysicsExpert, load_physics_config, rotation_from_rotvec
-from predictors.trial import FingerGeometry
-from tracker.quasi_static import (QuasiStaticSpin, pressure_with_centre, rolling_on_table_spin, rolling_spin,
-                                  spin_from_moment_balance, sticks, support_outlines_from_mesh)
-from tracker.symmetry import SpinConditioner
+from predictors.physics.finger_contact import FingerContact
+from predictors.physics import PhysicsExpert, load_physics_config
+from predictors.se3 import rotation_from_rotvec
+from predictors.formats.trial import FingerGeometry
+from tracker.spin.quasi_static import (QuasiStaticSpin, pressure_with_centre, rolling_on_table_spin, rolling_spin,
+                                       spin_from_moment_balance, sticks, support_outlines_from_mesh)
+from tracker.spin.symmetry import SpinConditioner
 
 R = 0.035
 CYLINDER = trimesh.creation.cylinder(radius=R, height=0.1, sections=32)
@@ -138,7 +139,7 @@ def _tipped(angle: float) -> np.ndarray:
 
 
 def test_a_tipping_step_s_spin_does_not_depend_on_the_twist_the_proposals_gave_it():
-    from tracker.symmetry import spin_between, spin_transforms
+    from tracker.spin.symmetry import spin_between, spin_transforms
 
     spin = _conditioner()
     axis, far = np.array([0.0, 0.0, 1.0]), _pose([0.3, 0.3, 0.3])
@@ -195,7 +196,7 @@ def test_the_mean_of_the_limits_lies_halfway_between_rolling_and_the_zero_moment
 def test_the_tracker_s_cylinder_gets_the_quasi_static_spin_unless_configured_otherwise():
     import dataclasses
 
-    from tracker.motion_config import load_motion_settings
+    from tracker.settings import load_motion_settings
     from tracker.tracking import motion_model
 
     settings = load_motion_settings()

@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from predictors.se3 import tilt_angle, transform_points
-from predictors.trial import load_trial, trial_dirs
+from predictors.formats.trial import load_trial, trial_dirs
 from sim import katana
 from sim.objects import load_object
 from sim.push import sample_push
@@ -16,7 +16,7 @@ from sim.record import record_set, simulate_push
 from sim.scene import PushScene
 from sim.worlds import load_world
 from tests.conftest import run_cli
-from tracker.silhouette import SilhouetteRenderer
+from tracker.observation.silhouette import SilhouetteRenderer
 
 
 def _read_frames(path):

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from predictors.trial import load_trial, trial_dirs
+from predictors.formats.trial import load_trial, trial_dirs
 from sim.objects import load_object
 from sim.record import record_set
 from sim.scene import load_scene_config

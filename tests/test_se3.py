@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from predictors import se3
-from predictors.tum import read_tum, write_tum
+from predictors.formats.tum import read_tum, write_tum
 
 
 def random_poses(rng: np.random.Generator, n: int) -> np.ndarray:

@@ -9,15 +9,15 @@ import pytest
 
 from predictors.errors import BadInput
 from predictors.se3 import turn_about_vertical
-from predictors.trial import load_trial
+from predictors.formats.trial import load_trial
 from sim.objects import load_object
 from sim.record import record_set
 from sim.scene import load_scene_config
 from sim.step import StepSimulator, world_from_spec
-from tracker.motion_config import load_motion_settings
-from tracker.quasi_static import QuasiStaticSpin
-from tracker.simulated_spin import SimulatedSpin
-from tracker.symmetry import spin_transforms
+from tracker.settings import load_motion_settings
+from tracker.spin.quasi_static import QuasiStaticSpin
+from tracker.spin.simulated import SimulatedSpin
+from tracker.spin.symmetry import spin_transforms
 from tracker.tracking import motion_model
 
 

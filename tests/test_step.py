@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from predictors.trial import load_trial
+from predictors.formats.trial import load_trial
 from sim.step import StepSimulator, world_from_spec
 from sim.worlds import load_world
 

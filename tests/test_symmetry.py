@@ -9,11 +9,10 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from predictors.physics import PhysicsExpert, load_physics_config
-from predictors.trial import FingerGeometry
+from predictors.formats.trial import FingerGeometry
 from tracker.filter import ParticleFilter
 from tracker.motion import ConstantVelocityMotion, PhysicsMotion
-from tracker.symmetry import (SpinConditioner, spin_between, spin_transforms, symmetry_axis_from_mesh,
-                              with_spin_of)
+from tracker.spin.symmetry import SpinConditioner, spin_between, spin_transforms, symmetry_axis_from_mesh, with_spin_of
 
 FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)
 CYLINDER = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)

@@ -11,17 +11,17 @@ import pytest
 
 from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points
-from predictors.tum import read_tum
-from predictors.trial import load_trial, trial_dirs
+from predictors.formats.tum import read_tum
+from predictors.formats.trial import load_trial, trial_dirs
 from sim.camera import camera_from_config
 from sim.objects import load_object
 from tests.conftest import run_cli
 from tracker.filter import effective_sample_size, normalise_log_weights, systematic_resample
-from tracker.likelihood import SilhouetteLikelihood
+from tracker.observation.likelihood import SilhouetteLikelihood
 from tracker.motion import ConstantVelocityMotion, Particles, PhysicsMotion, apply_motion_about, motion_between
-from tracker.segmentation import Observation, OccluderRenderer, Segmenter, object_mask_from_rgb
-from tracker.silhouette import SilhouetteRenderer
-from tracker.video import read_video, write_video
+from tracker.observation.segmentation import Observation, OccluderRenderer, Segmenter, object_mask_from_rgb
+from tracker.observation.silhouette import SilhouetteRenderer
+from predictors.formats.video import read_video, write_video
 
 
 def _frames(trial):

@@ -6,8 +6,8 @@ import trimesh
 
 from predictors.errors import BadInput
 from predictors.se3 import transform_from_exp
-from predictors.trial import FingerGeometry, load_trial, trial_dirs, write_trial_files
-from predictors.tum import read_tum, write_tum
+from predictors.formats.trial import FingerGeometry, load_trial, trial_dirs, write_trial_files
+from predictors.formats.tum import read_tum, write_tum
 
 
 def _trial(tmp_path, steps=5, rng=None):
@@ -70,7 +70,7 @@ def test_empty_set_is_bad_input(tmp_path):
 def test_progress_logs_tenths_when_not_a_terminal():
     import io
 
-    from tracker.progress import Progress
+    from pushtrack.progress import Progress
 
     stream = io.StringIO()
     with Progress(20, "work", stream=stream) as bar:
@@ -82,7 +82,7 @@ def test_progress_logs_tenths_when_not_a_terminal():
 
 
 def test_collect_keeps_the_order_and_counts_each_item(capsys):
-    from tracker.progress import collect
+    from pushtrack.progress import collect
 
     assert collect((k * k for k in range(5)), 5, "squares") == [0, 1, 4, 9, 16]
     lines = capsys.readouterr().err.splitlines()

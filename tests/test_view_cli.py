@@ -16,8 +16,8 @@ import pytest
 
 from tests._chromium import Chromium, chromium_path
 from tests._viewer_data import farthest_pushed_trial
-from predictors.tum import read_tum, write_tum
-from tracker.cli import main
+from predictors.formats.tum import read_tum, write_tum
+from pushtrack.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ SAMPLE_TRIAL = Path(__file__).resolve().parents[1] / "recordings" / "sample" / "
 def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
     """From outside, on the committed sample: ``pushtrack view recordings/sample/trial_0000 --port P``."""
     port = free_port()
-    process = subprocess.Popen([sys.executable, "-m", "tracker.cli", "view", str(SAMPLE_TRIAL), "--port", str(port)],
+    process = subprocess.Popen([sys.executable, "-m", "pushtrack.cli", "view", str(SAMPLE_TRIAL), "--port", str(port)],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = ""
@@ -110,7 +110,7 @@ def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
 @pytest.mark.slow
 def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
     port = free_port()
-    process = subprocess.Popen([sys.executable, "-m", "tracker.cli", "demo", "--out", str(tmp_path / "demo"),
+    process = subprocess.Popen([sys.executable, "-m", "pushtrack.cli", "demo", "--out", str(tmp_path / "demo"),
                                 "--trials", "1", "--view", "--port", str(port)],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
@@ -137,8 +137,8 @@ def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
 def test_the_viewer_never_loads_pybullet():
     """The viewer places the arm with numpy kinematics: pybullet cannot be called from viser's threads."""
     code = ("import socket, sys, viser\n"
-            "from tracker.viewer import SceneViewer\n"
-            "from tracker.viewer_scene import build_viewer_scene\n"
+            "from pushtrack.viewer.server import SceneViewer\n"
+            "from pushtrack.viewer.scene import build_viewer_scene\n"
             f"scene = build_viewer_scene({str(SAMPLE_TRIAL)!r})\n"
             "s = socket.socket(); s.bind(('127.0.0.1', 0)); port = s.getsockname()[1]; s.close()\n"
             "server = viser.ViserServer(host='127.0.0.1', port=port, verbose=False)\n"

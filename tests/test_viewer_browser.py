@@ -18,7 +18,7 @@ import pytest
 from tests._chromium import Chromium, chromium_path
 from tests._viewer_data import farthest_pushed_trial, shifted_prediction
 from predictors.se3 import transform_points
-from tracker.viewer_scene import GROUND_TRUTH_COLOR, build_viewer_scene
+from pushtrack.viewer.scene import GROUND_TRUTH_COLOR, build_viewer_scene
 
 
 def _require_chromium() -> None:
@@ -103,7 +103,7 @@ def test_browser_draws_the_object_and_follows_the_timeline(trial, artifacts, tmp
     _require_chromium()
     import viser
 
-    from tracker.viewer import SceneViewer
+    from pushtrack.viewer.server import SceneViewer
 
     scene = build_viewer_scene(trial, prediction=shifted_prediction(trial, tmp_path / "p.txt"))
     truth = scene.trajectory("ground truth").T_world_object

@@ -12,9 +12,9 @@ import pytest
 from tests._viewer_data import farthest_pushed_trial, shifted_prediction
 from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
-from predictors.tum import read_tum, write_tum
+from predictors.formats.tum import read_tum, write_tum
 from predictors.metrics import errors_and_ranges, metric_points
-from tracker.viewer_scene import build_viewer_scene
+from pushtrack.viewer.scene import build_viewer_scene
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +49,7 @@ def free_port() -> int:
 
 
 def test_viser_pose_reorders_quaternions_to_wxyz():
-    from tracker.viewer import viser_pose
+    from pushtrack.viewer.server import viser_pose
 
     a = 0.7
     T = transform_from_rotation_translation(
@@ -121,7 +121,7 @@ def test_bad_files_are_bad_input(trial, files, tmp_path):
 def test_timeline_moves_every_handle_on_a_real_server(trial, files):
     import viser
 
-    from tracker.viewer import SceneViewer, viser_pose
+    from pushtrack.viewer.server import SceneViewer, viser_pose
 
     scene = build_viewer_scene(trial, prediction=files["prediction"], samples=files["samples"],
                                track=files["track"], particles=files["particles"])
@@ -158,7 +158,7 @@ def test_scene_without_joints_or_video_shows_the_finger_alone(trial, tmp_path):
 
     import viser
 
-    from tracker.viewer import SceneViewer
+    from pushtrack.viewer.server import SceneViewer
 
     bare = tmp_path / "bare"
     shutil.copytree(trial, bare)
@@ -183,7 +183,7 @@ def test_play_advances_the_timeline_until_stopped(trial):
 
     import viser
 
-    from tracker.viewer import SceneViewer
+    from pushtrack.viewer.server import SceneViewer
 
     scene = build_viewer_scene(trial, video=False)
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)

@@ -1,1 +1,2 @@
-"""Tracking pushed objects in video, bootstrap learning, the viewer and the command line."""
+"""Tracking pushed objects in video: the particle filter, its motion and observation models, and bootstrap
+learning."""

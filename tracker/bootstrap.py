@@ -34,11 +34,11 @@ from typing import Any
 
 import numpy as np
 
-from predictors.atomic import atomic_directory, atomic_path, atomic_write_json
+from predictors.io import atomic_directory, atomic_path, atomic_write_json
 from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points, score_set, score_trial
-from predictors.trial import Trial, load_trial, trial_dirs, write_trial_files
-from predictors.tum import read_tum, write_tum
+from predictors.formats.trial import Trial, load_trial, trial_dirs, write_trial_files
+from predictors.formats.tum import read_tum, write_tum
 
 FORMAT = "pushtrack-bootstrap/2"  # 2: common random numbers across rounds
 # the pieces of work, for per-piece seeds
@@ -287,7 +287,7 @@ class Bootstrap:
 
 def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, model: str | None) -> np.ndarray:
     from tracker.tracking import motion_model, track
-    from tracker.video import read_video
+    from predictors.formats.video import read_video
 
     # Common random numbers: a trial is tracked with the same random stream in every round, so that the
     # rounds' E_t differ by their motion models, not by their draws (with a stream per round, one held-out
@@ -333,7 +333,7 @@ def _track_held_out(trial_path: str, seed: int, index: int, round_: int, particl
 def _predict(trial_path: str, seed: int, index: int, round_: int, name: str, model: str | None, dest: str) -> None:
     if Path(dest).is_file():
         return
-    from predictors.registry import make_predictor
+    from pushtrack.registry import make_predictor
 
     trial = load_trial(trial_path)
     predictor = make_predictor("poe" if model is not None else "physics", model_path=model,

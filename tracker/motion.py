@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from predictors.se3 import average_transforms
-from tracker.symmetry import SpinConditioner, spin_transforms
+from tracker.spin.symmetry import SpinConditioner, spin_transforms
 
 
 @dataclass
@@ -168,7 +168,7 @@ class PhysicsMotion:
         sigma_translation, sigma_rotation: the spread of g, per world axis (metres, radians): a number or
             one per axis.
         own_motion_fraction: the share of g around each particle's own last motion.
-        spin: a ``tracker.symmetry.SpinConditioner`` for an object whose spin the silhouette cannot see,
+        spin: a ``tracker.spin.symmetry.SpinConditioner`` for an object whose spin the silhouette cannot see,
             or None.
     """
 

@@ -23,7 +23,7 @@ from predictors.experts import surface_patches
 from predictors.physics import PhysicsExpert
 from predictors.poe import PoEModel, PoEPredictor
 from predictors.se3 import average_transforms
-from predictors.trial import FingerGeometry
+from predictors.formats.trial import FingerGeometry
 from tracker.motion import Particles, PhysicsMotion
 
 

@@ -8,14 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from predictors.trial import Camera, FingerGeometry
+from predictors.formats.trial import Camera, FingerGeometry
 from tracker.filter import ParticleFilter
-from tracker.creases import CreaseLikelihood
-from tracker.likelihood import SilhouetteLikelihood
+from tracker.observation.creases import CreaseLikelihood
+from tracker.observation.likelihood import SilhouetteLikelihood
 from tracker.motion import MotionModel
-from tracker.motion_config import MotionSettings, load_motion_settings
-from tracker.segmentation import OccluderRenderer, Segmenter
-from tracker.silhouette import SilhouetteRenderer
+from tracker.settings import MotionSettings, load_motion_settings
+from tracker.observation.segmentation import OccluderRenderer, Segmenter
+from tracker.observation.silhouette import SilhouetteRenderer
 
 
 @dataclass
@@ -126,7 +126,7 @@ def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.
     arm joints and initial pose.
 
     Args:
-        trial: the trial (``predictors.trial.Trial``, with video and joints).
+        trial: the trial (``predictors.formats.trial.Trial``, with video and joints).
         motion: the motion model.
         n_particles: particles.
         rng: the random generator.
@@ -136,7 +136,7 @@ def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.
         The :class:`Track`.
     """
     if frames is None:
-        from tracker.video import read_video
+        from predictors.formats.video import read_video
 
         frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
     return track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
@@ -160,7 +160,7 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         rng: draws the expert's points.
         model: a saved model (.npz), for ``poe``.
         settings: the proposal and the expert's constants (default: configs/tracking.yaml).
-        trial: the trial being tracked (``predictors.trial.Trial``), for ``spin_model: simulated``, which
+        trial: the trial being tracked (``predictors.formats.trial.Trial``), for ``spin_model: simulated``, which
             simulates its object, arm and finger; without it, or without its joints, that falls back to
             ``quasi_static``.
 
@@ -189,7 +189,7 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=s.expert_points)
     spin = None
     if s.condition_spin:
-        from tracker.symmetry import SpinConditioner, symmetry_axis_from_mesh
+        from tracker.spin.symmetry import SpinConditioner, symmetry_axis_from_mesh
 
         # the test points are part of the object's geometry, not of the run: their own fixed seed
         axis = symmetry_axis_from_mesh(mesh, rng=np.random.default_rng(0))
@@ -197,8 +197,8 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
             centre = np.asarray(mesh.center_mass, dtype=float)
             spin = SpinConditioner(expert, axis, centre)
             if s.spin_model in ("quasi_static", "simulated"):
-                from predictors.finger_contact import FingerContact
-                from tracker.quasi_static import QuasiStaticSpin
+                from predictors.physics.finger_contact import FingerContact
+                from tracker.spin.quasi_static import QuasiStaticSpin
 
                 contact = expert.surface_contact if expert.surface_contact is not None else FingerContact(mesh, finger)
                 spin = QuasiStaticSpin(mesh, axis, centre, contact, spin, mu=config.C_f / config.gravity,
@@ -233,7 +233,7 @@ def _simulated_spin(base, mesh: trimesh.Trimesh, trial, settings: MotionSettings
 
     from predictors.errors import BadInput
     from sim.step import StepSimulator, world_from_spec
-    from tracker.simulated_spin import SimulatedSpin
+    from tracker.spin.simulated import SimulatedSpin
 
     try:
         world = world_from_spec(settings.spin_world)

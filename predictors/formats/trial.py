@@ -1,0 +1,336 @@
+"""The trial format (DESIGN.md §A trial): the one reader and validator for every part of pushtrack.
+
+A trial is a directory with meta.json, object.obj, finger.txt, object.txt and optionally joints.txt and
+video.mp4. A predictor may read the meta, the mesh, the finger and only the *initial* object pose;
+:meth:`Trial.ground_truth` reads the rest of object.txt and is for evaluation only.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from predictors.io import atomic_write_json, atomic_write_text
+from predictors.errors import BadInput
+from predictors.io import read_json
+from predictors.se3 import pq_from_transform, transform_from_pq
+from predictors.formats.tum import format_tum, read_tum
+
+FORMAT = "pushtrack-trial/1"
+FINGER_SHAPES = ("sphere_rod", "cylinder")
+
+
+@dataclass(frozen=True)
+class FingerGeometry:
+    """The pushing finger, in its own frame (origin at the tip's centre, z along the finger's axis).
+
+    ``sphere_rod``: a sphere of ``tip_radius`` at the origin and a rod of ``rod_radius`` from the origin
+    along +z for ``rod_length`` (the Katana finger). ``cylinder``: a cylinder of ``radius`` about z,
+    from z = -length/2 to +length/2 (the MIT push dataset's vertical probe).
+    """
+
+    shape: str
+    tip_radius: float = 0.0
+    rod_radius: float = 0.0
+    rod_length: float = 0.0
+    radius: float = 0.0
+    length: float = 0.0
+
+    @classmethod
+    def from_meta(cls, finger: dict[str, Any], where: str | os.PathLike) -> "FingerGeometry":
+        shape = finger.get("shape")
+        if shape not in FINGER_SHAPES:
+            raise BadInput(where, f"finger.shape must be one of {', '.join(FINGER_SHAPES)}, got {shape!r}")
+        keys = ("tip_radius", "rod_radius", "rod_length") if shape == "sphere_rod" else ("radius", "length")
+        values = {}
+        for key in keys:
+            value = finger.get(key)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise BadInput(where, f"finger.{key} must be a positive number, got {value!r}")
+            values[key] = float(value)
+        return cls(shape=shape, **values)
+
+    def to_meta(self) -> dict[str, Any]:
+        if self.shape == "sphere_rod":
+            return {"shape": self.shape, "tip_radius": self.tip_radius, "rod_radius": self.rod_radius,
+                    "rod_length": self.rod_length}
+        return {"shape": self.shape, "radius": self.radius, "length": self.length}
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera in the OpenCV convention (x right, y down, z forward)."""
+
+    width: int
+    height: int
+    K: np.ndarray  # array, shape (3, 3)
+    T_world_camera: np.ndarray  # array, shape (4, 4)
+
+    @classmethod
+    def from_meta(cls, camera: dict[str, Any], where: str | os.PathLike) -> "Camera":
+        try:
+            width, height = int(camera["width"]), int(camera["height"])
+            K = np.asarray(camera["K"], dtype=float)
+            T = np.asarray(camera["T_world_camera"], dtype=float)
+        except KeyError as exc:
+            raise BadInput(where, f"camera has no {exc.args[0]!r}") from None
+        except (TypeError, ValueError):
+            raise BadInput(where, "camera K / T_world_camera are not numeric matrices") from None
+        if K.shape != (3, 3) or T.shape != (4, 4):
+            raise BadInput(where, f"camera K must be 3x3 and T_world_camera 4x4, got {K.shape} and {T.shape}")
+        if not (np.all(np.isfinite(K)) and np.all(np.isfinite(T))):
+            raise BadInput(where, "camera holds NaN or infinite values")
+        if width <= 0 or height <= 0 or K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise BadInput(where, "camera size and focal lengths must be positive")
+        return cls(width=width, height=height, K=K, T_world_camera=T)
+
+    def to_meta(self) -> dict[str, Any]:
+        return {"width": self.width, "height": self.height, "K": self.K.tolist(),
+                "T_world_camera": self.T_world_camera.tolist()}
+
+
+@dataclass
+class Trial:
+    """One push trial, as much of it as a predictor or tracker may see.
+
+    Attributes:
+        path: the trial directory.
+        meta: meta.json as a dict.
+        t: array, shape (T+1,), seconds.
+        T_world_finger: array, shape (T+1, 4, 4), the fingertip poses.
+        T_world_object_initial: array, shape (4, 4), the object's pose at step 0.
+        mesh: the object's mesh in its own frame.
+        finger: the finger geometry.
+        camera: the camera, or None when the trial has no video.
+        video: the video file, or None.
+        joints: array, shape (T+1, J), or None.
+    """
+
+    path: Path
+    meta: dict[str, Any]
+    t: np.ndarray
+    T_world_finger: np.ndarray
+    T_world_object_initial: np.ndarray
+    mesh: trimesh.Trimesh
+    finger: FingerGeometry
+    camera: Camera | None = None
+    video: Path | None = None
+    joints: np.ndarray | None = None
+    _ground_truth: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def steps(self) -> int:
+        return int(self.meta["steps"])
+
+    @property
+    def dt(self) -> float:
+        return float(self.meta["dt"])
+
+    @property
+    def has_ground_truth(self) -> bool:
+        return (self.path / "object.txt").exists()
+
+    def ground_truth(self) -> np.ndarray:
+        """The whole recorded object trajectory, for evaluation only.
+
+        Returns:
+            array, shape (T+1, 4, 4).
+        """
+        if self._ground_truth is None:
+            path = self.path / "object.txt"
+            _, T = read_tum(path)
+            if len(T) != self.steps + 1:
+                raise BadInput(path, f"expected {self.steps + 1} poses (steps + 1), got {len(T)}")
+            self._ground_truth = T
+        return self._ground_truth
+
+
+def _read_meta(path: Path) -> dict[str, Any]:
+    meta = read_json(path)
+    if not isinstance(meta, dict):
+        raise BadInput(path, "must hold a JSON object")
+    if meta.get("format") != FORMAT:
+        raise BadInput(path, f"format must be {FORMAT!r}, got {meta.get('format')!r}")
+    for key in ("dt", "steps", "object", "finger"):
+        if key not in meta:
+            raise BadInput(path, f"missing key {key!r}")
+    dt, steps = meta["dt"], meta["steps"]
+    if not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        raise BadInput(path, f"dt must be a positive number, got {dt!r}")
+    if not isinstance(steps, int) or steps < 1:
+        raise BadInput(path, f"steps must be a positive integer, got {steps!r}")
+    if not isinstance(meta["object"], dict) or "mesh" not in meta["object"]:
+        raise BadInput(path, "object must be an object with a 'mesh' file name")
+    return meta
+
+
+def load_mesh(path: str | os.PathLike, *, require_watertight: bool = True) -> trimesh.Trimesh:
+    """Load a triangle mesh (OBJ, STL, ...) in metres.
+
+    Args:
+        path: the mesh file.
+        require_watertight: refuse meshes with holes (their volume and inside are undefined).
+
+    Raises:
+        BadInput: the file is missing, unreadable, empty, or not watertight.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BadInput(path, "no such mesh file")
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as exc:  # trimesh raises many types for malformed files
+        raise BadInput(path, f"cannot read mesh: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise BadInput(path, "holds no triangles")
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise BadInput(path, "mesh has NaN or infinite vertices")
+    if require_watertight and not mesh.is_watertight:
+        raise BadInput(path, "mesh is not watertight (it has holes or open edges)")
+    if require_watertight and mesh.volume <= 0:
+        mesh.invert()
+    return mesh
+
+
+def _read_initial_pose(path: Path) -> np.ndarray:
+    """The first pose of object.txt, and nothing after it (the predictor contract)."""
+    try:
+        with path.open() as f:
+            for line in f:
+                line = line.split("#", 1)[0].strip()
+                if line:
+                    break
+            else:
+                raise BadInput(path, "no poses")
+    except FileNotFoundError:
+        raise BadInput(path, "no such file (the initial object pose is needed)") from None
+    fields = line.split()
+    try:
+        values = np.array([float(v) for v in fields])
+    except ValueError:
+        raise BadInput(path, "line 1: not a number") from None
+    if len(values) != 8:
+        raise BadInput(path, f"line 1: expected 8 numbers, got {len(values)}")
+    if not np.all(np.isfinite(values)) or np.linalg.norm(values[4:]) < 1e-9:
+        raise BadInput(path, "line 1: NaN, infinite value or zero quaternion")
+    return transform_from_pq(values[1:4], values[4:] / np.linalg.norm(values[4:]))
+
+
+def read_joints(path: Path, n: int) -> np.ndarray:
+    """joints.txt: ``t q1 ... qJ`` per line."""
+    try:
+        data = np.loadtxt(path, comments="#", ndmin=2)
+    except ValueError as exc:
+        raise BadInput(path, f"not a table of numbers: {exc}") from None
+    if data.shape[0] != n:
+        raise BadInput(path, f"expected {n} lines (steps + 1), got {data.shape[0]}")
+    if not np.all(np.isfinite(data)):
+        raise BadInput(path, "NaN or infinite value")
+    return data[:, 1:]
+
+
+def load_trial(path: str | os.PathLike) -> Trial:
+    """Read and validate a trial directory.
+
+    Args:
+        path: the trial directory.
+
+    Returns:
+        The trial, without its ground truth beyond the initial pose.
+
+    Raises:
+        BadInput: anything missing or malformed, naming the file.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise BadInput(path, "no such trial directory")
+    meta = _read_meta(path / "meta.json")
+    where = path / "meta.json"
+    n = meta["steps"] + 1
+    t, T_world_finger = read_tum(path / "finger.txt")
+    if len(T_world_finger) != n:
+        raise BadInput(path / "finger.txt", f"expected {n} poses (steps + 1), got {len(T_world_finger)}")
+    if np.any(np.diff(t) <= 0):
+        raise BadInput(path / "finger.txt", "time stamps must increase")
+    finger = FingerGeometry.from_meta(meta["finger"], where) if isinstance(meta["finger"], dict) else None
+    if finger is None:
+        raise BadInput(where, "finger must be an object")
+    mesh = load_mesh(path / meta["object"]["mesh"])
+    camera = video = None
+    if "video" in meta:
+        video = path / meta["video"]
+        if not video.is_file():
+            raise BadInput(video, "no such video file (named in meta.json)")
+        if "camera" not in meta:
+            raise BadInput(where, "a trial with video needs a camera")
+    if "camera" in meta:
+        if not isinstance(meta["camera"], dict):
+            raise BadInput(where, "camera must be an object")
+        camera = Camera.from_meta(meta["camera"], where)
+    joints = read_joints(path / "joints.txt", n) if (path / "joints.txt").exists() else None
+    return Trial(path=path, meta=meta, t=t, T_world_finger=T_world_finger,
+                 T_world_object_initial=_read_initial_pose(path / "object.txt"), mesh=mesh, finger=finger,
+                 camera=camera, video=video, joints=joints)
+
+
+def trial_dirs(set_path: str | os.PathLike) -> list[Path]:
+    """The trial directories of a set (or the trial itself when given one), sorted by name.
+
+    Raises:
+        BadInput: no such directory, or no trials in it.
+    """
+    set_path = Path(set_path)
+    if not set_path.is_dir():
+        raise BadInput(set_path, "no such directory")
+    if (set_path / "meta.json").exists():
+        return [set_path]
+    found = sorted(p for p in set_path.iterdir() if p.is_dir() and not p.name.startswith(".")
+                   and (p / "meta.json").exists())
+    if not found:
+        raise BadInput(set_path, "holds no trials (no subdirectory with a meta.json)")
+    return found
+
+
+def write_trial_files(directory: str | os.PathLike, *, meta: dict[str, Any], t: np.ndarray,
+                      T_world_finger: np.ndarray, T_world_object: np.ndarray | None,
+                      mesh: trimesh.Trimesh, joints: np.ndarray | None = None) -> None:
+    """Write a trial's files into ``directory`` (which the caller renames into place when complete).
+
+    Args:
+        directory: an existing, empty directory.
+        meta: meta.json; ``format`` is filled in.
+        t: array, shape (T+1,).
+        T_world_finger: array, shape (T+1, 4, 4).
+        T_world_object: array, shape (T+1, 4, 4), or None when there is no ground truth.
+        mesh: the object's mesh in its own frame.
+        joints: array, shape (T+1, J), or None.
+    """
+    directory = Path(directory)
+    meta = {"format": FORMAT, **meta}
+    meta.setdefault("object", {})["mesh"] = meta["object"].get("mesh", "object.obj")
+    mesh.export(directory / meta["object"]["mesh"])
+    atomic_write_text(directory / "finger.txt", format_tum(t, T_world_finger, header="t x y z qx qy qz qw"))
+    if T_world_object is not None:
+        atomic_write_text(directory / "object.txt", format_tum(t, T_world_object, header="t x y z qx qy qz qw"))
+    if joints is not None:
+        rows = np.column_stack([t, joints])
+        body = "\n".join(" ".join(f"{v:.9g}" for v in row) for row in rows)
+        atomic_write_text(directory / "joints.txt", "# t " + " ".join(f"q{i + 1}" for i in range(joints.shape[1]))
+                          + "\n" + body + "\n")
+    atomic_write_json(directory / "meta.json", meta)
+
+
+def pose_to_list(T: np.ndarray) -> list[float]:
+    """``[x, y, z, qx, qy, qz, qw]`` of a pose, for JSON."""
+    p, q = pq_from_transform(T)
+    return [float(v) for v in (*p, *q)]

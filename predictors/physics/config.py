@@ -1,0 +1,101 @@
+"""The minimum-energy expert's constants (configs/predictors/physics.yaml) and their reader."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from predictors.errors import BadInput
+from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
+
+
+@dataclass(frozen=True)
+class DEConfig:
+    """Differential evolution settings (eq. 12)."""
+
+    population: int = 24
+    generations: int = 20
+    F: float = 0.6
+    CR: float = 0.9
+    tol: float = 1e-7
+    translation_window: float = 0.004
+    rotation_window: float = 0.06
+    polish: int = 0
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """Importance resampling of motions around the minimum (``--samples K``)."""
+
+    proposals: int = 48
+    translation_sigma: float = 0.0015
+    rotation_sigma: float = 0.02
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """The expert's constants; see configs/predictors/physics.yaml for units and how they were set."""
+
+    n_particles: int = 256
+    surface_fraction: float = 0.5
+    gravity: float = 9.81
+    C_a: float = 1.0
+    C_g: float = 1.0
+    C_f: float = 4.0
+    C_r: float = 1000.0
+    kT: float = 0.01
+    finger_margin: float = 0.003
+    ground_contact: float = 0.002
+    ground_margin: float = 0.0
+    friction_tangential: bool = True
+    C_ff: float = 1.0
+    finger_contact: float = 0.002
+    acceleration: str = "rms"
+    finger_model: str = "particles"
+    de: DEConfig = field(default_factory=DEConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+
+    def replace(self, **changes: Any) -> "PhysicsConfig":
+        """A copy with some top-level fields changed."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return PhysicsConfig(**values)
+
+
+def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dict[str, Any] | None = None,
+                        overrides_from: str | os.PathLike | None = None) -> PhysicsConfig:
+    """Read the expert's constants.
+
+    Args:
+        path: a YAML file; configs/predictors/physics.yaml when None.
+        overrides: keys that replace the file's (``de`` and ``sampling`` merge key by key), e.g. the
+            tracker's ``physics:`` section.
+        overrides_from: the file the overrides came from, for error messages.
+
+    Raises:
+        BadInput: missing file, malformed YAML, unknown keys or invalid values.
+    """
+    where = Path(path) if path is not None else config_path("predictors", "physics.yaml")
+    raw = dict(read_yaml_mapping(where, what="physics configuration"))
+    if overrides:
+        where = Path(overrides_from) if overrides_from is not None else where
+        for key, value in overrides.items():
+            if key in ("de", "sampling") and isinstance(value, dict) and isinstance(raw.get(key), dict):
+                raw[key] = {**raw[key], **value}
+            else:
+                raw[key] = value
+    de = dataclass_from_mapping(DEConfig, raw.pop("de", None), where, prefix="de.")
+    sampling = dataclass_from_mapping(SamplingConfig, raw.pop("sampling", None), where, prefix="sampling.")
+    config = dataclass_from_mapping(PhysicsConfig, raw, where)
+    if config.kT <= 0:
+        raise BadInput(where, "kT must be positive")
+    if config.acceleration not in ("sum", "rms"):
+        raise BadInput(where, f"acceleration must be 'sum' (eq. 14) or 'rms', got {config.acceleration!r}")
+    if config.finger_model not in ("particles", "surface"):
+        raise BadInput(where, f"finger_model must be 'particles' (eq. 17 over the particles) or 'surface', "
+                              f"got {config.finger_model!r}")
+    if not 0.0 <= config.surface_fraction <= 1.0:
+        raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
+    return config.replace(de=de, sampling=sampling)

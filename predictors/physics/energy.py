@@ -1,0 +1,195 @@
+"""The work terms of a candidate motion, eq. 14-17, over particles in the world frame.
+
+Normalisation (see configs/predictors/physics.yaml): E_a and E_g are averaged over the N particles, as the
+authors' early code did; E_f is averaged over the particles in contact with the table; E_r is a plain sum
+over the penetrating particles (a constraint should not weaken as N grows).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from predictors.errors import BadInput
+from predictors.formats.trial import FingerGeometry
+
+
+def acceleration_energy(p_world_next: np.ndarray, p_world: np.ndarray, p_world_prev: np.ndarray, *,
+                        C_a: float) -> np.ndarray:
+    """E_a (eq. 14) divided by N: ``C_a · |mean_i (q v_i − 2 v_i + v_i,prev)|``.
+
+    Only the particles' mean enters, so any set with the same centroids (e.g. the centroids alone,
+    shape (..., 1, 3)) gives the same value.
+
+    Args:
+        p_world_next: array, shape (..., N, 3), the particles after the candidate motion.
+        p_world: array, shape (..., N, 3), now.
+        p_world_prev: array, shape (..., N, 3), one step ago.
+
+    Returns:
+        array, shape (...).
+    """
+    a = p_world_next.mean(axis=-2) - 2.0 * p_world.mean(axis=-2) + p_world_prev.mean(axis=-2)
+    return C_a * np.sqrt(np.einsum("...i,...i->...", a, a))
+
+
+def gravity_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_g: float, gravity: float) -> np.ndarray:
+    """E_g (eq. 15) divided by N: ``−C_g · mean_i G·(q v_i − v_i)`` with G = (0, 0, −gravity).
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+
+    Returns:
+        array, shape (...): lower for downward motions.
+    """
+    dz = (p_world_next[..., 2] - p_world[..., 2]).mean(axis=-1)
+    return C_g * gravity * dz
+
+
+def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float, contact_distance: float,
+                    tangential: bool = True) -> np.ndarray:
+    """E_f (eq. 16) averaged over V_f: the sliding of the particles in contact with the table (z = 0).
+
+    V_f holds the particles within ``contact_distance`` of the table now *or* after the motion (so a motion
+    cannot escape friction by lifting and sliding in one step).
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+        C_f: the constant.
+        contact_distance: metres.
+        tangential: count only the horizontal part of each displacement (Coulomb friction).
+
+    Returns:
+        array, shape (...); 0 when no particle touches the table.
+    """
+    d = p_world_next - p_world
+    if tangential:
+        d = d[..., :2]
+    slide = np.sqrt(np.einsum("...i,...i->...", d, d))
+    contact = (p_world_next[..., 2] < contact_distance) | (p_world[..., 2] < contact_distance)
+    n = contact.sum(axis=-1)
+    return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
+
+
+def finger_depth(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                 margin: float = 0.0, normals: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """Signed depth of each particle inside the finger (inflated by ``margin``): positive inside, metres.
+
+    ``sphere_rod``: the union of the tip sphere and the rod (a capsule of the rod's radius from the tip's
+    centre along +z); the depth is the larger of the two. ``cylinder``: a vertical probe; the depth is the
+    smaller of the radial and the axial depth.
+
+    Args:
+        p_world: array, shape (..., N, 3).
+        T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
+        finger: the geometry.
+        margin: metres added to every radius (and half-length).
+        normals: also return the outward unit normals of the nearest finger surface, in the world.
+
+    Returns:
+        depth: array, shape (..., N). normal: array, shape (..., N, 3), or None.
+    """
+    T = np.asarray(T_world_finger, dtype=float)
+    R = T[..., :3, :3]
+    # world → finger frame: R^T (x − o), written as a row-vector product
+    p = np.matmul(p_world - T[..., None, :3, 3], R)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    rho2 = x * x + y * y
+    n = None
+    if finger.shape == "sphere_rod":
+        r_sphere = np.sqrt(rho2 + z * z)
+        a = np.clip(z, 0.0, finger.rod_length)
+        r_rod = np.sqrt(rho2 + (z - a) ** 2)
+        sphere = finger.tip_radius + margin - r_sphere
+        rod = finger.rod_radius + margin - r_rod
+        depth = np.maximum(sphere, rod)
+        if normals:
+            n = p.copy()
+            n[..., 2] = np.where(rod > sphere, z - a, z)
+    elif finger.shape == "cylinder":
+        radial = finger.radius + margin - np.sqrt(rho2)
+        axial = finger.length / 2.0 + margin - np.abs(z)
+        depth = np.minimum(radial, axial)
+        if normals:
+            n = p * np.array([1.0, 1.0, 0.0])
+    else:
+        raise BadInput("finger", f"unknown finger shape {finger.shape!r}")
+    if n is not None:
+        n = n / np.maximum(np.sqrt(np.einsum("...i,...i->...", n, n))[..., None], 1e-12)
+        n = np.matmul(n, np.swapaxes(R, -1, -2))
+    return depth, n
+
+
+def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,
+                       margin: float = 0.0) -> np.ndarray:
+    """How deep each particle lies inside the finger (inflated by ``margin``), metres, 0 outside.
+
+    Args:
+        p_world: array, shape (..., N, 3).
+        T_world_finger: array, shape (..., 4, 4), broadcastable against p_world's leading dims.
+        finger: the geometry.
+        margin: metres added to every radius (and half-length).
+
+    Returns:
+        array, shape (..., N).
+    """
+    return np.maximum(finger_depth(p_world, T_world_finger, finger, margin=margin)[0], 0.0)
+
+
+def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarray:
+    """How deep each particle lies below the table top (z = margin), metres, array, shape (..., N)."""
+    return np.maximum(margin - p_world[..., 2], 0.0)
+
+
+def finger_friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, T_world_finger_next: np.ndarray,
+                           T_world_finger: np.ndarray, finger: FingerGeometry, *, C_ff: float,
+                           contact_distance: float, margin: float = 0.0,
+                           depth_normal: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Friction with the finger (the "two objects in contact moving in tangential direction" of section
+    III-A, which eq. 16 writes for the table only): the mean tangential slide, relative to the finger's
+    translation, of the particles within ``contact_distance`` of the (inflated) finger after the motion.
+
+    Args:
+        p_world_next: array, shape (..., N, 3).
+        p_world: array, shape (..., N, 3).
+        T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
+        T_world_finger: array, shape (..., 4, 4), the finger at t.
+        finger: its geometry.
+        depth_normal: :func:`finger_depth` of ``p_world_next`` with normals, if already computed.
+
+    Returns:
+        array, shape (...); 0 when no particle touches the finger.
+    """
+    Tn = np.asarray(T_world_finger_next, dtype=float)
+    To = np.asarray(T_world_finger, dtype=float)
+    depth, n = depth_normal if depth_normal is not None else finger_depth(p_world_next, Tn, finger, margin=margin,
+                                                                          normals=True)
+    contact = depth > -contact_distance
+    rel = (p_world_next - p_world) - (Tn[..., None, :3, 3] - To[..., None, :3, 3])
+    tangential = rel - np.einsum("...i,...i->...", rel, n)[..., None] * n
+    slide = np.sqrt(np.einsum("...i,...i->...", tangential, tangential))
+    count = contact.sum(axis=-1)
+    return C_ff * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(count, 1)
+
+
+def penetration_energy(p_world_next: np.ndarray, T_world_finger_next: np.ndarray, finger: FingerGeometry, *,
+                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0,
+                       finger_depth_next: np.ndarray | None = None) -> np.ndarray:
+    """E_r (eq. 17): ``C_r · Σ_{i∈V_r} d_i`` over penetration into the finger and into the table.
+
+    Args:
+        p_world_next: array, shape (..., N, 3), the particles after the motion.
+        T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
+        finger: its geometry.
+        finger_depth_next: :func:`finger_depth` of ``p_world_next``, if already computed.
+
+    Returns:
+        array, shape (...).
+    """
+    if finger_depth_next is None:
+        d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
+    else:
+        d = np.maximum(finger_depth_next, 0.0)
+    d = d + ground_penetration(p_world_next, margin=ground_margin)
+    return C_r * d.sum(axis=-1)

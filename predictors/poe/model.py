@@ -1,0 +1,185 @@
+"""The learned experts' settings (configs/predictors/poe.yaml), the trained model and its file, and training."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from predictors.errors import BadInput
+from predictors.experts import (DIM_GROUPS, ENV_SCALE_FLOOR, GLOBAL_SCALE_FLOOR, LOCAL_SCALE_FLOOR, TrainingData,
+                                surface_patches, training_data)
+from predictors.formats.trial import Trial
+from predictors.io import atomic_savez, config_path, read_yaml_mapping
+from predictors.kde import BandwidthBounds, ConditionalMotionKDE
+
+
+MODEL_FORMAT = "pushtrack-poe/1"
+
+
+EXPERTS = ("global", "local", "environment")
+
+
+@dataclass(frozen=True)
+class PoESettings:
+    """Settings of the learned experts and their maximisation; see configs/predictors/poe.yaml."""
+
+    neighbours: int = 48
+    patches: int = 12
+    patch_seed: int = 7
+    contact_distance: float = 0.006
+    fit_samples: int = 600
+    max_samples: int = 60000
+    sigma_p_min: float = 5e-4
+    ang_max: float = 2000.0
+    h_min: float = 0.02
+    temperature: float = 1.0
+    n_particles: int = 128
+    population: int = 24
+    generations: int = 25
+    F: float = 0.6
+    CR: float = 0.9
+    tol: float = 1e-3
+    patience: int = 4
+    translation_window: float = 0.004
+    rotation_window: float = 0.06
+    seeds: int = 8
+    environment_weight: float = 0.1
+
+    def replace(self, **changes: Any) -> "PoESettings":
+        return PoESettings(**{**asdict(self), **changes})
+
+
+def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -> PoESettings:
+    """Read configs/predictors/poe.yaml (or ``path``), then apply ``overrides``.
+
+    Raises:
+        BadInput: missing file, malformed YAML, unknown keys or values of the wrong type.
+    """
+    where = Path(path) if path is not None else config_path("predictors", "poe.yaml")
+    raw = read_yaml_mapping(where, what="product-of-experts configuration", empty_ok=True)
+    raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
+    known = {f.name: f for f in fields(PoESettings)}
+    values = {}
+    for key, value in raw.items():
+        if key not in known:
+            raise BadInput(where, f"unknown key {key}")
+        default = known[key].default
+        if isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise BadInput(where, f"{key} must be a positive integer, got {value!r}")
+        elif (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0
+              or (value == 0 and key != "environment_weight")):
+            raise BadInput(where, f"{key} must be a positive number, got {value!r}")
+        values[key] = type(default)(value)
+    return PoESettings(**values)
+
+
+@dataclass
+class PoEModel:
+    """The three learned experts and what they were trained on.
+
+    Attributes:
+        experts: "global", "local", "environment" → their conditional densities.
+        objects: the training trials' object names.
+        world: the training trials' world ("real", "virtual", or several joined by "+").
+        n_trials: how many training trials.
+        settings: the settings it was trained with (prediction uses them too).
+    """
+
+    experts: dict[str, ConditionalMotionKDE]
+    objects: list[str]
+    world: str
+    n_trials: int
+    settings: PoESettings = field(default_factory=PoESettings)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write an .npz (no pickle) atomically."""
+        arrays: dict[str, np.ndarray] = {
+            "format": np.array(MODEL_FORMAT), "objects": np.array(self.objects, dtype=str),
+            "world": np.array(self.world), "n_trials": np.array(self.n_trials),
+            "settings": np.array(json.dumps(asdict(self.settings)))}
+        for name, kde in self.experts.items():
+            arrays.update(kde.arrays(name))
+        atomic_savez(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "PoEModel":
+        """Read a model file.
+
+        Raises:
+            BadInput: not a readable .npz, another format version, or missing or malformed arrays.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise BadInput(path, "no such model file")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {key: data[key] for key in data.files}
+        except (OSError, ValueError, EOFError) as exc:
+            raise BadInput(path, f"not a readable .npz model file: {exc}") from None
+        fmt = str(arrays.get("format", ""))
+        if fmt != MODEL_FORMAT:
+            raise BadInput(path, f"model format must be {MODEL_FORMAT!r}, got {fmt or 'none'!r} "
+                                 "(retrain it with pushtrack learn)")
+        try:
+            settings = PoESettings(**json.loads(str(arrays["settings"])))
+            experts = {name: ConditionalMotionKDE.from_arrays(arrays, name) for name in EXPERTS}
+            return cls(experts=experts, objects=[str(o) for o in arrays["objects"]], world=str(arrays["world"]),
+                       n_trials=int(arrays["n_trials"]), settings=settings)
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise BadInput(path, f"malformed model file: {exc}") from None
+
+
+def trial_training_data(trial: Trial, settings: PoESettings) -> TrainingData:
+    """The experts' samples from one recorded trial: its finger.txt and its whole object.txt."""
+    patches = surface_patches(trial.mesh, settings.patches, rng=np.random.default_rng(settings.patch_seed))
+    return training_data(trial.mesh, trial.ground_truth(), trial.T_world_finger, tip_radius=_tip_radius(trial),
+                         T_object_patch=patches, contact_distance=settings.contact_distance)
+
+
+def _tip_radius(trial: Trial) -> float:
+    f = trial.finger
+    return f.tip_radius if f.shape == "sphere_rod" else f.radius
+
+
+def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESettings | None = None,
+          data: list[TrainingData] | None = None) -> PoEModel:
+    """Fit the three experts to recorded trials.
+
+    Args:
+        trials: the training trials (each needs its object.txt).
+        rng: draws the bandwidth-fit subsamples and, above ``max_samples``, which samples are kept.
+        settings: the settings; configs/predictors/poe.yaml when None.
+        data: the trials' samples when already extracted (one per trial, same order).
+
+    Raises:
+        BadInput: no trials.
+    """
+    settings = settings if settings is not None else load_poe_settings()
+    if not trials:
+        raise BadInput("training set", "holds no trials")
+    data = data if data is not None else [trial_training_data(t, settings) for t in trials]
+    joined = TrainingData.concatenate(data)
+    group = {name: np.concatenate([np.full(len(getattr(d, name)[0]), i) for i, d in enumerate(data)])
+             for name in ("global_", "local", "environment")}
+    bounds = BandwidthBounds(sigma_p_min=settings.sigma_p_min, ang_max=settings.ang_max, h_min=settings.h_min)
+    experts = {}
+    for name, key, floor in (("global", "global_", GLOBAL_SCALE_FLOOR), ("local", "local", LOCAL_SCALE_FLOOR),
+                             ("environment", "environment", ENV_SCALE_FLOOR)):
+        (c, p, q), g = getattr(joined, key), group[key]
+        if len(c) == 0:  # no patch ever touched the ground: a flat density that never prefers anything
+            c, p, q, g = np.zeros((1, len(floor))), np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0, 1.0]]), np.zeros(1)
+        if len(c) > settings.max_samples:
+            keep = np.sort(rng.choice(len(c), size=settings.max_samples, replace=False))
+            c, p, q, g = c[keep], p[keep], q[keep], g[keep]
+        experts[name] = ConditionalMotionKDE.fit(c, p, q, rng=rng, scale_floor=floor, bounds=bounds,
+                                                 fit_samples=settings.fit_samples, k=settings.neighbours, groups=g,
+                                                 dim_groups=DIM_GROUPS[name])
+    worlds = sorted({str(t.meta.get("world", "unknown")) for t in trials})
+    objects = sorted({str(t.meta["object"].get("name", "unknown")) for t in trials})
+    return PoEModel(experts=experts, objects=objects, world="+".join(worlds), n_trials=len(trials), settings=settings)

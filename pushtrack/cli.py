@@ -1,0 +1,49 @@
+"""The ``pushtrack`` command line: subcommands, exit statuses and one-line errors.
+
+Exit status: 0 done; 2 bad input (one line on stderr naming the file and the problem, no traceback);
+1 an internal failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand → module in tracker.commands; each module has add_parser(subparsers) and run(args)
+COMMANDS = ["record", "import", "predict", "evaluate", "learn", "experiment", "track", "bootstrap", "view", "demo"]
+# commands whose module name differs from the command (``import`` is a Python keyword)
+MODULES = {"import": "import_"}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own errors are bad input too: exit 2, one line
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pushtrack", description=(
+        "Predict how a pushed object moves, as a probability distribution, and track it in video."))
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        module = importlib.import_module(f"pushtrack.commands.{MODULES.get(name, name)}")
+        module.add_parser(sub).set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from predictors.errors import BadInput
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except BadInput as exc:
+        print(f"pushtrack {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"pushtrack {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

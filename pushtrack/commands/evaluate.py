@@ -1,0 +1,112 @@
+"""``pushtrack evaluate``: E_av and E_f (eq. 23, 24) of a predictor over trials."""
+
+from __future__ import annotations
+
+import argparse
+
+from pushtrack.commands._predictor_options import add_predictor_options
+
+HELP = "E_av and E_f of a predictor over trials"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "evaluate", help=HELP, description=(
+            "Predict every trial of the given sets open loop and score the predictions against the ground truth"
+            " with the paper's normalised average error E_av (eq. 23) and normalised final error E_f (eq. 24),"
+            " on 1000 points drawn once inside the object. Steps with range R_t < 1 mm are left out of the"
+            " average; trials whose object never moves 1 mm are left out and counted separately."))
+    p.add_argument("sets", nargs="+", metavar="SET", help="sets (directories of trials) or single trials")
+    add_predictor_options(p)
+    p.add_argument("--json", default=None, metavar="R.json", help="also write the report as JSON")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--quiet", action="store_true", help="print only the summary, not every trial")
+    return p
+
+
+def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | None = None) -> dict:
+    """Predict and score trials; the report of DESIGN.md's ``evaluate --json`` contract.
+
+    Args:
+        paths: trial directories.
+        predictor: a :class:`predictors.predictor.Predictor`.
+        seed: trial i is predicted with ``default_rng([seed, i])``.
+        progress_label: draw a progress bar on stderr with this label (None: no bar).
+
+    Returns:
+        ``{"predictor", "n_trials", "n_scored", "n_unmoved", "E_av", "E_f", "seconds_per_trial"`` (wall clock),
+        ``"cpu_seconds_per_trial", "per_trial"}``.
+    """
+    import time
+
+    import numpy as np
+
+    from predictors.metrics import metric_points, score_set, score_trial
+    from predictors.formats.trial import load_trial
+    from pushtrack.progress import Progress
+
+    trials = [load_trial(p) for p in paths]  # validate everything before the long work
+    for trial in trials:
+        trial.ground_truth()
+    scores, per_trial, seconds, cpu = [], [], 0.0, 0.0
+    bar = Progress(len(trials), progress_label) if progress_label else None
+    try:
+        for i, trial in enumerate(trials):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            prediction = predictor.predict(trial, rng=np.random.default_rng([seed, i]))
+            seconds += time.perf_counter() - start
+            cpu += time.process_time() - start_cpu
+            score = score_trial(prediction.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
+            scores.append(score)
+            per_trial.append({"trial": str(trial.path), "E_av": score.E_av, "E_f": score.E_f,
+                              "steps_used": score.steps_used, "moved": score.moved})
+            if bar:
+                bar.advance(note=trial.name)
+    finally:
+        if bar:
+            bar.close()
+    total = score_set(scores)
+    return {"predictor": predictor.name, "n_trials": total.n_trials, "n_scored": total.n_scored,
+            "n_unmoved": total.n_unmoved, "E_av": total.E_av, "E_f": total.E_f,
+            "seconds_per_trial": seconds / max(len(trials), 1),
+            "cpu_seconds_per_trial": cpu / max(len(trials), 1),
+            "note": "steps with R_t < 1 mm are left out of E_av; trials that never move 1 mm are left out and"
+                    " counted in n_unmoved",
+            "per_trial": per_trial}
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from predictors.io import atomic_write_json
+    from predictors.errors import BadInput
+    from pushtrack.registry import make_predictor
+    from predictors.formats.trial import trial_dirs
+
+    if args.particles is not None and args.particles < 1:
+        raise BadInput("--particles", f"must be at least 1, got {args.particles}")
+    predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
+                               temperature=args.temperature, n_particles=args.particles,
+                               config_path=args.physics_config)
+    paths = [p for s in args.sets for p in trial_dirs(s)]
+    if args.json is not None and Path(args.json).is_dir():
+        raise BadInput(args.json, "is a directory; give a file name for the report")
+    report = evaluate_trials(paths, predictor, seed=args.seed, progress_label=f"evaluate {predictor.name}")
+    if not args.quiet:
+        print(f"{'trial':<40} {'E_av':>7} {'E_f':>7}")
+        for row in report["per_trial"]:
+            print(f"{row['trial'][-40:]:<40} {_fmt(row['E_av']):>7} {_fmt(row['E_f']):>7}")
+    print(f"{'predictor':<10} {'trials':>6} {'scored':>6} {'unmoved':>7} {'E_av':>7} {'E_f':>7} {'s/trial':>8}")
+    print(f"{report['predictor']:<10} {report['n_trials']:>6} {report['n_scored']:>6} {report['n_unmoved']:>7}"
+          f" {_fmt(report['E_av']):>7} {_fmt(report['E_f']):>7} {report['seconds_per_trial']:>8.2f}")
+    print("(steps with R_t < 1 mm left out of E_av; trials that never move 1 mm left out and counted as unmoved)")
+    if args.json is not None:
+        try:
+            atomic_write_json(args.json, report)
+        except OSError as exc:
+            raise BadInput(args.json, f"cannot write: {exc.strerror or exc}") from None
+    return 0

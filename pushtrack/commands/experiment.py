@@ -1,0 +1,75 @@
+"""``pushtrack experiment``: the paper's Fig. 9 on our two worlds, and the novel-object transfer."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "the paper's Fig. 9 (and the novel-object transfer) with a table and a chart"
+
+
+def _objects(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("give at least one object name, e.g. box,cylinder")
+    return names
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "experiment", help=HELP, description=(
+            "fig9: for each object, record N real-world and N virtual-world trials (same push plans, no video),"
+            " run K-fold cross-validation on the real ones -- each fold trains the learned experts on the other"
+            " folds' real trials, or on the virtual trials of the same pushes, and predicts the held-out real"
+            " fold with real+multi, real+physics, virtual+physics, virtual+multi, physics, engine and static --"
+            " and write DIR/fig9.json, DIR/fig9.md and DIR/fig9.png. transfer: train on real trials of"
+            " box and cylinder, predict real trials of polyflap and tallbox, learned-only against with-physics;"
+            " DIR/transfer.json, .md and .png."))
+    p.add_argument("name", choices=["fig9", "transfer"], help="which experiment")
+    p.add_argument("--config", default=None, metavar="YAML", help="default: configs/fig9.yaml")
+    p.add_argument("--objects", type=_objects, default=None, metavar="A,B",
+                   help="fig9: objects (default from the config: box)")
+    p.add_argument("--trials", type=int, default=None, metavar="N", help="fig9: real trials per object")
+    p.add_argument("--folds", type=int, default=None, metavar="K", help="fig9: cross-validation folds")
+    p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (folds, fits, DE)")
+    p.add_argument("--out", required=True, metavar="DIR", help="where the report, the chart and the trials go")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from predictors.io import atomic_write_json, atomic_write_text
+    from predictors.errors import BadInput
+    from pushtrack.experiments import fig9
+    from pushtrack.progress import Progress
+
+    cfg = fig9.load_fig9_config(args.config, objects=args.objects, trials=args.trials, folds=args.folds,
+                                seed=args.seed)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(out, "exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (cfg.objects if args.name == "fig9" else cfg.transfer_train + cfg.transfer_test):
+        from sim.objects import load_object
+
+        load_object(name)  # an unknown object is bad input before any long work
+    if args.name == "fig9":
+        with Progress(cfg.trials * len(cfg.objects), "experiment fig9") as bar:
+            report = fig9.run_fig9(cfg, out, progress=bar)
+        atomic_write_json(out / "fig9.json", report)
+        table = fig9.fig9_markdown(report)
+        atomic_write_text(out / "fig9.md", table)
+        fig9.bar_chart(out / "fig9.png", {n: o["configs"] for n, o in report["objects"].items()}, fig9.CONFIGS,
+                       "Fig. 9 on our worlds: predicting real trials (lower is better)")
+    else:
+        with Progress(cfg.transfer_test_trials * len(cfg.transfer_test), "experiment transfer") as bar:
+            report = fig9.run_transfer(cfg, out, progress=bar)
+        atomic_write_json(out / "transfer.json", report)
+        table = fig9.transfer_markdown(report)
+        atomic_write_text(out / "transfer.md", table)
+        fig9.bar_chart(out / "transfer.png", {n: o["configs"] for n, o in report["objects"].items()},
+                       fig9.TRANSFER_ORDER, f"Novel objects, experts trained on {', '.join(cfg.transfer_train)}")
+    print(table, file=sys.stdout)
+    print(f"wrote {out / (args.name + '.json')}, {out / (args.name + '.md')}, {out / (args.name + '.png')}")
+    return 0

@@ -1,0 +1,74 @@
+"""``pushtrack predict``: open-loop prediction of one trial (DESIGN.md §Predictions and tracks)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from pushtrack.commands._predictor_options import add_predictor_options
+from pushtrack.progress import Progress
+
+HELP = "open-loop prediction of one trial"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "predict", help=HELP, description=(
+            "Predict the whole object trajectory of a trial open loop, from its initial pose (the first line of"
+            " object.txt) and the finger motion (finger.txt) only, and write it as a TUM file of T+1 poses."
+            " With --samples K, also draw K trajectories from the predictor's distribution into"
+            " P.samples.npz ('poses', shape (K, T+1, 4, 4))."))
+    p.add_argument("trial", metavar="TRIAL", help="the trial directory")
+    add_predictor_options(p)
+    p.add_argument("--out", required=True, metavar="P.txt", help="the predicted trajectory (TUM)")
+    p.add_argument("--samples", type=int, default=0, metavar="K", help="also draw K trajectories (default: 0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from predictors.io import atomic_savez
+    from predictors.errors import BadInput
+    from predictors.predictor import samples_path
+    from pushtrack.registry import make_predictor
+    from predictors.formats.trial import load_trial
+    from predictors.formats.tum import format_tum
+    from pushtrack.commands.demo import motion_summary
+
+    if args.samples < 0:
+        raise BadInput("--samples", f"must be 0 or more, got {args.samples}")
+    if args.particles is not None and args.particles < 1:
+        raise BadInput("--particles", f"must be at least 1, got {args.particles}")
+    predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
+                               temperature=args.temperature, n_particles=args.particles,
+                               config_path=args.physics_config)
+    trial = load_trial(args.trial)
+    out = Path(args.out)
+    if out.is_dir():
+        raise BadInput(out, "is a directory; give a file name for the prediction")
+    with Progress(1, f"predict {trial.name} ({predictor.name})") as bar:
+        start = time.perf_counter()
+        prediction = predictor.predict(trial, rng=np.random.default_rng(args.seed), samples=args.samples)
+        seconds = time.perf_counter() - start
+        bar.advance()
+    text = format_tum(trial.t, prediction.T_world_object, header=f"pushtrack predict --predictor {predictor.name}")
+    extra = samples_path(out) if args.samples > 0 else None
+    try:
+        from predictors.io import atomic_write_text
+
+        if extra is not None:
+            atomic_savez(extra, poses=prediction.samples)
+        atomic_write_text(out, text)
+    except OSError as exc:
+        raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None
+    travel, turn, tilt = motion_summary(prediction.T_world_object)
+    print(f"{'trial':<14} {'predictor':<10} {'steps':>5} {'travel [m]':>10} {'turn [deg]':>10} {'tilt [deg]':>10}"
+          f" {'seconds':>8}")
+    print(f"{trial.name:<14} {predictor.name:<10} {trial.steps:>5} {travel:>10.3f} {turn:>10.1f} {tilt:>10.1f}"
+          f" {seconds:>8.2f}")
+    print(f"wrote {out}" + (f" and {extra} ({args.samples} samples)" if extra is not None else ""))
+    return 0

@@ -1,0 +1,151 @@
+"""``pushtrack track``: particle-filter tracking of a pushed object in a video."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "track the object through a video with a particle filter"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "track", help=HELP, description=(
+            "Track a pushed object through a video with a particle filter: the motion model is the"
+            " minimum-energy (Boltzmann) expert (with --motion poe --model M.npz, the learned product of experts),"
+            " the observation model compares each particle's projected silhouette with the object's pixels,"
+            " found by colour in the RGB frames, leaving out the pixels the arm and finger hide (drawn from the"
+            " joint angles). Writes the track in the TUM format (line 0 = the initial pose) and, beside it,"
+            " TRACK.confidence.txt with the filter's confidence per step."))
+    p.add_argument("trial", metavar="TRIAL", help="a trial directory (meta.json, finger.txt, object.txt line 1, ...)")
+    p.add_argument("--video", default=None, metavar="V", help="the video (default: the trial's video.mp4)")
+    p.add_argument("--camera", default=None, metavar="C.json",
+                   help="the calibration: JSON holding a camera object {width, height, K, T_world_camera}"
+                        " (OpenCV convention), alone or under the key \"camera\" (default: the trial's)")
+    p.add_argument("--particles", type=int, default=200, metavar="N", help="particles (default: 200)")
+    p.add_argument("--motion", default="physics", metavar="physics|poe|cv",
+                   help="motion model: physics (the Boltzmann expert; default), poe (with --model), or cv"
+                        " (a constant-velocity random walk, the baseline)")
+    p.add_argument("--model", default=None, metavar="M.npz", help="the learned experts, for --motion poe")
+    p.add_argument("--no-observe", action="store_true", help="run the same filter open-loop (ignore the video)")
+    p.add_argument("--out", required=True, metavar="TRACK.txt", help="the track (TUM format)")
+    p.add_argument("--overlay", default=None, metavar="O.mp4",
+                   help="write the video with the track (orange) and the open-loop prediction (green) as wireframes")
+    p.add_argument("--particles-log", default=None, metavar="P.npz",
+                   help="save the particles and their weights at every step (for the viewer)")
+    p.add_argument("--sharpness", type=float, default=40.0,
+                   help="log-likelihood per unit of silhouette IoU (default: 40)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from predictors.io import atomic_path, atomic_savez, atomic_write_text
+    from predictors.io import read_json
+    from predictors.errors import BadInput
+    from predictors.formats.trial import Camera, load_trial
+    from predictors.formats.tum import format_tum
+    from pushtrack.progress import Progress
+    from tracker.tracking import MOTIONS, motion_model, track
+    from predictors.formats.video import read_video, write_video
+
+    if args.particles < 1:
+        raise BadInput("--particles", f"must be at least 1, got {args.particles}")
+    if args.motion not in MOTIONS:
+        raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {args.motion!r}")
+    if not np.isfinite(args.sharpness) or args.sharpness <= 0:
+        raise BadInput("--sharpness", f"must be a positive number, got {args.sharpness}")
+    out = Path(args.out)
+    if out.is_dir():
+        raise BadInput(out, "is a directory")
+    trial = load_trial(args.trial)
+    n = len(trial.T_world_finger)
+
+    camera = trial.camera
+    if args.camera is not None:
+        where = Path(args.camera)
+        raw = read_json(where, missing="no such camera file")
+        if isinstance(raw, dict) and isinstance(raw.get("camera"), dict):
+            raw = raw["camera"]
+        if not isinstance(raw, dict):
+            raise BadInput(where, "must hold a camera object {width, height, K, T_world_camera}")
+        camera = Camera.from_meta(raw, where)
+    video = Path(args.video) if args.video is not None else trial.video
+    need_video = not args.no_observe or args.overlay is not None
+    frames = None
+    if need_video:
+        if video is None:
+            raise BadInput(trial.path, "has no video: give --video V --camera C.json, or use --no-observe")
+        if camera is None:
+            raise BadInput(trial.path, "has no camera: give --camera C.json")
+        frames = read_video(video, n_frames=n, width=camera.width, height=camera.height)
+    if args.model is not None and not Path(args.model).is_file():
+        raise BadInput(args.model, "no such model file")
+
+    color = np.asarray(trial.meta["object"].get("color", (0.8, 0.2, 0.2)), dtype=float)
+    if color.shape != (3,) or not np.all(np.isfinite(color)):
+        raise BadInput(trial.path / "meta.json", "object.color must be three numbers in [0, 1]")
+    base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0]) if trial.joints is not None else None
+    rng = np.random.default_rng(args.seed)
+
+    def run_filter(observe: bool, label: str):
+        motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial)
+        with Progress(n - 1, label) as bar:
+            result = track(frames if observe else None, camera=camera, mesh=trial.mesh, finger=trial.finger,
+                           T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
+                           color=color, motion=motion, n_particles=args.particles, rng=rng, joints=trial.joints,
+                           base_xyz=base_xyz, sharpness=args.sharpness,
+                           log_particles=observe and args.particles_log is not None,
+                           on_step=lambda k: bar.advance())
+        return result
+
+    result = run_filter(not args.no_observe, f"track {trial.name} ({args.motion}, {args.particles} particles)")
+    T = result.T_world_object
+    if not np.all(np.isfinite(T)):
+        raise RuntimeError("the filter produced a non-finite pose")
+    confidence = result.confidence()
+    header = (f"pushtrack track {trial.name}: motion={args.motion} particles={args.particles} seed={args.seed}"
+              f" observe={'no' if args.no_observe else 'yes'}; t x y z qx qy qz qw")
+    atomic_write_text(out, format_tum(trial.t, T, header=header))
+    rows = ["# t ess informative best_iou spread_m confidence"]
+    rows += [f"{t:.6f} {e:.2f} {int(i)} {b:.4f} {s:.5f} {c:.4f}"
+             for t, e, i, b, s, c in zip(trial.t, result.ess, result.informative, result.best_iou, result.spread,
+                                         confidence)]
+    atomic_write_text(Path(f"{out}.confidence.txt"), "\n".join(rows) + "\n")
+    if args.particles_log is not None and result.particles is not None:
+        atomic_savez(args.particles_log, T_world_object=result.particles, weights=result.weights, t=trial.t)
+    elif args.particles_log is not None:  # --no-observe: log the open-loop particles' mean only
+        atomic_savez(args.particles_log, T_world_object=T[:, None], weights=np.ones((n, 1)), t=trial.t)
+
+    if args.overlay is not None:
+        from pushtrack.overlay import GREEN, ORANGE, draw_wireframe, wireframe_edges
+
+        if args.no_observe:
+            T_open = T
+        elif args.motion == "physics":
+            from predictors.physics import PhysicsExpert
+            from predictors.rollout import rollout_most_likely
+
+            expert = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(args.seed))
+            T_open, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger,
+                                            rng=np.random.default_rng(args.seed))
+        else:
+            T_open = run_filter(False, "open-loop prediction").T_world_object
+        edges = wireframe_edges(trial.mesh)
+        drawn = []
+        for k, frame in enumerate(frames):
+            image = frame.copy()
+            draw_wireframe(image, camera, edges, T_open[k], GREEN)
+            if not args.no_observe:
+                draw_wireframe(image, camera, edges, T[k], ORANGE)
+            drawn.append(image)
+        overlay = Path(args.overlay)
+        with atomic_path(overlay, suffix=overlay.suffix or ".mp4") as tmp:
+            write_video(tmp, drawn, fps=1.0 / trial.dt)
+    low = int(np.sum(confidence[1:] < 0.5))
+    print(f"wrote {out} ({n} poses); {low} of {n - 1} steps with low confidence (< 0.5)", file=sys.stdout)
+    return 0

@@ -1,0 +1,253 @@
+"""The paper's Fig. 9 on our two worlds.
+
+Fig. 9: for each object, N real-world trials are split into K folds (section IV-B). Each fold trains the
+learned experts on the other folds' real trials, or on the virtual-world trials of the same push plans
+(as many as that), and every configuration predicts the held-out real fold open loop:
+
+    real+multi       learned experts trained on real trials
+    real+physics     the same, with the Boltzmann expert as the global expert (eq. 20)
+    virtual+physics  learned experts trained on virtual trials, with the Boltzmann expert as global expert
+    virtual+multi    learned experts trained on virtual trials
+    physics          the Boltzmann expert alone
+    engine           the virtual pybullet world replaying the finger
+    static           the object never moves
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from predictors.io import config_path
+from predictors.errors import BadInput
+from predictors.io import read_yaml_mapping
+
+CONFIGS = ("real+multi", "real+physics", "virtual+physics", "virtual+multi", "physics", "engine", "static")
+LEARNED = ("real+multi", "real+physics", "virtual+physics", "virtual+multi")
+LABELS = {"real+multi": "real data + multi expert", "real+physics": "real data + sim physics",
+          "virtual+physics": "virtual data + sim physics", "virtual+multi": "virtual data + multi expert",
+          "physics": "sim physics alone", "engine": "engine (virtual pybullet)", "static": "static"}
+
+
+@dataclass
+class Fig9Config:
+    """configs/fig9.yaml."""
+
+    objects: list[str] = field(default_factory=lambda: ["box"])
+    trials: int = 40
+    folds: int = 10
+    seed: int = 0
+    record_seed: int = 9000
+    physics_particles: int = 128
+    poe: dict[str, Any] = field(default_factory=dict)
+    transfer_train: list[str] = field(default_factory=lambda: ["box", "cylinder"])
+    transfer_test: list[str] = field(default_factory=lambda: ["polyflap", "tallbox"])
+    transfer_train_trials: int = 30
+    transfer_test_trials: int = 15
+
+
+def load_fig9_config(path: str | os.PathLike | None = None, **overrides: Any) -> Fig9Config:
+    """Read configs/fig9.yaml (or ``path``) and apply command-line overrides.
+
+    Raises:
+        BadInput: missing or malformed file, unknown keys, bad values, or folds > trials.
+    """
+    where = Path(path) if path is not None else config_path("fig9.yaml")
+    raw = read_yaml_mapping(where, what="experiment configuration", empty_ok=True)
+    known = set(Fig9Config.__dataclass_fields__)
+    unknown = set(raw) - known
+    if unknown:
+        raise BadInput(where, f"unknown key {sorted(unknown)[0]}")
+    cfg = Fig9Config(**raw)
+    for key, value in overrides.items():
+        if value is not None:
+            setattr(cfg, key, value)
+    for key in ("trials", "folds", "physics_particles", "transfer_train_trials", "transfer_test_trials"):
+        value = getattr(cfg, key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise BadInput(f"--{key}" if key in overrides and overrides[key] is not None else where,
+                           f"{key} must be a positive integer, got {value!r}")
+    for key in ("objects", "transfer_train", "transfer_test"):
+        value = getattr(cfg, key)
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
+            raise BadInput(where, f"{key} must be a non-empty list of object names")
+    if cfg.folds < 2:
+        raise BadInput("--folds", f"must be at least 2, got {cfg.folds}")
+    if cfg.folds > cfg.trials:
+        raise BadInput("--folds", f"{cfg.folds} folds need at least {cfg.folds} trials, but --trials is {cfg.trials}")
+    if not isinstance(cfg.poe, dict):
+        raise BadInput(where, "poe must be a mapping of configs/predictors/poe.yaml keys")
+    return cfg
+
+
+def record_trials(out: Path, object_name: str, world: str, *, trials: int, seed: int) -> list[Path]:
+    """Record ``trials`` trials without video (sim.record.record_set)."""
+    from sim.objects import load_object
+    from sim.record import record_set
+    from sim.scene import load_scene_config
+    from sim.worlds import load_world
+
+    return record_set(out, load_object(object_name), load_world(world), load_scene_config(), trials=trials,
+                      seed=seed, video=False)
+
+
+def score_prediction(predictor: Any, trial: Any, rng: np.random.Generator) -> tuple[dict, float]:
+    from predictors.metrics import metric_points, score_trial
+
+    start = time.perf_counter()
+    prediction = predictor.predict(trial, rng=rng)
+    seconds = time.perf_counter() - start
+    s = score_trial(prediction.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
+    return {"trial": trial.name, "E_av": s.E_av, "E_f": s.E_f, "moved": s.moved}, seconds
+
+
+def summarise(rows: list[dict], seconds: float) -> dict:
+    av = [r["E_av"] for r in rows if r["E_av"] is not None]
+    f = [r["E_f"] for r in rows if r["E_f"] is not None]
+
+    def sem(x: list[float]) -> float | None:
+        return float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else None
+
+    return {"E_av": float(np.mean(av)) if av else None, "E_f": float(np.mean(f)) if f else None,
+            "E_av_sem": sem(av), "E_f_sem": sem(f), "n_trials": len(rows), "n_scored": len(av),
+            "n_unmoved": sum(not r["moved"] for r in rows), "seconds_per_trial": seconds / max(len(rows), 1),
+            "per_trial": rows}
+
+
+def _predictors(cfg: Fig9Config, model_real: Any, model_virtual: Any) -> dict[str, Any]:
+    from predictors.poe import PoEPredictor
+    from pushtrack.registry import make_predictor
+
+    return {"real+multi": PoEPredictor(model_real), "real+physics": PoEPredictor(model_real, with_physics=True),
+            "virtual+physics": PoEPredictor(model_virtual, with_physics=True),
+            "virtual+multi": PoEPredictor(model_virtual),
+            "physics": make_predictor("physics", n_particles=cfg.physics_particles),
+            "engine": make_predictor("engine"), "static": make_predictor("static")}
+
+
+def run_fig9(cfg: Fig9Config, out: Path, *, progress: Any = None) -> dict:
+    """Run Fig. 9 for every object of ``cfg`` and return the report (``fig9.json``'s content).
+
+    Trials are recorded into ``out/sets/<object>/{real,virtual}``: trial i of both worlds has the same
+    push plan; the virtual fold trains on the same indices as the real one.
+    """
+    from predictors.metrics import kfold_indices
+    from predictors.poe import load_poe_settings, train, trial_training_data
+    from predictors.formats.trial import load_trial
+
+    settings = load_poe_settings(**cfg.poe)
+    report: dict[str, Any] = {"experiment": "fig9", "config": cfg.__dict__, "objects": {}}
+    for obj_index, name in enumerate(cfg.objects):
+        start = time.perf_counter()
+        seed = cfg.record_seed + 100 * obj_index
+        sets = {world: record_trials(out / "sets" / name / world, name, world, trials=cfg.trials, seed=seed)
+                for world in ("real", "virtual")}
+        trials = {world: [load_trial(p) for p in paths] for world, paths in sets.items()}
+        data = {world: [trial_training_data(t, settings) for t in ts] for world, ts in trials.items()}
+        recorded = time.perf_counter() - start
+        folds = kfold_indices(cfg.trials, cfg.folds, rng=np.random.default_rng([cfg.seed, obj_index]))
+        rows: dict[str, list[dict]] = {key: [] for key in CONFIGS}
+        seconds = dict.fromkeys(CONFIGS, 0.0)
+        train_seconds = 0.0
+        for fold, (train_idx, test_idx) in enumerate(folds):
+            t0 = time.perf_counter()
+            models = {world: train([trials[world][i] for i in train_idx],
+                                   rng=np.random.default_rng([cfg.seed, obj_index, fold]), settings=settings,
+                                   data=[data[world][i] for i in train_idx]) for world in ("real", "virtual")}
+            train_seconds += time.perf_counter() - t0
+            predictors = _predictors(cfg, models["real"], models["virtual"])
+            for i in test_idx:
+                trial = trials["real"][i]
+                for key in CONFIGS:
+                    row, s = score_prediction(predictors[key], trial, np.random.default_rng([cfg.seed, obj_index, int(i)]))
+                    row["fold"] = fold
+                    rows[key].append(row)
+                    seconds[key] += s
+                if progress is not None:
+                    progress.advance(note=f"{name} fold {fold + 1}/{cfg.folds}")
+        report["objects"][name] = {
+            "n_trials": cfg.trials, "folds": cfg.folds, "record_seed": seed,
+            "seconds": {"record_and_features": recorded, "training": train_seconds,
+                        "total": time.perf_counter() - start},
+            "configs": {key: summarise(rows[key], seconds[key]) for key in CONFIGS}}
+    report["claims"] = claims(report)
+    return report
+
+
+def claims(report: dict) -> dict:
+    """The paper's claims (a) and (b), per object."""
+    out = {}
+    for name, obj in report["objects"].items():
+        c = obj["configs"]
+        av = {k: c[k]["E_av"] for k in LEARNED}
+        ok = all(v is not None for v in av.values())
+        out[name] = {
+            "a_virtual_physics_below_virtual_multi": bool(ok and av["virtual+physics"] < av["virtual+multi"]),
+            "b_real_multi_best_learned": bool(ok and min(av, key=lambda k: av[k]) == "real+multi"),
+        }
+    return out
+
+
+def format_value(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def fig9_markdown(report: dict) -> str:
+    """The Fig. 9 table in markdown."""
+    lines = []
+    for name, obj in report["objects"].items():
+        lines.append(f"**{name}** — {obj['n_trials']} real trials, {obj['folds']}-fold cross-validation")
+        lines.append("")
+        lines.append("| configuration | what | E_av | ± sem | E_f | ± sem | s/trial |")
+        lines.append("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
+        for key in CONFIGS:
+            c = obj["configs"][key]
+            lines.append(f"| {key} | {LABELS[key]} | {format_value(c['E_av'])} | {format_value(c['E_av_sem'])} | {format_value(c['E_f'])} |"
+                         f" {format_value(c['E_f_sem'])} | {c['seconds_per_trial']:.2f} |")
+        cl = report["claims"][name]
+        lines.append("")
+        lines.append(f"(a) virtual+physics E_av < virtual+multi E_av: **{'holds' if cl['a_virtual_physics_below_virtual_multi'] else 'fails'}**; "
+                     f"(b) real+multi is the best learned configuration: **{'holds' if cl['b_real_multi_best_learned'] else 'fails'}**")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def bar_chart(path: Path, groups: dict[str, dict[str, dict]], order: tuple[str, ...], title: str) -> None:
+    """Horizontal bars of E_av and E_f per group, in the style of the paper's Fig. 9, written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from predictors.io import atomic_path
+
+    n = len(groups)
+    fig, axes = plt.subplots(n, 2, figsize=(10, 0.5 * len(order) * n + 1.2), squeeze=False)
+    colours = {"real+multi": "#3b6fb6", "real+physics": "#7fa7de", "virtual+physics": "#e08a2c",
+               "virtual+multi": "#b5482a", "physics": "#6b9e4f", "engine": "#8a8a8a", "static": "#c9c9c9",
+               "learned-only": "#b5482a", "with-physics": "#e08a2c"}
+    for row, (name, configs) in enumerate(groups.items()):
+        for col, metric in enumerate(("E_av", "E_f")):
+            ax = axes[row][col]
+            keys = [k for k in order if k in configs]
+            values = [configs[k][metric] if configs[k][metric] is not None else 0.0 for k in keys]
+            errs = [configs[k].get(f"{metric}_sem") or 0.0 for k in keys]
+            y = np.arange(len(keys))[::-1]
+            ax.barh(y, values, xerr=errs, color=[colours.get(k, "#888888") for k in keys], capsize=2)
+            ax.set_yticks(y, [LABELS.get(k, k) for k in keys], fontsize=8)
+            for yi, v, e in zip(y, values, errs):
+                ax.text(v + e, yi, f"  {v:.2f}", va="center", fontsize=7)
+            ax.set_xlabel(f"normalised {'average' if metric == 'E_av' else 'final'} error {metric}")
+            ax.set_title(f"{name}: {metric}", fontsize=9)
+            ax.set_xlim(0, max([v + e for v, e in zip(values, errs)] + [1.0]) * 1.18)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
