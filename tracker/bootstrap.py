@@ -333,11 +333,12 @@ def _track_held_out(trial_path: str, seed: int, index: int, round_: int, particl
 def _predict(trial_path: str, seed: int, index: int, round_: int, name: str, model: str | None, dest: str) -> None:
     if Path(dest).is_file():
         return
-    from pushtrack.registry import make_predictor
+    from predictors.poe import PoEModel, PoEPredictor
+    from predictors.rollout import PhysicsPredictor
 
     trial = load_trial(trial_path)
-    predictor = make_predictor("poe" if model is not None else "physics", model_path=model,
-                               with_physics=name.endswith("physics") and model is not None)
+    predictor = PhysicsPredictor() if model is None else PoEPredictor(PoEModel.load(model),
+                                                                      with_physics=name.endswith("physics"))
     kind = {"physics": 0, "poe": 1, "poe+physics": 2}[name]
     prediction = predictor.predict(trial, rng=_rng(seed, _PREDICT, round_, index, kind))
     write_tum(dest, trial.t, prediction.T_world_object, header=f"pushtrack bootstrap: {name}, round {round_}")
