@@ -30,6 +30,8 @@ def main() -> None:
 
     import viser
 
+    from predictors.formats.particle_log import ParticleLog, write_particle_log
+    from predictors.formats.samples import write_samples
     from predictors.formats.tum import read_tum, write_tum
     from pushtrack.viewer.server import SceneViewer
     from pushtrack.viewer.scene import build_viewer_scene
@@ -44,9 +46,11 @@ def main() -> None:
         write_tum(tmp / "p.txt", t, P)
         S = np.repeat(P[None], args.samples, axis=0)
         S[:, :, :3, 3] += rng.normal(0, 0.01, (args.samples, 1, 3)) * np.linspace(0, 1, len(T))[:, None]
-        np.savez(tmp / "p.samples.npz", poses=S)
-        np.savez(tmp / "particles.npz",
-                 positions=T[:, None, :3, 3] + rng.normal(0, 0.005, (len(T), args.particles, 3)))
+        write_samples(tmp / "p.samples.npz", S)
+        particles = np.repeat(T[:, None], args.particles, axis=1)
+        particles[:, :, :3, 3] += rng.normal(0, 0.005, (len(T), args.particles, 3))
+        weights = np.full((len(T), args.particles), 1.0 / args.particles)
+        write_particle_log(tmp / "particles.npz", ParticleLog(particles, weights, t))
         start = time.perf_counter()
         scene = build_viewer_scene(trial, prediction=tmp / "p.txt", samples=tmp / "p.samples.npz",
                                    particles=tmp / "particles.npz")

@@ -1,4 +1,4 @@
-"""Files in and out: atomic writes, JSON and YAML readers with one-line errors, the shipped configuration.
+"""Files in and out: atomic writes, JSON, YAML and .npz readers with one-line errors, the shipped configuration.
 
 Atomic writes: a crash never leaves a half-written file that looks whole. Readers raise
 :class:`~predictors.errors.BadInput` naming the file. The shipped configuration (the repository's
@@ -15,6 +15,8 @@ import math
 import os
 import shutil
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import fields
 from pathlib import Path
@@ -142,6 +144,33 @@ def read_json(path: str | os.PathLike, *, missing: str = "no such file") -> Any:
         raise BadInput(path, missing) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise BadInput(path, f"not valid JSON: {exc}") from None
+
+
+def read_npz(path: str | os.PathLike, *, what: str = "file") -> dict[str, np.ndarray]:
+    """The arrays of an .npz archive, loaded without pickles (an object array is refused, never unpickled).
+
+    Args:
+        path: the file.
+        what: what the file is, for the message when it does not exist ("model file", "particle log", ...).
+
+    Returns:
+        array name → array, all read into memory.
+
+    Raises:
+        BadInput: the file is missing, is not an .npz archive (a single .npy array is not one either), or
+            holds pickled data.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BadInput(path, f"no such {what}")
+    try:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise BadInput(path, "not a readable .npz without pickles: a single .npy array, not an .npz archive")
+        with data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise BadInput(path, f"not a readable .npz without pickles: {exc}") from None
 
 
 def read_yaml_mapping(path: str | os.PathLike, *, what: str, empty_ok: bool = False) -> dict[str, Any]:

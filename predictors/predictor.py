@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -51,9 +49,3 @@ class StaticPredictor:
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
         T = np.repeat(trial.T_world_object_initial[None], trial.steps + 1, axis=0)
         return Prediction(T, np.repeat(T[None], samples, axis=0) if samples > 0 else None)
-
-
-def samples_path(out: str | os.PathLike) -> Path:
-    """Where ``--samples K`` puts the drawn trajectories for a prediction ``out``: P.txt → P.samples.npz."""
-    out = Path(out)
-    return out.with_name(out.stem + ".samples.npz") if out.suffix else out.with_name(out.name + ".samples.npz")

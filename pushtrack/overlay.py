@@ -49,3 +49,29 @@ def draw_wireframe(rgb: np.ndarray, camera: Camera, edges: np.ndarray, T_world_o
             pb = tuple(int(round(v * (1 << shift))) for v in b)
             cv2.line(rgb, pa, pb, color, thickness, lineType=cv2.LINE_AA, shift=shift)
     return rgb
+
+
+def draw_overlay(frames: list[np.ndarray], camera: Camera, mesh: trimesh.Trimesh, *,
+                 T_world_open_loop: np.ndarray, T_world_track: np.ndarray | None = None) -> list[np.ndarray]:
+    """The video of ``pushtrack track --overlay``: each frame with the open-loop prediction's wireframe (green)
+    and, when given, the track's (orange) drawn over it.
+
+    Args:
+        frames: arrays, shape (H, W, 3), uint8 RGB, one per step; left unchanged.
+        camera: the camera the frames were taken with.
+        mesh: the object's mesh.
+        T_world_open_loop: array, shape (T+1, 4, 4).
+        T_world_track: array, shape (T+1, 4, 4), or None.
+
+    Returns:
+        New frames, arrays, shape (H, W, 3), uint8 RGB.
+    """
+    edges = wireframe_edges(mesh)
+    drawn = []
+    for k, frame in enumerate(frames):
+        image = frame.copy()
+        draw_wireframe(image, camera, edges, T_world_open_loop[k], GREEN)
+        if T_world_track is not None:
+            draw_wireframe(image, camera, edges, T_world_track[k], ORANGE)
+        drawn.append(image)
+    return drawn

@@ -36,13 +36,22 @@ def box_video_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def truncate_trial(src: Path, dst: Path, steps: int) -> Path:
-    """Copy a trial keeping only its first ``steps`` + 1 poses (meta.json's ``steps`` is updated)."""
+def truncate_trial(src: Path, dst: Path, steps: int, *, keep_video: bool = False) -> Path:
+    """Copy a trial keeping only its first ``steps`` + 1 poses (meta.json's ``steps`` is updated), and with
+    ``keep_video`` the first ``steps`` + 1 frames of its video (else no video and no camera)."""
     shutil.copytree(src, dst)
     meta = json.loads((dst / "meta.json").read_text())
     meta["steps"] = steps
-    meta.pop("video", None)
-    meta.pop("camera", None)
+    if keep_video:
+        from predictors.formats.video import read_video, write_video
+
+        camera = meta["camera"]
+        frames = read_video(src / meta["video"], n_frames=steps + 1, width=camera["width"], height=camera["height"])
+        write_video(dst / meta["video"], frames, fps=1.0 / meta["dt"])
+    else:
+        meta.pop("video", None)
+        meta.pop("camera", None)
+        (dst / "video.mp4").unlink(missing_ok=True)
     (dst / "meta.json").write_text(json.dumps(meta))
     for name in ("finger.txt", "object.txt", "joints.txt"):
         path = dst / name
@@ -51,7 +60,6 @@ def truncate_trial(src: Path, dst: Path, steps: int) -> Path:
             comments = [l for l in lines if l.startswith("#")]
             data = [l for l in lines if l and not l.startswith("#")]
             path.write_text("\n".join(comments + data[: steps + 1]) + "\n")
-    (dst / "video.mp4").unlink(missing_ok=True)
     return dst
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from predictors.formats.trial import load_trial
+from predictors.formats.samples import read_samples
 from predictors.formats.tum import read_tum
 from pushtrack.cli import main
 
@@ -28,8 +29,7 @@ def test_predict_writes_a_trajectory_and_samples(short_trial, tmp_path, capsys):
     t, T = read_tum(out)
     assert T.shape == (46, 4, 4)
     np.testing.assert_allclose(T[0], load_trial(short_trial).T_world_object_initial, atol=1e-7)
-    with np.load(tmp_path / "p.samples.npz", allow_pickle=False) as data:
-        assert data["poses"].shape == (4, 46, 4, 4)
+    assert read_samples(tmp_path / "p.samples.npz", n=46).shape == (4, 46, 4, 4)
     assert "physics" in stdout and "p.samples.npz" in stdout
     # the same seed gives the same prediction
     run(["predict", str(short_trial), "--predictor", "physics", "--out", str(tmp_path / "q.txt"),

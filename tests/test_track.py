@@ -11,6 +11,8 @@ import pytest
 
 from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points
+from predictors.formats.confidence import confidence_path, read_confidence
+from predictors.formats.particle_log import read_particle_log
 from predictors.formats.tum import read_tum
 from predictors.formats.trial import load_trial, trial_dirs
 from sim.camera import camera_from_config
@@ -190,11 +192,12 @@ def test_track_cli_follows_the_box_and_writes_its_files(box_trial, tmp_path):
     assert len(T) == len(box_trial.t) and np.all(np.isfinite(T))
     E, _ = errors_and_ranges(T, box_trial.ground_truth(), metric_points(box_trial.mesh))
     assert E.mean() < 0.008 and E.max() < 0.02, (E.mean(), E.max())
-    confidence = np.loadtxt(f"{out}.confidence.txt")
-    assert confidence.shape == (len(t), 6) and np.all(confidence[1:, 2] == 1)
-    with np.load(tmp_path / "p.npz", allow_pickle=False) as log:
-        assert log["T_world_object"].shape == (len(t), 100, 4, 4)
-        assert np.allclose(log["weights"].sum(axis=1), 1.0)
+    confidence = read_confidence(confidence_path(out))
+    assert len(confidence.t) == len(t) and np.all(confidence.informative[1:])
+    log = read_particle_log(tmp_path / "p.npz", t=box_trial.t)  # weights summing to 1: the reader checks
+    assert log.T_world_object.shape == (len(t), 100, 4, 4)
+    # the track is the weighted mean of the logged particles (their positions, exactly)
+    np.testing.assert_allclose(np.einsum("kn,kni->ki", log.weights, log.p_world_particles), T[:, :3, 3], atol=1e-8)
 
 
 def test_track_dropout_is_no_information_and_the_filter_keeps_predicting(box_trial, tmp_path):
@@ -210,9 +213,9 @@ def test_track_dropout_is_no_information_and_the_filter_keeps_predicting(box_tri
     assert result.returncode == 0, result.stderr
     _, T = read_tum(out)
     assert np.all(np.isfinite(T))
-    confidence = np.loadtxt(f"{out}.confidence.txt")
-    assert np.all(confidence[40:71, 2] == 0) and np.all(confidence[40:71, 5] == 0)
-    assert np.all(confidence[71:, 2] == 1)
+    confidence = read_confidence(confidence_path(out))
+    assert not np.any(confidence.informative[40:71]) and np.all(confidence.confidence[40:71] == 0)
+    assert np.all(confidence.informative[71:])
     E, _ = errors_and_ranges(T, box_trial.ground_truth(), metric_points(box_trial.mesh))
     assert E[100:].max() < 0.02  # found again after the dropout
     assert len(read_video(tmp_path / "o.mp4", n_frames=len(frames), width=320, height=240)) == len(frames)

@@ -16,6 +16,7 @@ import pytest
 
 from tests._chromium import Chromium, chromium_path
 from tests._viewer_data import farthest_pushed_trial
+from predictors.formats.samples import read_samples, samples_path
 from predictors.formats.tum import read_tum, write_tum
 from pushtrack.cli import main
 
@@ -122,7 +123,7 @@ def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
         # the demo's result: the trial with its physics prediction and samples
         prediction = tmp_path / "demo" / "predictions" / "trial_0000.physics.txt"
         assert len(read_tum(prediction)[0]) == 151
-        assert np.load(prediction.with_name("trial_0000.physics.samples.npz"))["poses"].shape == (10, 151, 4, 4)
+        assert read_samples(samples_path(prediction), n=151).shape == (10, 151, 4, 4)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read().lower()
         process.send_signal(signal.SIGINT)

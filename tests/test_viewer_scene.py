@@ -12,6 +12,8 @@ import pytest
 from tests._viewer_data import farthest_pushed_trial, shifted_prediction
 from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
+from predictors.formats.particle_log import ParticleLog, read_particle_log, write_particle_log
+from predictors.formats.samples import samples_path, write_samples
 from predictors.formats.tum import read_tum, write_tum
 from predictors.metrics import errors_and_ranges, metric_points
 from pushtrack.viewer.scene import build_viewer_scene
@@ -35,10 +37,11 @@ def files(trial, tmp_path_factory) -> dict[str, Path]:
     write_tum(out / "track.txt", t, track)
     samples = np.repeat(T[None], 7, axis=0)
     samples[:, :, 1, 3] += rng.normal(0, 0.01, (7, 1)) * np.linspace(0, 1, len(T))
-    np.savez(out / "p.samples.npz", poses=samples)
-    particles = T[:, None, :3, 3] + rng.normal(0, 0.004, (len(T), 40, 3))
-    np.savez(out / "particles.npz", positions=particles)
-    return {"prediction": prediction, "track": out / "track.txt", "samples": out / "p.samples.npz",
+    write_samples(samples_path(prediction), samples)
+    particles = np.repeat(T[:, None], 40, axis=1)
+    particles[:, :, :3, 3] += rng.normal(0, 0.004, (len(T), 40, 3))
+    write_particle_log(out / "particles.npz", ParticleLog(particles, rng.dirichlet(np.ones(40), size=len(T)), t))
+    return {"prediction": prediction, "track": out / "track.txt", "samples": samples_path(prediction),
             "particles": out / "particles.npz", "dir": out}
 
 
@@ -91,6 +94,9 @@ def test_scene_places_the_arm_and_measures_the_prediction(trial, files):
         np.testing.assert_allclose(error, errors_and_ranges(sample, truth, p_object_points)[0], rtol=1e-9,
                                    atol=1e-15)
     assert scene.particles.dtype == np.float32 and scene.particles.shape == (n, 40, 3)
+    log = read_particle_log(files["particles"])  # the viewer keeps every particle's origin and weight
+    np.testing.assert_allclose(scene.particles, log.T_world_object[:, :, :3, 3], rtol=1e-6)
+    np.testing.assert_array_equal(scene.particle_weights, log.weights)
     assert scene.frames.shape == (n, scene.camera.height, scene.camera.width, 3)
 
 
@@ -102,16 +108,19 @@ def test_bad_files_are_bad_input(trial, files, tmp_path):
     with pytest.raises(BadInput, match="no such trial directory"):
         build_viewer_scene(tmp_path / "nothing", video=False)
     np.savez(tmp_path / "s.npz", poses=np.zeros((3, 10, 4, 4)))
-    with pytest.raises(BadInput, match=r"'poses' must have shape \(K, 151, 4, 4\)"):
+    with pytest.raises(BadInput, match=r"'poses' must have shape \(K, 151, 4, 4\) for this trial"):
         build_viewer_scene(trial, samples=tmp_path / "s.npz", video=False)
-    poses = np.broadcast_to(np.eye(4), (151, 5, 4, 4)).copy()
-    poses[:, :, :3, 3] = np.random.default_rng(3).normal(size=(151, 5, 3))
-    np.savez(tmp_path / "poses.npz", poses=poses)
-    scene = build_viewer_scene(trial, particles=tmp_path / "poses.npz", video=False)
-    np.testing.assert_allclose(scene.particles, poses[:, :, :3, 3], rtol=1e-6)  # a log of poses works too
-    np.savez(tmp_path / "q.npz", weights=np.zeros(3))
-    with pytest.raises(BadInput, match="needs a 'positions' or 'poses' array"):
-        build_viewer_scene(trial, particles=tmp_path / "q.npz", video=False)
+    # a particle log of another trial: as many frames, other time stamps; or fewer frames
+    log = read_particle_log(files["particles"])
+    write_particle_log(tmp_path / "other.npz", ParticleLog(log.T_world_object, log.weights, 2 * log.t))
+    with pytest.raises(BadInput, match=r"other.npz: its time stamps 't' are not the trial's"):
+        build_viewer_scene(trial, particles=tmp_path / "other.npz", video=False)
+    write_particle_log(tmp_path / "short.npz", ParticleLog(log.T_world_object[:-1], log.weights[:-1], log.t[:-1]))
+    with pytest.raises(BadInput, match=r"short.npz: has 150 frames but the trial has 151"):
+        build_viewer_scene(trial, particles=tmp_path / "short.npz", video=False)
+    np.savez(tmp_path / "positions.npz", positions=log.T_world_object[:, :, :3, 3])
+    with pytest.raises(BadInput, match="a particle log needs the arrays T_world_object, weights, t"):
+        build_viewer_scene(trial, particles=tmp_path / "positions.npz", video=False)
     np.save(tmp_path / "o.npy", np.array([{"a": 1}], dtype=object))
     (tmp_path / "o.npz").write_bytes((tmp_path / "o.npy").read_bytes())
     with pytest.raises(BadInput, match="not a readable .npz without pickles"):

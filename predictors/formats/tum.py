@@ -12,17 +12,19 @@ from predictors.errors import BadInput
 from predictors.se3 import pq_from_transform, transform_from_pq
 
 
-def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+def read_tum(path: str | os.PathLike, *, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Read a TUM trajectory.
 
     Args:
         path: the file.
+        n: the number of poses it must hold (a prediction or track: the trial's steps + 1), or None for any.
 
     Returns:
         t: array, shape (N,), seconds. T: array, shape (N, 4, 4), the poses.
 
     Raises:
-        BadInput: the file is missing, not 8 numbers per line, holds NaN/inf or a zero quaternion.
+        BadInput: the file is missing, not 8 numbers per line, holds NaN/inf or a zero quaternion, or does not
+            hold ``n`` poses.
     """
     path = Path(path)
     try:
@@ -45,6 +47,8 @@ def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
             raise BadInput(path, f"line {number}: not a number") from None
     if not rows:
         raise BadInput(path, "no poses")
+    if n is not None and len(rows) != n:
+        raise BadInput(path, f"has {len(rows)} poses but the trial has {n} (steps + 1); is it for this trial?")
     data = np.array(rows)
     if not np.all(np.isfinite(data)):
         bad = int(np.argmax(~np.all(np.isfinite(data), axis=1)))

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from predictors.errors import BadInput
+from predictors.io import atomic_path
 
 # FFmpeg's own log lines ("moov atom not found") would break the one-line error contract; the file's
 # problem is reported as BadInput instead. Read when OpenCV first opens a capture.
@@ -60,31 +61,38 @@ def read_video(path: str | os.PathLike, *, n_frames: int, width: int, height: in
 
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], *, fps: float) -> int:
-    """Write RGB frames to an .mp4 file.
+    """Write RGB frames to an .mp4 file, atomically.
 
     Args:
-        path: the file; the caller makes it atomic (predictors.io.atomic_path, or a trial's temporary
-            directory).
+        path: the file.
         frames: arrays, shape (H, W, 3), uint8, RGB.
         fps: frames per second.
 
     Returns:
         The number of frames written.
+
+    Raises:
+        ValueError: no frames (an empty file would not be a video).
     """
     import cv2
 
+    path = Path(path)
     writer = None
     count = 0
-    try:
-        for frame in frames:
-            if writer is None:
-                h, w = frame.shape[:2]
-                writer = cv2.VideoWriter(os.fspath(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-                if not writer.isOpened():
-                    raise RuntimeError(f"{path}: OpenCV cannot open an mp4v writer")
-            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-            count += 1
-    finally:
-        if writer is not None:
-            writer.release()
+    # the temporary file keeps the ending: OpenCV picks the container by it
+    with atomic_path(path, suffix=path.suffix or ".mp4") as tmp:
+        try:
+            for frame in frames:
+                if writer is None:
+                    h, w = frame.shape[:2]
+                    writer = cv2.VideoWriter(os.fspath(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+                    if not writer.isOpened():
+                        raise RuntimeError(f"{path}: OpenCV cannot open an mp4v writer")
+                writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+                count += 1
+        finally:
+            if writer is not None:
+                writer.release()
+        if writer is None:
+            raise ValueError(f"{path}: no frames to write")
     return count

@@ -14,7 +14,7 @@ from predictors.errors import BadInput
 from predictors.experts import (DIM_GROUPS, ENV_SCALE_FLOOR, GLOBAL_SCALE_FLOOR, LOCAL_SCALE_FLOOR, TrainingData,
                                 surface_patches, training_data)
 from predictors.formats.trial import Trial
-from predictors.io import atomic_savez, config_path, read_yaml_mapping
+from predictors.io import atomic_savez, config_path, read_npz, read_yaml_mapping
 from predictors.kde import BandwidthBounds, ConditionalMotionKDE
 
 
@@ -115,13 +115,7 @@ class PoEModel:
             BadInput: not a readable .npz, another format version, or missing or malformed arrays.
         """
         path = Path(path)
-        if not path.is_file():
-            raise BadInput(path, "no such model file")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except (OSError, ValueError, EOFError) as exc:
-            raise BadInput(path, f"not a readable .npz model file: {exc}") from None
+        arrays = read_npz(path, what="model file")
         fmt = str(arrays.get("format", ""))
         if fmt != MODEL_FORMAT:
             raise BadInput(path, f"model format must be {MODEL_FORMAT!r}, got {fmt or 'none'!r} "

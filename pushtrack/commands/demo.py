@@ -93,13 +93,12 @@ def track_first_trial(trial_path: Path, tracks: Path, *, seed: int) -> None:
 
 def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: int) -> None:
     """Predict the first trial with physics (as the table did, plus samples), save it, and serve the viewer."""
-    from predictors.io import atomic_savez, atomic_write_text
-    from predictors.predictor import samples_path
-    from pushtrack.registry import make_predictor
+    from predictors.formats.samples import samples_path, write_samples
     from predictors.formats.trial import load_trial
-    from predictors.formats.tum import format_tum
-    from pushtrack.viewer.server import serve
+    from predictors.formats.tum import write_tum
+    from pushtrack.registry import make_predictor
     from pushtrack.viewer.scene import build_viewer_scene
+    from pushtrack.viewer.server import serve
 
     trial = load_trial(trial_path)
     with Progress(1, f"demo: predict {trial.name} with {VIEW_SAMPLES} samples for the viewer") as bar:
@@ -108,8 +107,8 @@ def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: in
         bar.advance()
     predictions.mkdir(parents=True, exist_ok=True)
     out = predictions / f"{trial.name}.physics.txt"
-    atomic_savez(samples_path(out), poses=prediction.samples)
-    atomic_write_text(out, format_tum(trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics"))
+    write_samples(samples_path(out), prediction.samples)
+    write_tum(out, trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics")
     print(f"wrote {out} and {samples_path(out)}", flush=True)
     try:
         serve(build_viewer_scene(trial, prediction=out, samples=samples_path(out)), host="127.0.0.1", port=port)

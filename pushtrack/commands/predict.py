@@ -31,13 +31,13 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from predictors.io import atomic_savez
     from predictors.errors import BadInput
-    from predictors.predictor import samples_path
-    from pushtrack.registry import make_predictor
+    from predictors.formats.samples import samples_path, write_samples
     from predictors.formats.trial import load_trial
     from predictors.formats.tum import format_tum
+    from predictors.io import atomic_write_text
     from pushtrack.commands.demo import motion_summary
+    from pushtrack.registry import make_predictor
 
     if args.samples < 0:
         raise BadInput("--samples", f"must be 0 or more, got {args.samples}")
@@ -55,13 +55,12 @@ def run(args: argparse.Namespace) -> int:
         prediction = predictor.predict(trial, rng=np.random.default_rng(args.seed), samples=args.samples)
         seconds = time.perf_counter() - start
         bar.advance()
+    # checked (format_tum refuses NaN) before anything is written
     text = format_tum(trial.t, prediction.T_world_object, header=f"pushtrack predict --predictor {predictor.name}")
     extra = samples_path(out) if args.samples > 0 else None
     try:
-        from predictors.io import atomic_write_text
-
         if extra is not None:
-            atomic_savez(extra, poses=prediction.samples)
+            write_samples(extra, prediction.samples)
         atomic_write_text(out, text)
     except OSError as exc:
         raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None

@@ -16,7 +16,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " the observation model compares each particle's projected silhouette with the object's pixels,"
             " found by colour in the RGB frames, leaving out the pixels the arm and finger hide (drawn from the"
             " joint angles). Writes the track in the TUM format (line 0 = the initial pose) and, beside it,"
-            " TRACK.confidence.txt with the filter's confidence per step."))
+            " TRACK.txt.confidence.txt with the filter's confidence per step."))
     p.add_argument("trial", metavar="TRIAL", help="a trial directory (meta.json, finger.txt, object.txt line 1, ...)")
     p.add_argument("--video", default=None, metavar="V", help="the video (default: the trial's video.mp4)")
     p.add_argument("--camera", default=None, metavar="C.json",
@@ -32,7 +32,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--overlay", default=None, metavar="O.mp4",
                    help="write the video with the track (orange) and the open-loop prediction (green) as wireframes")
     p.add_argument("--particles-log", default=None, metavar="P.npz",
-                   help="save the particles and their weights at every step (for the viewer)")
+                   help="save every step's particles before resampling and their weights (for pushtrack view):"
+                        " 'T_world_object' (T+1, N, 4, 4), 'weights' (T+1, N), 't' (T+1,)")
     p.add_argument("--sharpness", type=float, default=40.0,
                    help="log-likelihood per unit of silhouette IoU (default: 40)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
@@ -44,14 +45,15 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from predictors.io import atomic_path, atomic_savez, atomic_write_text
-    from predictors.io import read_json
     from predictors.errors import BadInput
-    from predictors.formats.trial import Camera, load_trial
-    from predictors.formats.tum import format_tum
+    from predictors.formats.camera import read_camera
+    from predictors.formats.confidence import Confidence, confidence_path, write_confidence
+    from predictors.formats.particle_log import ParticleLog, write_particle_log
+    from predictors.formats.trial import load_trial
+    from predictors.formats.tum import write_tum
+    from predictors.formats.video import read_video, write_video
     from pushtrack.progress import Progress
     from tracker.tracking import MOTIONS, motion_model, track
-    from predictors.formats.video import read_video, write_video
 
     if args.particles < 1:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
@@ -64,20 +66,10 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(out, "is a directory")
     trial = load_trial(args.trial)
     n = len(trial.T_world_finger)
-
-    camera = trial.camera
-    if args.camera is not None:
-        where = Path(args.camera)
-        raw = read_json(where, missing="no such camera file")
-        if isinstance(raw, dict) and isinstance(raw.get("camera"), dict):
-            raw = raw["camera"]
-        if not isinstance(raw, dict):
-            raise BadInput(where, "must hold a camera object {width, height, K, T_world_camera}")
-        camera = Camera.from_meta(raw, where)
+    camera = read_camera(args.camera) if args.camera is not None else trial.camera
     video = Path(args.video) if args.video is not None else trial.video
-    need_video = not args.no_observe or args.overlay is not None
     frames = None
-    if need_video:
+    if not args.no_observe or args.overlay is not None:
         if video is None:
             raise BadInput(trial.path, "has no video: give --video V --camera C.json, or use --no-observe")
         if camera is None:
@@ -95,34 +87,32 @@ def run(args: argparse.Namespace) -> int:
     def run_filter(observe: bool, label: str):
         motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial)
         with Progress(n - 1, label) as bar:
-            result = track(frames if observe else None, camera=camera, mesh=trial.mesh, finger=trial.finger,
-                           T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
-                           color=color, motion=motion, n_particles=args.particles, rng=rng, joints=trial.joints,
-                           base_xyz=base_xyz, sharpness=args.sharpness,
-                           log_particles=observe and args.particles_log is not None,
-                           on_step=lambda k: bar.advance())
-        return result
+            return track(frames if observe else None, camera=camera, mesh=trial.mesh, finger=trial.finger,
+                         T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
+                         color=color, motion=motion, n_particles=args.particles, rng=rng, joints=trial.joints,
+                         base_xyz=base_xyz, sharpness=args.sharpness,
+                         log_particles=observe and args.particles_log is not None,
+                         on_step=lambda k: bar.advance())
 
     result = run_filter(not args.no_observe, f"track {trial.name} ({args.motion}, {args.particles} particles)")
     T = result.T_world_object
     if not np.all(np.isfinite(T)):
         raise RuntimeError("the filter produced a non-finite pose")
     confidence = result.confidence()
-    header = (f"pushtrack track {trial.name}: motion={args.motion} particles={args.particles} seed={args.seed}"
-              f" observe={'no' if args.no_observe else 'yes'}; t x y z qx qy qz qw")
-    atomic_write_text(out, format_tum(trial.t, T, header=header))
-    rows = ["# t ess informative best_iou spread_m confidence"]
-    rows += [f"{t:.6f} {e:.2f} {int(i)} {b:.4f} {s:.5f} {c:.4f}"
-             for t, e, i, b, s, c in zip(trial.t, result.ess, result.informative, result.best_iou, result.spread,
-                                         confidence)]
-    atomic_write_text(Path(f"{out}.confidence.txt"), "\n".join(rows) + "\n")
-    if args.particles_log is not None and result.particles is not None:
-        atomic_savez(args.particles_log, T_world_object=result.particles, weights=result.weights, t=trial.t)
-    elif args.particles_log is not None:  # --no-observe: log the open-loop particles' mean only
-        atomic_savez(args.particles_log, T_world_object=T[:, None], weights=np.ones((n, 1)), t=trial.t)
+    write_tum(out, trial.t, T, header=(
+        f"pushtrack track {trial.name}: motion={args.motion} particles={args.particles} seed={args.seed}"
+        f" observe={'no' if args.no_observe else 'yes'}; t x y z qx qy qz qw"))
+    write_confidence(confidence_path(out), Confidence(t=trial.t, ess=result.ess, informative=result.informative,
+                                                      best_iou=result.best_iou, spread=result.spread,
+                                                      confidence=confidence))
+    if args.particles_log is not None:
+        # --no-observe logs no particles: the open-loop filter's mean stands for them, with weight 1
+        log = (ParticleLog(result.particles, result.weights, trial.t) if result.particles is not None
+               else ParticleLog(T[:, None], np.ones((n, 1)), trial.t))
+        write_particle_log(args.particles_log, log)
 
     if args.overlay is not None:
-        from pushtrack.overlay import GREEN, ORANGE, draw_wireframe, wireframe_edges
+        from pushtrack.overlay import draw_overlay
 
         if args.no_observe:
             T_open = T
@@ -135,17 +125,8 @@ def run(args: argparse.Namespace) -> int:
                                             rng=np.random.default_rng(args.seed))
         else:
             T_open = run_filter(False, "open-loop prediction").T_world_object
-        edges = wireframe_edges(trial.mesh)
-        drawn = []
-        for k, frame in enumerate(frames):
-            image = frame.copy()
-            draw_wireframe(image, camera, edges, T_open[k], GREEN)
-            if not args.no_observe:
-                draw_wireframe(image, camera, edges, T[k], ORANGE)
-            drawn.append(image)
-        overlay = Path(args.overlay)
-        with atomic_path(overlay, suffix=overlay.suffix or ".mp4") as tmp:
-            write_video(tmp, drawn, fps=1.0 / trial.dt)
+        write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_open,
+                                               T_world_track=None if args.no_observe else T), fps=1.0 / trial.dt)
     low = int(np.sum(confidence[1:] < 0.5))
     print(f"wrote {out} ({n} poses); {low} of {n - 1} steps with low confidence (< 0.5)", file=sys.stdout)
     return 0

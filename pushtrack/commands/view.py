@@ -16,10 +16,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " ground truth. Ctrl-C stops it."))
     p.add_argument("trial", metavar="TRIAL", help="a trial directory")
     p.add_argument("--prediction", metavar="P.txt", help="a prediction (TUM, one pose per step)")
-    p.add_argument("--samples", metavar="P.samples.npz", help="predicted samples: 'poses' (K, T+1, 4, 4)")
+    p.add_argument("--samples", metavar="P.samples.npz",
+                   help="predicted samples (pushtrack predict --samples): 'poses' (K, T+1, 4, 4)")
     p.add_argument("--track", metavar="TRACK.txt", help="a track (TUM, one pose per step)")
     p.add_argument("--particles-log", metavar="P.npz",
-                   help="the tracker's particles: 'positions' (T+1, N, 3) or 'poses' (T+1, N, 4, 4)")
+                   help="the tracker's particles (pushtrack track --particles-log): 'T_world_object'"
+                        " (T+1, N, 4, 4), 'weights' (T+1, N), 't' (T+1,)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default: 8080)")
     p.add_argument("--seed", type=int, default=None,

@@ -16,10 +16,12 @@ import numpy as np
 import yaml
 
 from predictors.io import config_path
-from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
+from predictors.formats.particle_log import read_particle_log
+from predictors.formats.samples import read_samples
 from predictors.formats.trial import Camera, FingerGeometry, Trial, load_trial
 from predictors.formats.tum import read_tum
+from predictors.formats.video import read_video
 from predictors.metrics import POINTS_SEED, errors_and_ranges, metric_points
 
 # RGB 0-255
@@ -75,7 +77,8 @@ class ViewerScene:
         trajectories: ground truth first (when present), then prediction, then track.
         samples: array, shape (K, T+1, 4, 4), or None.
         sample_error: array, shape (K, T+1), E_t of every sample, or None.
-        particles: array, shape (T+1, N, 3), float32, or None.
+        particles: array, shape (T+1, N, 3), float32, the particles' object origins, or None.
+        particle_weights: array, shape (T+1, N), their weights (each row sums to 1), or None.
         frames: array, shape (T+1, H, W, 3), uint8 RGB, or None.
     """
 
@@ -91,6 +94,7 @@ class ViewerScene:
     samples: np.ndarray | None = None
     sample_error: np.ndarray | None = None
     particles: np.ndarray | None = None
+    particle_weights: np.ndarray | None = None
     frames: np.ndarray | None = None
 
     @property
@@ -111,89 +115,6 @@ class ViewerScene:
 
 def _rgb255(color) -> tuple[int, int, int]:
     return tuple(int(round(255 * float(c))) for c in color[:3])
-
-
-def read_pose_file(path: str | os.PathLike, n: int) -> np.ndarray:
-    """A prediction or track (TUM) that must have one pose per step of the trial.
-
-    Returns:
-        array, shape (n, 4, 4).
-    """
-    _, T = read_tum(path)
-    if len(T) != n:
-        raise BadInput(path, f"has {len(T)} poses but the trial has {n} (steps + 1); is it for this trial?")
-    return T
-
-
-def _load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    path = Path(path)
-    if not path.is_file():
-        raise BadInput(path, "no such file")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {key: data[key] for key in data.files}
-    except Exception as exc:  # zipfile, ValueError (pickled arrays), OSError
-        raise BadInput(path, f"not a readable .npz without pickles: {exc}") from None
-
-
-def read_samples(path: str | os.PathLike, n: int) -> np.ndarray:
-    """``<prediction>.samples.npz`` (DESIGN.md §Predictions): ``poses`` of shape (K, T+1, 4, 4)."""
-    data = _load_npz(path)
-    if "poses" not in data:
-        raise BadInput(path, f"has no 'poses' array (found: {', '.join(data) or 'nothing'})")
-    poses = np.asarray(data["poses"], dtype=float)
-    if poses.ndim != 4 or poses.shape[1:] != (n, 4, 4) or len(poses) == 0:
-        raise BadInput(path, f"'poses' must have shape (K, {n}, 4, 4) for this trial, got {poses.shape}")
-    if not np.all(np.isfinite(poses)):
-        raise BadInput(path, "'poses' holds NaN or infinite values")
-    return poses
-
-
-def read_particles(path: str | os.PathLike, n: int) -> np.ndarray:
-    """A tracker's particle log: ``positions`` (T+1, N, 3) or ``poses`` (T+1, N, 4, 4), one entry per frame.
-
-    Returns:
-        array, shape (T+1, N, 3), float32, the particles' object origins in W.
-    """
-    data = _load_npz(path)
-    if "positions" in data:
-        p = np.asarray(data["positions"])
-        if p.ndim != 3 or p.shape[0] != n or p.shape[2] != 3:
-            raise BadInput(path, f"'positions' must have shape ({n}, N, 3) for this trial, got {p.shape}")
-    elif "poses" in data:
-        T = np.asarray(data["poses"])
-        if T.ndim != 4 or T.shape[0] != n or T.shape[2:] != (4, 4):
-            raise BadInput(path, f"'poses' must have shape ({n}, N, 4, 4) for this trial, got {T.shape}")
-        p = T[:, :, :3, 3]
-    else:
-        raise BadInput(path, f"needs a 'positions' or 'poses' array (found: {', '.join(data) or 'nothing'})")
-    p = p.astype(np.float32)
-    if not np.all(np.isfinite(p)):
-        raise BadInput(path, "holds NaN or infinite positions")
-    return p
-
-
-def read_video_frames(path: Path, n: int) -> np.ndarray:
-    """All frames of a trial's video, RGB.
-
-    Returns:
-        array, shape (n, H, W, 3), uint8.
-    """
-    import cv2
-
-    capture = cv2.VideoCapture(str(path))
-    frames = []
-    try:
-        while len(frames) < n:
-            ok, bgr = capture.read()
-            if not ok:
-                break
-            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    finally:
-        capture.release()
-    if len(frames) < n:
-        raise BadInput(path, f"has {len(frames)} readable frames but the trial has {n} steps + 1")
-    return np.stack(frames)
 
 
 def _table_from_config() -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
@@ -259,9 +180,9 @@ def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os
     Args:
         trial: the trial directory (or a loaded trial).
         prediction: a TUM prediction with T+1 poses.
-        samples: ``poses`` (K, T+1, 4, 4) in an .npz.
+        samples: the samples file of a prediction (predictors.formats.samples).
         track: a TUM track with T+1 poses.
-        particles: a particle log (:func:`read_particles`).
+        particles: the tracker's particle log (predictors.formats.particle_log).
         video: read the video frames (when the trial has a video).
         seed: seeds the object points E_t is measured on (default: the evaluation's, predictors.metrics).
 
@@ -288,17 +209,20 @@ def build_viewer_scene(trial: str | os.PathLike | Trial, *, prediction: str | os
         scene.trajectories.append(Trajectory("ground truth", truth, GROUND_TRUTH_COLOR,
                                              source=trial.path / "object.txt"))
     if prediction is not None:
-        T = read_pose_file(prediction, n)
+        _, T = read_tum(prediction, n=n)
         scene.trajectories.append(Trajectory("prediction", T, PREDICTION_COLOR, error(T), Path(prediction)))
     if track is not None:
-        T = read_pose_file(track, n)
+        _, T = read_tum(track, n=n)
         scene.trajectories.append(Trajectory("track", T, TRACK_COLOR, error(T), Path(track)))
     if samples is not None:
-        scene.samples = read_samples(samples, n)
+        scene.samples = read_samples(samples, n=n)
         if truth is not None:
             scene.sample_error = errors_of_samples(scene.samples, truth, p_object_points)
     if particles is not None:
-        scene.particles = read_particles(particles, n)
+        log = read_particle_log(particles, t=trial.t)
+        scene.particles = log.p_world_particles.astype(np.float32)
+        scene.particle_weights = log.weights
     if video and trial.video is not None:
-        scene.frames = read_video_frames(trial.video, n)
+        scene.frames = np.stack(read_video(trial.video, n_frames=n, width=trial.camera.width,
+                                           height=trial.camera.height))
     return scene
