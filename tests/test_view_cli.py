@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -15,7 +14,7 @@ import numpy as np
 import pytest
 
 from tests._chromium import Chromium, chromium_path
-from tests._viewer_data import farthest_pushed_trial
+from tests._viewer_data import SAMPLE_TRIAL, farthest_pushed_trial, free_port, pushtrack_serving
 from predictors.formats.samples import read_samples, samples_path
 from predictors.formats.tum import read_tum, write_tum
 from pushtrack.cli import main
@@ -25,12 +24,6 @@ from pushtrack.cli import main
 def trial(box_video_set) -> Path:
     """A real-world box trial with video and joints (conftest's session set)."""
     return farthest_pushed_trial(box_video_set)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_missing_trial_is_exit_2(tmp_path, capsys):
@@ -61,20 +54,11 @@ def _listening_addresses(port: int) -> list[str]:
     return found
 
 
-SAMPLE_TRIAL = Path(__file__).resolve().parents[1] / "recordings" / "sample" / "trial_0000"
-
-
 @pytest.mark.slow
 def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
     """From outside, on the committed sample: ``pushtrack view recordings/sample/trial_0000 --port P``."""
     port = free_port()
-    process = subprocess.Popen([sys.executable, "-m", "pushtrack.cli", "view", str(SAMPLE_TRIAL), "--port", str(port)],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        line = ""
-        deadline = time.monotonic() + 60
-        while "serving" not in line and time.monotonic() < deadline and process.poll() is None:
-            line = process.stdout.readline()
+    with pushtrack_serving("view", str(SAMPLE_TRIAL), "--port", str(port)) as (process, line):
         assert f"http://127.0.0.1:{port}" in line, f"no URL printed (last line: {line!r})"
         assert _listening_addresses(port) == ["0100007F"], "must listen on 127.0.0.1 and nowhere else"
 
@@ -102,23 +86,13 @@ def test_view_serves_on_localhost_only_and_stops_on_ctrl_c(tmp_path):
         out, _ = process.communicate(timeout=20)
         assert process.returncode == 0, out
         assert "stopped" in out and "Traceback" not in out
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
 
 
 @pytest.mark.slow
 def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
     port = free_port()
-    process = subprocess.Popen([sys.executable, "-m", "pushtrack.cli", "demo", "--out", str(tmp_path / "demo"),
-                                "--trials", "1", "--view", "--port", str(port)],
-                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        line = ""
-        deadline = time.monotonic() + 120
-        while "serving" not in line and time.monotonic() < deadline and process.poll() is None:
-            line = process.stdout.readline()
+    with pushtrack_serving("demo", "--out", str(tmp_path / "demo"), "--trials", "1", "--view", "--port", str(port),
+                           timeout=120, stderr=subprocess.DEVNULL) as (process, line):
         assert f"{tmp_path / 'demo' / 'trials' / 'trial_0000'} at http://127.0.0.1:{port}" in line, line
         # the demo's result: the trial with its physics prediction and samples
         prediction = tmp_path / "demo" / "predictions" / "trial_0000.physics.txt"
@@ -129,10 +103,6 @@ def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
         process.send_signal(signal.SIGINT)
         process.communicate(timeout=20)
         assert process.returncode == 0
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
 
 
 def test_the_viewer_never_loads_pybullet():

@@ -1,4 +1,5 @@
-"""The viewer in a real headless Chromium: the object is drawn where it is, and the timeline moves it.
+"""The viewer in a real headless Chromium: the object is drawn where it is, and the timeline moves it; a track's
+particle log, from ``pushtrack track`` to ``pushtrack view``, is drawn where its particles are.
 
 Needs Debian's ``chromium`` (``.ci/install-browser``). Without it the test fails, unless
 PUSHTRACK_SKIP_BROWSER=1. Screenshots are kept in $PUSHTRACK_ARTIFACTS (default: the test's tmp_path).
@@ -6,8 +7,9 @@ PUSHTRACK_SKIP_BROWSER=1. Screenshots are kept in $PUSHTRACK_ARTIFACTS (default:
 
 from __future__ import annotations
 
+import json
 import os
-import socket
+import signal
 import time
 from pathlib import Path
 
@@ -16,9 +18,11 @@ import numpy as np
 import pytest
 
 from tests._chromium import Chromium, chromium_path
-from tests._viewer_data import farthest_pushed_trial, shifted_prediction
+from tests._viewer_data import SAMPLE_TRIAL, farthest_pushed_trial, free_port, pushtrack_serving, shifted_prediction
+from tests.conftest import run_cli, truncate_trial
+from predictors.formats.particle_log import read_particle_log
 from predictors.se3 import transform_points
-from pushtrack.viewer.scene import GROUND_TRUTH_COLOR, build_viewer_scene
+from pushtrack.viewer.scene import GROUND_TRUTH_COLOR, PARTICLE_COLOR, TRACK_COLOR, build_viewer_scene
 
 
 def _require_chromium() -> None:
@@ -27,12 +31,6 @@ def _require_chromium() -> None:
             pytest.skip("PUSHTRACK_SKIP_BROWSER=1 and chromium is not installed")
         pytest.fail("chromium is not installed: run .ci/install-browser (apt-get install chromium), "
                     "or set PUSHTRACK_SKIP_BROWSER=1 to skip the browser tests", pytrace=False)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +51,8 @@ def pixels_from_view(p_world: np.ndarray, camera, rect: tuple[float, float, floa
 
     Args:
         p_world: array, shape (N, 3).
-        camera: viser's initial camera config (the page has not been touched since it loaded).
+        camera: the view camera (position, look_at, up, fov): viser's initial camera config, or
+            pushtrack.viewer.server.initial_view (the page's camera has not been touched since it loaded).
         rect: the canvas in CSS pixels, (x, y, width, height).
         dpr: device pixels per CSS pixel.
 
@@ -74,11 +73,16 @@ def pixels_from_view(p_world: np.ndarray, camera, rect: tuple[float, float, floa
     return np.stack([u, v], axis=1) * dpr
 
 
-def orange_mask(rgb: np.ndarray) -> np.ndarray:
-    """Pixels of the ground truth's orange under any shading (hue about 33 degrees, saturated)."""
+def hue_mask(rgb: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
+    """Pixels of ``color``'s hue under any shading (within 12 degrees, saturated)."""
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # OpenCV hue is degrees / 2
-    hue = cv2.cvtColor(np.uint8([[GROUND_TRUTH_COLOR]]), cv2.COLOR_RGB2HSV)[0, 0, 0]
+    hue = cv2.cvtColor(np.uint8([[color]]), cv2.COLOR_RGB2HSV)[0, 0, 0]
     return (np.abs(hsv[..., 0].astype(int) - int(hue)) <= 6) & (hsv[..., 1] > 90) & (hsv[..., 2] > 60)
+
+
+def orange_mask(rgb: np.ndarray) -> np.ndarray:
+    """Pixels of the ground truth's orange (hue about 33 degrees)."""
+    return hue_mask(rgb, GROUND_TRUTH_COLOR)
 
 
 def silhouette(mesh, T_world_object, camera, rect, dpr, shape) -> np.ndarray:
@@ -86,6 +90,14 @@ def silhouette(mesh, T_world_object, camera, rect, dpr, shape) -> np.ndarray:
     mask = np.zeros(shape[:2], np.uint8)
     cv2.fillConvexPoly(mask, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
     return mask.astype(bool)
+
+
+def _canvas_rect(browser: Chromium) -> list[float] | None:
+    """The 3-D canvas (the largest), CSS pixels: x, y, width, height; None before the page has one."""
+    return browser.evaluate(
+        "(() => { const c = [...document.querySelectorAll('canvas')]"
+        ".sort((a, b) => b.width * b.height - a.width * a.height)[0];"
+        " if (!c) return null; const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()")
 
 
 def wait_for(browser: Chromium, predicate, *, timeout: float = 90.0) -> np.ndarray:
@@ -126,10 +138,7 @@ def test_browser_draws_the_object_and_follows_the_timeline(trial, artifacts, tmp
             browser.hide_notifications()
             image = wait_for(browser, lambda im: orange_mask(im).sum() > 200)
             cv2.imwrite(str(artifacts / "viewer_step0.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-            rect = browser.evaluate(
-                "(() => { const c = [...document.querySelectorAll('canvas')]"
-                ".sort((a, b) => b.width * b.height - a.width * a.height)[0];"
-                " const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()")
+            rect = _canvas_rect(browser)
             dpr = browser.evaluate("window.devicePixelRatio")
             assert rect[2] >= 900 and rect[3] >= 600, f"the 3-D canvas should fill the window, got {rect}"
 
@@ -176,3 +185,103 @@ def test_a_missing_chromium_fails_unless_skipping_is_asked_for(monkeypatch):
     monkeypatch.setenv("PUSHTRACK_SKIP_BROWSER", "1")
     with pytest.raises(pytest.skip.Exception):
         _require_chromium()
+
+
+TRACK_STEPS, TRACK_PARTICLES = 45, 20  # by step 45 the finger has pushed the sample's box 18 mm
+
+# clicks the checkbox of the viewer's GUI control labelled ``name``; returns whether it is now ticked
+_CLICK = """(name => { const label = [...document.querySelectorAll('label')].find(l => l.textContent.trim() === name);
+  if (!label) return null; const box = document.getElementById(label.htmlFor); box.click(); return box.checked; })(%s)"""
+
+
+@pytest.mark.slow
+def test_track_then_view_shows_the_tracked_particles(tmp_path, artifacts):
+    """``pushtrack track T --particles-log P.npz --out TR.txt``, then ``pushtrack view T --track TR.txt
+    --particles-log P.npz``: the browser draws the logged particles of the step on the timeline, where they are."""
+    _require_chromium()
+    from pushtrack.viewer.server import initial_view
+
+    trial = truncate_trial(SAMPLE_TRIAL, tmp_path / "trial", TRACK_STEPS, keep_video=True)
+    log_path, track = tmp_path / "p.npz", tmp_path / "tr.txt"
+    result = run_cli("track", str(trial), "--particles", str(TRACK_PARTICLES), "--particles-log", str(log_path),
+                     "--out", str(track), "--seed", "1")
+    assert result.returncode == 0, result.stderr
+    log = read_particle_log(log_path)
+    assert log.T_world_object.shape == (TRACK_STEPS + 1, TRACK_PARTICLES, 4, 4)
+
+    port = free_port()
+    with pushtrack_serving("view", str(trial), "--track", str(track), "--particles-log", str(log_path), "--port",
+                           str(port)) as (process, line):
+        assert f"http://127.0.0.1:{port}" in line, f"pushtrack view did not serve (last line: {line!r})"
+        with Chromium(f"http://127.0.0.1:{port}/", width=1000, height=700) as browser:
+            def clicked(name: str):
+                return browser.evaluate(_CLICK % json.dumps(name))
+
+            deadline = time.monotonic() + 60
+            while (rect := _canvas_rect(browser)) is None or rect[2] < 900:
+                assert time.monotonic() < deadline, f"the page has no 3-D canvas filling the window ({rect})"
+                time.sleep(0.5)
+            browser.hide_notifications()
+            dpr = browser.evaluate("window.devicePixelRatio")
+            x0, y0, w, h = (int(round(v * dpr)) for v in rect)
+            panel = int(0.6 * w)  # the control panel stands over the canvas's right; the scene is left of it
+
+            def colour(image: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
+                mask = np.zeros(image.shape[:2], bool)
+                mask[y0:y0 + h, x0:x0 + panel] = hue_mask(image, color)[y0:y0 + h, x0:x0 + panel]
+                return mask
+
+            # the objects would hide the particles (at the object's origin, inside it): show the particles alone,
+            # once the page has drawn the track (a click before the scene is up may be lost)
+            blue = colour(wait_for(browser, lambda im: colour(im, TRACK_COLOR).sum() > 500), TRACK_COLOR).sum()
+            assert blue > 500, f"the track is hardly drawn ({blue} pixels of its blue)"
+            for name in ("ground truth", "track", "paths of the centres"):
+                assert clicked(name) is False, name
+                time.sleep(1.0)  # viser's page throttles its messages: of two clicks 50 ms apart, one was lost
+            # (the blue left is the axes' z in the corner)
+            left = colour(wait_for(browser, lambda im: colour(im, TRACK_COLOR).sum() < 0.1 * blue), TRACK_COLOR).sum()
+            assert left < 0.1 * blue, f"the track stays on screen ({left} of {blue} blue pixels)"
+            # the timeline to its last step, as a user does from the keyboard: the slider's thumb, End
+            browser.evaluate("document.querySelector('[role=slider]').focus()")
+            for kind in ("keyDown", "keyUp"):
+                browser.call("Input.dispatchKeyEvent", type=kind, key="End", code="End", windowsVirtualKeyCode=35,
+                             nativeVirtualKeyCode=35)
+            status = f"step {TRACK_STEPS} of {TRACK_STEPS}"
+            deadline = time.monotonic() + 30
+            while status not in (browser.evaluate("document.body.innerText") or "") and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert status in browser.evaluate("document.body.innerText"), "the slider did not reach the last step"
+
+            def magenta(image: np.ndarray) -> np.ndarray:
+                return colour(image, PARTICLE_COLOR)
+
+            shown = wait_for(browser, lambda im: magenta(im).sum() >= 10)
+            cv2.imwrite(str(artifacts / "track_view_particles.png"), cv2.cvtColor(shown, cv2.COLOR_RGB2BGR))
+            assert clicked("particles") is False
+            hidden = wait_for(browser, lambda im: magenta(im).sum() == 0, timeout=30)
+            on = magenta(shown)
+            assert on.sum() >= 10, f"hardly any particle colour on screen ({on.sum()} pixels)"
+            assert magenta(hidden).sum() == 0, "the particle colour stays when the particles are switched off"
+
+        # where the particles should be: the logged particles of the last step, seen from the browser's camera
+        scene = build_viewer_scene(trial, track=track, particles=log_path, video=False)
+        view = initial_view(scene)
+
+        def projected(k: int) -> np.ndarray:
+            return pixels_from_view(log.p_world_particles[k], view, rect, dpr)
+
+        drawn = np.argwhere(on)[:, ::-1]  # (u, v)
+        last, first = projected(TRACK_STEPS), projected(0)
+        nearest = np.linalg.norm(drawn[:, None] - last[None], axis=-1).min(axis=1)
+        assert nearest.max() < 6 * dpr, f"particle-coloured pixels {nearest.max():.1f} px from every particle"
+        # the last step's particles, not the first's: the box and its particles moved on screen
+        assert np.linalg.norm(last.mean(axis=0) - first.mean(axis=0)) > 8 * dpr, "the test needs particles that move"
+        assert np.linalg.norm(drawn.mean(axis=0) - last.mean(axis=0)) < 3 * dpr
+        assert np.linalg.norm(drawn.mean(axis=0) - first.mean(axis=0)) > 8 * dpr
+        print(f"{on.sum()} particle pixels, at most {nearest.max():.1f} px from a particle of step {TRACK_STEPS};"
+              f" their centre {np.linalg.norm(drawn.mean(axis=0) - last.mean(axis=0)):.1f} px from the particles'"
+              f" and {np.linalg.norm(drawn.mean(axis=0) - first.mean(axis=0)):.1f} px from step 0's; screenshot in"
+              f" {artifacts}")
+        process.send_signal(signal.SIGINT)  # Ctrl-C
+        out, _ = process.communicate(timeout=20)
+        assert process.returncode == 0, out

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import socket
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests._viewer_data import farthest_pushed_trial, shifted_prediction
+from tests._viewer_data import farthest_pushed_trial, free_port, shifted_prediction
 from predictors.errors import BadInput
 from predictors.se3 import transform_from_rotation_translation
 from predictors.formats.particle_log import ParticleLog, read_particle_log, write_particle_log
@@ -43,12 +42,6 @@ def files(trial, tmp_path_factory) -> dict[str, Path]:
     write_particle_log(out / "particles.npz", ParticleLog(particles, rng.dirichlet(np.ones(40), size=len(T)), t))
     return {"prediction": prediction, "track": out / "track.txt", "samples": samples_path(prediction),
             "particles": out / "particles.npz", "dir": out}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_viser_pose_reorders_quaternions_to_wxyz():

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 import viser
@@ -54,6 +55,35 @@ def fov_aspect(camera) -> tuple[float, float]:
     return 2.0 * float(np.arctan2(camera.height / 2.0, camera.K[1, 1])), camera.width / camera.height
 
 
+@dataclass(frozen=True)
+class View:
+    """Where the browser's camera looks from (viser's camera: position, look_at, up, vertical fov).
+
+    Attributes:
+        position, look_at, up: arrays, shape (3,), in the world.
+        fov: the vertical field of view, radians.
+    """
+
+    position: np.ndarray
+    look_at: np.ndarray
+    up: np.ndarray
+    fov: float
+
+
+def initial_view(scene: ViewerScene) -> View:
+    """The browser's first view: the object's start seen from beside the recording camera, so that its
+    frustum is in view too (VIEW_DISTANCE from the object, VIEW_ELEVATION above the table)."""
+    target = scene.trajectories[0].T_world_object[0, :3, 3] if scene.trajectories else scene.T_world_table[:3, 3]
+    azimuth = 0.35
+    if scene.camera is not None:
+        p_camera = scene.camera.T_world_camera[:3, 3]
+        azimuth = float(np.arctan2(p_camera[1] - target[1], p_camera[0] - target[0])) + VIEW_AZIMUTH_OFFSET
+    c, e = np.cos(VIEW_ELEVATION), np.sin(VIEW_ELEVATION)
+    offset = VIEW_DISTANCE * np.array([c * np.cos(azimuth), c * np.sin(azimuth), e])
+    return View(position=target + offset, look_at=np.asarray(target, dtype=float), up=np.array([0.0, 0.0, 1.0]),
+                fov=VIEW_FOV)
+
+
 class SceneViewer:
     """Draws a scene on a viser server and moves it along the timeline.
 
@@ -83,20 +113,12 @@ class SceneViewer:
         self.set_step(0)
 
     def _set_initial_camera(self) -> None:
-        # look at the object's start from beside the recording camera, so that its frustum is in view
-        s = self.scene
-        target = s.trajectories[0].T_world_object[0, :3, 3] if s.trajectories else s.T_world_table[:3, 3]
-        azimuth = 0.35
-        if s.camera is not None:
-            p_camera = s.camera.T_world_camera[:3, 3]
-            azimuth = float(np.arctan2(p_camera[1] - target[1], p_camera[0] - target[0])) + VIEW_AZIMUTH_OFFSET
-        c, e = np.cos(VIEW_ELEVATION), np.sin(VIEW_ELEVATION)
-        offset = VIEW_DISTANCE * np.array([c * np.cos(azimuth), c * np.sin(azimuth), e])
+        view = initial_view(self.scene)
         camera = self.server.initial_camera
-        camera.look_at = tuple(target)
-        camera.position = tuple(target + offset)
-        camera.up = (0.0, 0.0, 1.0)
-        camera.fov = VIEW_FOV
+        camera.look_at = tuple(view.look_at)
+        camera.position = tuple(view.position)
+        camera.up = tuple(view.up)
+        camera.fov = view.fov
 
     # --- the scene ---------------------------------------------------------------------------------------------
     def _add_static(self) -> None:
