@@ -21,6 +21,7 @@ import numpy as np
 
 from predictors.formats.trial import load_trial
 from tracker.observation.silhouette import SilhouetteRenderer
+from tracker.settings import load_tracking_settings
 from tracker.tracking import motion_model, track
 from predictors.formats.video import read_video
 
@@ -31,7 +32,7 @@ class _BaselineRenderer:
     def __init__(self, mesh, camera) -> None:
         from sim.silhouette_baseline import PybulletSilhouetteRenderer
 
-        self.ours = SilhouetteRenderer(mesh, camera)
+        self.ours = SilhouetteRenderer(mesh, camera, erosions=load_tracking_settings().observation.erosions)
         self.pybullet = PybulletSilhouetteRenderer(mesh, camera)
 
     def bounds(self, T, *, margin: int = 2):

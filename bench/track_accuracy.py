@@ -26,6 +26,7 @@ LOST = 0.02  # metres
 def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
     from predictors.formats.trial import load_trial
+    from tracker.settings import load_tracking_settings
     from tracker.spin.symmetry import symmetry_axis_from_mesh, with_spin_of
     from tracker.tracking import motion_model, track_trial
     from predictors.formats.video import read_video
@@ -43,7 +44,12 @@ def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[
     # a symmetric object's spin about its axis, which no silhouette shows, taken from the truth
     E_seen = None
     spin = getattr(model, "spin", None)  # the physics motion model has found the axis already
-    axis = spin.axis if spin is not None else symmetry_axis_from_mesh(trial.mesh, rng=np.random.default_rng(0))
+    if spin is not None:
+        axis = spin.axis
+    else:  # found as the tracker finds it
+        s = load_tracking_settings().spin
+        axis = symmetry_axis_from_mesh(trial.mesh, rng=np.random.default_rng(0), points=s.symmetry_points,
+                                       tolerance=s.symmetry_tolerance)
     if axis is not None:
         centre = np.asarray(trial.mesh.center_mass, dtype=float)
         T_spun = with_spin_of(result.T_world_object, T_true, axis, centre)

@@ -1,56 +1,119 @@
-# The particle filter's motion model (tracker/motion.py PhysicsMotion, built by tracker/tracking.py
-# motion_model). Every value was set on development trials only: seeds 100 and 101, and 102 and 103 for the
-# cylinder (docs/track.md); never on the seed-200 check sets.
-#
-# Per step: one differential evolution for the weighted mean particle's most likely motion q*, then
-# `candidates` motions per particle drawn around q* (and, with own_motion_fraction > 0, around the particle's
-# own last motion), scored by the Boltzmann density, one kept by importance resampling.
-expert_points: 128          # the expert's object points (open-loop prediction uses 256)
-de_population: 16           # the per-step search, warm-started from the last motion
-de_generations: 10
-candidates: 6
-sigma_horizontal: 0.0015    # m per step, each horizontal axis: the proposal's spread about q*
-sigma_vertical: 0.0005      # m per step: the silhouette barely sees height (IoU changes by 0.002 per 3 mm), so
-                            # a wide vertical proposal let the table's floor reflect the particles into a 3 mm
-                            # float (seed-100 box tracks 2.9 mm high on average at 1.5 mm; 1.4 mm at 0.5 mm)
-sigma_rotation: 0.015       # rad per step, about the vertical
-sigma_tilt: 0.015           # rad per step, about each horizontal axis (0.005 made seed-102/103 cylinders worse)
-own_motion_fraction: 0.0    # share of candidates around each particle's own last motion instead of q*: with
-                            # 0.5 the spin of a cylinder (invisible) became a random walk of the spin rate
-condition_spin: true        # after each step, a symmetric object's spin (invisible) becomes the expert's most
-                            # likely spin given the estimated translation and tilt (tracker/symmetry.py)
-spin_model: simulated       # while it stands on an end and the finger touches it: for an object in centres_of_mass,
-                            # one step simulated in spin_world from the estimate (tracker/simulated_spin.py); else
-                            # ("quasi_static" always) the spin for which the table's friction has no moment about
-                            # the finger (tracker/quasi_static.py); otherwise, and with "energy" always, the
-                            # Boltzmann expert's most likely spin (for a tipping step quasi_static and simulated
-                            # search it about the step without twist). With a simulator the filter also retries a badly
-                            # explained frame around the simulated step first (tracker/filter.py, docs/track.md)
-spin_limits: cone           # quasi_static, standing: the finger's friction cone picks rolling or the zero-moment
-                            # spin; "mean" takes their mean. On ground truth (bench/spin_models.py, seeds 102/103)
-                            # the mean is closer (0.20 against 0.25 rad of summed spin per trial), but tracking
-                            # did not follow: seeds 102+103, filter seeds 0 / 1, mean E_t 4.88 / 5.14 mm and 36 / 35
-                            # of 40 never lost, against 4.78 / 5.15 mm and 37 / 37 with the cone
-finger_mu: 0.25             # the finger's friction coefficient for quasi_static: the object rolls on the finger when
-                            # the push force fits this cone. A guess, as configs/predictors/physics.yaml's C_ff/C_f;
-                            # on ground truth (bench/spin_models.py --finger-mu, seeds 102/103) 0.2 / 0.25 / 0.4 leave
-                            # the summed spin 0.22 / 0.23 / 0.25 rad off per trial on average
-spin_world: virtual         # the mis-tuned simulator (configs/worlds/virtual.yaml), with the centres of mass below
-centres_of_mass:            # metres from the geometric centre, object frame; calibrated from tracks, never from truth
-  cylinder: [0.0007, -0.0049, 0.0]  # python bench/com_fit.py dev3_cylinder dev4_cylinder: the shipped tracker's tracks
-                            # (video only) of 40 development pushes (seeds 102, 103), each tilted step simulated with
-                            # 116 candidates; the quadratic fit's minimum across the axis, (0.66, -4.91) mm. Along the
-                            # axis the fit is flat and lands outside its grid (20 mm), so it is left at the centre.
-                            # Rerun with the final tracker's tracks: (0.67, -3.23) mm; kept as is (docs/track.md)
-physics:                    # replaces these keys of configs/predictors/physics.yaml for the filter's expert
-  C_f: 4.4                  # table friction (physics.yaml: 4.0, mu 0.41): at 4.4 (mu 0.45) the expert tilts an upright
-                            # cylinder rather than slide it from a push ~78 mm high instead of ~86 mm. Seeds 102 / 103,
-                            # final tracker: 4.0 -> 4.48 / 5.55 mm, 19 / 17 of 20 never lost; 4.4 -> 4.57 / 5.19 mm,
-                            # 20 / 18 (4.8, with the spin model alone: 15 of 20 on seed 103, against 16 at 4.4)
-  finger_model: surface     # contact on the surface, not on 128 particles: spinning a cylinder moves no surface
-  C_ff: 2.0                 # friction with the finger, set on seed-100 cylinder spins (see docs/track.md)
-  finger_contact: 0.005     # m: tracked poses are off by 1-3 mm, so the contact must not hinge on 2 mm
+# The tracker's settings (pushtrack track, pushtrack bootstrap; read by tracker/settings.py). Each comment
+# says what a value means and how to set it. How the shipped values were chosen, with the measurements, is
+# in docs/track.md ("How the settings were chosen"). Set them on development pushes of your own, never on
+# the pushes that score the tracker. An object's own measured properties (the cylinder's centre of mass)
+# are not here but in its configs/objects/NAME.yaml, under calibration:.
+
+filter:                       # the particle filter (tracker/filter.py)
+  resample_fraction: 0.5      # resample when the effective sample size falls below this share of the
+                              # particles: higher resamples more often (less degeneracy, less diversity)
+  retry_iou_drop: 0.04        # IoU: when the best particle explains a frame this much worse than the recent
+                              # frames' median best, the step is proposed again, wider. Lower retries more often,
+                              # each retry costs another proposal; set it from the IoU drop of the frames where
+                              # your tracks lose the object (a fall, a fast turn)
+  retry_window: 10            # informative frames in that median
+  retry_spreads: [3.0, 9.0]   # the retries' widening of the proposal and of the q* search box, tried in turn;
+                              # the largest should cover the fastest motion to follow in one frame ([] and
+                              # retry_simulated: false never retry)
+  retry_simulated: true       # retry first around one simulated step, for an object whose spin is simulated
+
+observation:                  # segmentation and the silhouette likelihood (tracker/observation/)
+  sharpness: 40.0             # log-likelihood per unit of IoU between a particle's silhouette and the frame's
+                              # (pushtrack track --sharpness overrides it): higher trusts the image more and
+                              # collapses the particles faster
+  erosions: 1                 # 1-pixel erosions of each rendered silhouette, to match a segmentation that loses
+                              # the object's blended border pixels; set it so the true pose's IoU is best
+                              # unmoved (0: the plain fill)
+  max_chroma_distance: 0.18   # a pixel is the object's when its chromaticity (r, g, b)/(r + g + b) lies within
+                              # this of the object's colour: raise it for a noisier camera, lower it when the
+                              # background has a similar hue
+  min_saturation: 40          # HSV saturation floor (0-255): drops the grey table
+  min_value: 25               # HSV value floor (0-255): drops the dark arm and black frames
+  min_neighbours: 3           # a pixel is kept when this many of the 3 x 3 around it (itself included) pass:
+                              # drops isolated specks of compression noise
+  min_pixels: 12              # fewer object pixels make a frame no information (hidden, out of view, black)
+  occluder_dilation: 2        # pixels by which the drawn arm and finger grow before their pixels become unknown:
+                              # about the arm model's and the calibration's error in pixels
+
+creases:                      # the internal-edge term of the likelihood (tracker/observation/creases.py)
+  weight: 4.0                 # nats per pixel of the visible creases' mean distance to the frame's edges; 0 leaves
+                              # the term out. It matters where the silhouette is ambiguous (a cylinder tilting
+                              # along the line of sight); too high follows background edges
+  min_angle_deg: 30.0         # degrees: edges whose two faces meet at a smaller angle are not creases (keep a
+                              # cylinder's rims, drop its side facets)
+  spacing: 0.002              # metres between samples along a crease: about a pixel at the working distance
+  canny_low: 20               # Canny's hysteresis thresholds on the grey frame (8-bit gradient): low enough to
+  canny_high: 50              # find the rim between two lit faces, high enough to miss compression noise
+  cap: 4.0                    # pixels: distances are truncated here, so an edge the detector misses costs no more
+  prior_samples: 4.0          # samples at cap/2 added to every pose's mean, so hiding every crease is neither
+                              # rewarded nor punished
+
+motion:                       # the physics motion model (tracker/motion.py PhysicsMotion). Per step: one
+                              # differential evolution for the weighted mean particle's most likely motion q*,
+                              # then `candidates` motions per particle drawn around q*, scored by the Boltzmann
+                              # density (eq. 18), one kept by importance resampling
+  expert_points: 128          # the expert's object points: more is steadier and slower (prediction uses 256)
+  de_population: 16           # the per-step search, warm-started from the last motion: raise both if q* is
+  de_generations: 10          # noisy from step to step
+  candidates: 6               # candidate motions per particle and step
+  sigma_horizontal: 0.0015    # m per step, each horizontal axis: the proposal's spread about q*; about the
+                              # expert's error per step
+  sigma_vertical: 0.0005      # m per step: keep it below what the camera resolves in height, or the table's
+                              # floor pushes the particles up
+  sigma_rotation: 0.015       # rad per step, about the vertical
+  sigma_tilt: 0.015           # rad per step, about each horizontal axis
+  own_motion_fraction: 0.0    # share of the candidates drawn around each particle's own last motion instead
+                              # of q*; keep 0 for an object whose spin no silhouette shows (the spin rate
+                              # becomes a random walk)
+
+constant_velocity:            # the baseline random walk, --motion cv (tracker/motion.py ConstantVelocityMotion)
+  sigma_translation: 0.002    # m per step, per axis: about the largest change of velocity in one step
+  sigma_rotation: 0.02        # rad per step, per axis
+
+spin:                         # a rotationally symmetric object's spin about its axis, which no silhouette shows
+                              # (tracker/spin/); an object without a symmetry axis uses none of this
+  condition: true             # after each step, give the spin its most likely value given the estimated
+                              # translation and tilt (false: the spin the proposal happened to draw)
+  model: simulated            # how, while the object stands on an end and the finger touches it:
+                              # quasi_static: the spin for which the table's friction has no moment about the
+                              #   finger, or rolling on the finger when its friction cone allows (tracker/spin/
+                              #   quasi_static.py); lying on its side, rolling on the table; otherwise energy's;
+                              # energy: always the Boltzmann expert's most likely spin (tracker/spin/symmetry.py);
+                              # simulated: quasi_static, but standing in contact one step simulated in `world`
+                              #   (tracker/spin/simulated.py), for an object whose configs/objects/NAME.yaml has a
+                              #   calibration: (its centre of mass), tracked with its arm's joints; the filter then
+                              #   also retries around the simulated step. Other objects get quasi_static
+  limits: cone                # quasi_static, standing: "cone" lets the finger's friction cone pick rolling on the
+                              # finger or the zero-moment spin; "mean" takes their mean
+  finger_mu: 0.25             # the finger's friction coefficient for "cone" (the object rolls on the finger when
+                              # the push force fits this cone): the finger's material on the object's, as
+                              # configs/predictors/physics.yaml's C_ff / C_f
+  world: virtual              # the world profile `simulated` runs in (configs/worlds/, a name or a path); the
+                              # object's calibrated centre of mass replaces the profile's
+  standing_tilt_deg: 5.0      # degrees: an axis this close to the vertical stands, this close to the horizontal
+                              # lies; between, the object is tipping. About a still estimate's wobble
+  lying_exit_deg: 15.0        # degrees: once lying, the object lies until its axis rises this far above the
+                              # horizontal (above a rolling estimate's wobble)
+  search_window: 0.06         # rad: energy searches the spin within this of the step's own
+  search_points: 25           # points per grid of that search (a coarse grid, then a fine one around its best)
+  symmetry_points: 4000       # the symmetry test: random points turned about each principal axis by 37, 71 and
+  symmetry_tolerance: 0.03    # 113 deg; an axis counts when at most this share of the inside points change side.
+                              # Between a polygonal cylinder's share and a square prism's (docs/track.md)
+  outline_points: 72          # points along each end's support outline (quasi_static's pressure)
+  outline_band: 0.001         # m: vertices this close to an end belong to its outline
+  moment_reach: 0.3           # rad per step: the zero-moment spin is searched within this of the step's spin;
+                              # above the fastest spin of one step
+  moment_grid: 1201           # grid points of that search (refined linearly between two)
+
+physics:                      # replaces these keys of configs/predictors/physics.yaml for the filter's expert
+  C_f: 4.4                    # table friction, mu times gravity: it sets the push height above which an upright
+                              # object tilts rather than slides; set it from pushes of your table that topple
+  finger_model: surface       # the finger's contact on the object's surface, not over the expert's particles:
+                              # turning a symmetric object then moves no contact
+  C_ff: 2.0                   # friction with the finger, about mu_finger times C_f
+  finger_contact: 0.005       # m: within this of the surface the finger's friction counts; above the tracked
+                              # poses' error
   de:
-    rotation_window: 0.15   # rad about the last motion (prediction: 0.06): a toppling cylinder falls 10-25 deg
-                            # per frame; seed-102 trial 2 was lost (E_t 40 mm) at 0.06, kept (20 mm) at 0.15
-    polish: 1               # coordinate line searches after the DE: the spin is a flat direction of E
+    rotation_window: 0.15     # rad about the last motion (prediction: 0.06): the fastest turn to follow in one
+                              # frame, a toppling object's fall
+    polish: 1                 # coordinate line searches after the DE: the spin is a flat direction of the energy

@@ -1,7 +1,7 @@
 """One step of a push, simulated from a given object pose and velocity.
 
 The tracker takes a standing symmetric object's spin, which no silhouette shows, from such a step
-(tracker/simulated_spin.py); the benches use it to compare spin models and to fit centres of mass.
+(tracker/spin/simulated.py, built by tracker/tracking.py).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The quasi-static spin of a pushed symmetric object (tracker/quasi_static.py)."""
+"""The quasi-static spin of a pushed symmetric object (tracker/spin/quasi_static.py)."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025,
 RIM = R * np.stack([np.cos(np.linspace(0, 2 * np.pi, 72, endpoint=False)),
                     np.sin(np.linspace(0, 2 * np.pi, 72, endpoint=False))], axis=1)
 UNIFORM = np.full(72, 1.0 / 72)
+MOMENT = dict(reach=0.3, grid=1201)  # the zero-moment spin's search (configs/tracking.yaml spin.moment_*)
 
 
 def _moment(d, omega, p_contact, p_support, weight):
@@ -30,7 +31,7 @@ def _moment(d, omega, p_contact, p_support, weight):
 
 
 def test_a_cylinder_stands_on_the_circles_of_its_two_ends():
-    low, high = support_outlines_from_mesh(CYLINDER, np.array([0.0, 0.0, 1.0]), np.zeros(3), points=64)
+    low, high = support_outlines_from_mesh(CYLINDER, np.array([0.0, 0.0, 1.0]), np.zeros(3), points=64, band=0.001)
     assert low.shape == high.shape == (64, 3)
     assert np.allclose(low[:, 2], -0.05) and np.allclose(high[:, 2], 0.05)
     r = np.linalg.norm(low[:, :2], axis=1)
@@ -54,16 +55,17 @@ def test_a_pressure_beyond_the_edge_is_clipped_at_it():
 
 def test_a_head_on_push_does_not_spin_and_an_off_centre_one_spins_with_zero_moment_about_the_finger(rng):
     d = np.array([0.001, 0.0])
-    assert abs(spin_from_moment_balance(d, np.array([-R, 0.0]), RIM, UNIFORM)) < 1e-6
+    assert abs(spin_from_moment_balance(d, np.array([-R, 0.0]), RIM, UNIFORM, **MOMENT)) < 1e-6
     contact = R * np.array([-np.cos(0.6), -np.sin(0.6)])
     weight = pressure_with_centre(RIM, np.array([0.01, 0.0]))
-    omega = spin_from_moment_balance(d, contact, RIM, weight)
+    omega = spin_from_moment_balance(d, contact, RIM, weight, **MOMENT)
     assert abs(omega) > 1e-3
     assert abs(_moment(d, omega, contact, RIM, weight)) < 1e-3 * abs(_moment(d, 0.0, contact, RIM, weight))
     # the mirror image spins the other way; twice the push, twice the spin
-    mirrored = spin_from_moment_balance(d, contact * [1, -1], RIM, pressure_with_centre(RIM, np.array([0.01, 0.0])))
+    mirrored = spin_from_moment_balance(d, contact * [1, -1], RIM, pressure_with_centre(RIM, np.array([0.01, 0.0])),
+                                        **MOMENT)
     assert np.isclose(mirrored, -omega, rtol=1e-3)
-    assert np.isclose(spin_from_moment_balance(2 * d, contact, RIM, weight), 2 * omega, rtol=1e-3)
+    assert np.isclose(spin_from_moment_balance(2 * d, contact, RIM, weight, **MOMENT), 2 * omega, rtol=1e-3)
 
 
 def test_rolling_on_the_finger_leaves_no_slide_at_the_contact():
@@ -99,9 +101,12 @@ def _conditioner(limits: str = "cone") -> QuasiStaticSpin:
     config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005})
     expert = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=32)
     axis = np.array([0.0, 0.0, 1.0])
-    fallback = SpinConditioner(expert, axis, np.zeros(3))
+    fallback = SpinConditioner(expert, axis, np.zeros(3), window=0.06, points=25)
+    # the rest as configs/tracking.yaml's spin section and physics.finger_contact ship them
     return QuasiStaticSpin(CYLINDER, axis, np.zeros(3), FingerContact(CYLINDER, FINGER), fallback,
-                           mu=0.4, finger_mu=0.25, limits=limits)
+                           mu=0.4, finger_mu=0.25, limits=limits, contact_gap=0.005, tilt_limit=np.radians(5.0),
+                           lying_exit=np.radians(15.0), outline_points=72, outline_band=0.001, moment_reach=0.3,
+                           moment_grid=1201)
 
 
 def _pose(xyz, R_world_object=np.eye(3)) -> np.ndarray:
@@ -196,16 +201,20 @@ def test_the_mean_of_the_limits_lies_halfway_between_rolling_and_the_zero_moment
 def test_the_tracker_s_cylinder_gets_the_quasi_static_spin_unless_configured_otherwise():
     import dataclasses
 
-    from tracker.settings import load_motion_settings
+    from tracker.settings import load_tracking_settings
     from tracker.tracking import motion_model
 
-    settings = load_motion_settings()
+    settings = load_tracking_settings()
     model = motion_model("physics", CYLINDER, FINGER, rng=np.random.default_rng(0), settings=settings)
-    assert isinstance(model.spin, QuasiStaticSpin)
+    assert type(model.spin) is QuasiStaticSpin  # no trial: nothing to simulate
     assert model.spin.mu == pytest.approx(settings.physics["C_f"] / 9.81)
-    assert model.spin.limits == settings.spin_limits
+    assert model.spin.limits == settings.spin.limits
+    assert model.spin.tilt_limit == pytest.approx(np.radians(settings.spin.standing_tilt_deg))
+    assert model.spin.moment_grid == settings.spin.moment_grid
+    assert model.spin.fallback.window == settings.spin.search_window
     energy = motion_model("physics", CYLINDER, FINGER, rng=np.random.default_rng(0),
-                          settings=dataclasses.replace(settings, spin_model="energy"))
+                          settings=dataclasses.replace(settings, spin=dataclasses.replace(settings.spin,
+                                                                                          model="energy")))
     assert type(energy.spin) is SpinConditioner
     box = motion_model("physics", trimesh.creation.box(extents=(0.1, 0.07, 0.05)), FINGER,
                        rng=np.random.default_rng(0), settings=settings)

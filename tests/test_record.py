@@ -94,7 +94,7 @@ def test_camera_projection_matches_the_rendered_object(name):
     obj, cfg = load_object(name), _cfg()
     ious = []
     with PushScene(load_world("real"), obj, cfg) as scene:
-        renderer = SilhouetteRenderer(obj.mesh, scene.camera)
+        renderer = SilhouetteRenderer(obj.mesh, scene.camera, erosions=1)  # the tracker's (observation.erosions)
 
         def check(k, s):
             if k % 15:

@@ -1,4 +1,5 @@
-"""tracker/simulated_spin.py: a standing cylinder's spin from one simulated step, given its centre of mass."""
+"""tracker/spin/simulated.py: a standing cylinder's spin from one simulated step, given its centre of mass, and
+how the tracker finds that centre of mass (the object's calibration, tracker/tracking.py simulated_spin)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from sim.objects import load_object
 from sim.record import record_set
 from sim.scene import load_scene_config
 from sim.step import StepSimulator, world_from_spec
-from tracker.settings import load_motion_settings
+from tracker.settings import load_object_calibration, load_tracking_settings
 from tracker.spin.quasi_static import QuasiStaticSpin
 from tracker.spin.simulated import SimulatedSpin
 from tracker.spin.symmetry import spin_transforms
@@ -59,24 +60,42 @@ def test_with_the_true_centre_of_mass_the_simulated_spin_follows_the_truth(cylin
 
 
 def test_the_motion_model_simulates_only_what_it_can(cylinder_trial):
-    shipped = load_motion_settings()
-    assert shipped.spin_model == "simulated" and "cylinder" in shipped.centres_of_mass
+    shipped = load_tracking_settings()
+    assert shipped.spin.model == "simulated" and load_object_calibration("cylinder") is not None
     rng = np.random.default_rng(0)
     simulated = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, trial=cylinder_trial)
-    assert isinstance(simulated.spin, SimulatedSpin)
+    assert isinstance(simulated.spin, SimulatedSpin) and simulated.simulates
+    # the calibrated centre of mass is the simulated world's
+    calibrated = np.asarray(load_object_calibration("cylinder").centre_of_mass)
+    np.testing.assert_allclose(simulated.spin.simulator.scene.T_object_com[:3, 3]
+                               - cylinder_trial.mesh.center_mass, calibrated, atol=1e-9)
     simulated.spin.close()
-    uncalibrated = dataclasses.replace(shipped, centres_of_mass={})
-    spin = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, settings=uncalibrated,
-                        trial=cylinder_trial).spin
-    assert type(spin) is QuasiStaticSpin
+    quasi_static = dataclasses.replace(shipped, spin=dataclasses.replace(shipped.spin, model="quasi_static"))
+    motion = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, settings=quasi_static,
+                          trial=cylinder_trial)
+    assert type(motion.spin) is QuasiStaticSpin and not motion.simulates
     no_joints = dataclasses.replace(cylinder_trial, joints=None)
     spin = motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=rng, trial=no_joints).spin
     assert type(spin) is QuasiStaticSpin
 
 
+def test_only_the_calibrated_object_itself_is_simulated(cylinder_trial):
+    rng = np.random.default_rng(0)
+    # an object without a calibration (the same cylinder, under a name with no configs/objects/ file)
+    unnamed = dataclasses.replace(cylinder_trial, meta={**cylinder_trial.meta,
+                                                        "object": {**cylinder_trial.meta["object"], "name": "drum"}})
+    assert type(motion_model("physics", unnamed.mesh, unnamed.finger, rng=rng, trial=unnamed).spin) is QuasiStaticSpin
+    # another mesh under the calibrated object's name: not the object the calibration is of
+    other = cylinder_trial.mesh.copy()
+    other.apply_scale([1.2, 1.2, 1.0])
+    impostor = dataclasses.replace(cylinder_trial, mesh=other)
+    assert type(motion_model("physics", other, impostor.finger, rng=rng, trial=impostor).spin) is QuasiStaticSpin
+
+
 def test_a_bad_spin_world_names_the_setting(cylinder_trial):
-    settings = dataclasses.replace(load_motion_settings(), spin_world="virtual:heavy")
-    with pytest.raises(BadInput, match="spin_world: virtual:heavy: unknown option"):
+    shipped = load_tracking_settings()
+    settings = dataclasses.replace(shipped, spin=dataclasses.replace(shipped.spin, world="virtual:heavy"))
+    with pytest.raises(BadInput, match="spin.world: virtual:heavy: unknown option"):
         motion_model("physics", cylinder_trial.mesh, cylinder_trial.finger, rng=np.random.default_rng(0),
                      settings=settings, trial=cylinder_trial)
 

@@ -1,5 +1,5 @@
-"""The unobservable spin of symmetric objects (tracker/symmetry.py) and the filter's retry with a wider
-proposal (tracker/filter.py)."""
+"""The unobservable spin of symmetric objects (tracker/spin/symmetry.py), the filter's calls of its motion
+model's hooks, and the filter's retry with a wider proposal (tracker/filter.py)."""
 
 from __future__ import annotations
 
@@ -16,17 +16,21 @@ from tracker.spin.symmetry import SpinConditioner, spin_between, spin_transforms
 
 FINGER = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.1)
 CYLINDER = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)
+AXIS_TEST = dict(points=4000, tolerance=0.03)  # the symmetry test's settings (configs/tracking.yaml spin.symmetry_*)
+SEARCH = dict(window=0.06, points=25)  # the expert's spin search (spin.search_*)
+# the filter's settings (configs/tracking.yaml filter), with retries off unless a test asks for them
+FILTER = dict(resample_fraction=0.5, retry_margin=None, retry_spreads=(3.0, 9.0), retry_window=10, retry_simulated=True)
 
 
 def test_a_cylinder_has_its_axis_and_a_box_or_a_flap_has_none():
     rng = np.random.default_rng(0)
-    assert np.allclose(symmetry_axis_from_mesh(CYLINDER, rng=rng), [0.0, 0.0, 1.0], atol=1e-6)
+    assert np.allclose(symmetry_axis_from_mesh(CYLINDER, rng=rng, **AXIS_TEST), [0.0, 0.0, 1.0], atol=1e-6)
     lying = CYLINDER.copy()
     lying.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
-    assert np.allclose(symmetry_axis_from_mesh(lying, rng=rng), [1.0, 0.0, 0.0], atol=1e-6)
+    assert np.allclose(symmetry_axis_from_mesh(lying, rng=rng, **AXIS_TEST), [1.0, 0.0, 0.0], atol=1e-6)
     # a square prism has two equal moments of inertia, like a cylinder, but is not symmetric
-    assert symmetry_axis_from_mesh(trimesh.creation.box(extents=(0.05, 0.05, 0.1)), rng=rng) is None
-    assert symmetry_axis_from_mesh(trimesh.creation.box(extents=(0.1, 0.07, 0.05)), rng=rng) is None
+    assert symmetry_axis_from_mesh(trimesh.creation.box(extents=(0.05, 0.05, 0.1)), rng=rng, **AXIS_TEST) is None
+    assert symmetry_axis_from_mesh(trimesh.creation.box(extents=(0.1, 0.07, 0.05)), rng=rng, **AXIS_TEST) is None
 
 
 def test_a_spin_transform_turns_about_the_axis_through_the_centre():
@@ -64,7 +68,7 @@ def _pushed_cylinder(slide: float = 0.002):
     ``slide`` along y per step: the estimates at t−2, t−1, t and the finger at t−1, t."""
     config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005})
     # points symmetric about the axis: 16 drawn, 8 turned copies of each, so that the test sees the
-    # conditioner and not the draw (a random draw's table contacts prefer one spin; see tracker/symmetry.py)
+    # conditioner and not the draw (a random draw's table contacts prefer one spin; see tracker/spin/symmetry.py)
     seeds = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=16)
     turns = spin_transforms(np.array([0.0, 0.0, 1.0]), np.zeros(3), 2 * np.pi * np.arange(8) / 8)
     points = np.concatenate([seeds.p_object_particles @ M[:3, :3].T for M in turns])
@@ -75,22 +79,22 @@ def _pushed_cylinder(slide: float = 0.002):
 
 def test_the_most_likely_spin_rolls_the_side_along_with_the_finger():
     expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(0.002)
-    spin = SpinConditioner(expert, np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    spin = SpinConditioner(expert, np.array([0.0, 0.0, 1.0]), np.zeros(3), **SEARCH)
     angle = spin.most_likely_spin(T0, T1, T2, F1, F0)
     # the side at -x moves along +y with the finger when the cylinder turns clockwise seen from above:
     # -2 mm / 35 mm if it rolled without slipping; the table's friction resists part of it
     assert -0.002 / 0.035 * 1.05 < angle < -0.002 / 0.035 * 0.2, angle
     # with the finger sliding the other way the cylinder turns the other way
     expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(-0.002)
-    assert SpinConditioner(expert, np.array([0.0, 0.0, 1.0]), np.zeros(3)).most_likely_spin(
+    assert SpinConditioner(expert, np.array([0.0, 0.0, 1.0]), np.zeros(3), **SEARCH).most_likely_spin(
         T0, T1, T2, F1, F0) == pytest.approx(-angle, rel=0.3)
 
 
 def test_the_filter_turns_every_particle_by_the_conditioned_spin_and_keeps_their_weights():
     expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(0.002)
     axis = np.array([0.0, 0.0, 1.0])
-    motion = PhysicsMotion(expert, expert.p_object_centroid, spin=SpinConditioner(expert, axis, np.zeros(3)))
-    pf = ParticleFilter(motion, T1, n_particles=50, rng=np.random.default_rng(3))
+    motion = PhysicsMotion(expert, expert.p_object_centroid, spin=SpinConditioner(expert, axis, np.zeros(3), **SEARCH))
+    pf = ParticleFilter(motion, T1, n_particles=50, rng=np.random.default_rng(3), **FILTER)
     pf._estimates = (T1, T2)  # in steady motion along +x
     result = pf.step(F1, F0, lambda P: -1000.0 * np.linalg.norm(P[:, :3, 3] - T0[:3, 3], axis=1))
     yaw = np.arctan2(result.T_world_object[1, 0], result.T_world_object[0, 0])
@@ -107,7 +111,7 @@ def test_a_frame_explained_badly_is_proposed_again_wider(retry):
     """The object jumps 3 cm in one frame: only the retry's wider proposal reaches it at once."""
     motion = ConstantVelocityMotion(np.zeros(3), sigma_translation=0.002, sigma_rotation=0.0)
     pf = ParticleFilter(motion, np.eye(4), n_particles=200, rng=np.random.default_rng(0),
-                        retry_margin=2.0 if retry else None)
+                        **{**FILTER, "retry_margin": 2.0 if retry else None})
     for _ in range(5):  # at rest: a reference of well explained frames
         pf.step(np.eye(4), np.eye(4), _jump_likelihood(np.zeros(3)))
     target = np.array([0.03, 0.0, 0.0])
@@ -135,9 +139,11 @@ class _NoDensity:
 
 
 class _SimulatorThatKnows:
-    """Stands in for tracker/simulated_spin.py's simulator: the step it simulates lands on ``target``."""
+    """A spin model with a simulator (stands in for tracker/spin/simulated.py's): the step it simulates lands
+    on ``target``."""
 
     axis, p_object_centre = np.array([0.0, 0.0, 1.0]), np.zeros(3)
+    simulates = True
 
     def __init__(self, target):
         self.target, self.calls = target, 0
@@ -157,8 +163,8 @@ def test_a_badly_explained_frame_is_proposed_again_around_the_simulated_step(sim
     target = np.array([0.03, 0.0, 0.0])
     spin = _SimulatorThatKnows(target)
     motion = PhysicsMotion(_NoDensity(), np.zeros(3), sigma_translation=0.002, sigma_rotation=1e-6, spin=spin)
-    pf = ParticleFilter(motion, np.eye(4), n_particles=100, rng=np.random.default_rng(0), retry_margin=2.0,
-                        retry_spreads=(), retry_simulated=simulated)
+    pf = ParticleFilter(motion, np.eye(4), n_particles=100, rng=np.random.default_rng(0),
+                        **{**FILTER, "retry_margin": 2.0, "retry_spreads": (), "retry_simulated": simulated})
     for _ in range(5):  # at rest: a reference of well explained frames
         pf.step(np.eye(4), np.eye(4), _jump_likelihood(np.zeros(3)))
     calls = spin.calls
@@ -168,3 +174,34 @@ def test_a_badly_explained_frame_is_proposed_again_around_the_simulated_step(sim
         assert error < 0.004 and spin.calls == calls + 1 and pf.retries == 1, error
     else:
         assert error > 0.02 and spin.calls == calls and pf.retries == 0, error
+
+
+def test_every_motion_model_and_spin_model_answers_the_filter_s_hooks():
+    """The filter calls ``simulates``, ``propose_simulated`` and ``condition_unobserved`` on any motion model
+    (the MotionModel protocol); a model without a simulator says so and refuses to simulate."""
+    from tracker.motion import Particles
+    from tracker.spin.quasi_static import QuasiStaticSpin
+
+    walk = ConstantVelocityMotion(np.zeros(3), sigma_translation=0.002, sigma_rotation=0.0)
+    particles = Particles(np.tile(np.eye(4), (3, 1, 1)), np.tile(np.eye(4), (3, 1, 1)), np.full(3, -np.log(3)))
+    assert walk.simulates is False
+    assert walk.condition_unobserved(np.eye(4), np.eye(4), np.eye(4), np.eye(4), np.eye(4)) is None
+    with pytest.raises(ValueError, match="no simulator"):
+        walk.propose_simulated(particles, np.eye(4), np.eye(4), rng=np.random.default_rng(0))
+    expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(0.002)
+    axis = np.array([0.0, 0.0, 1.0])
+    energy = SpinConditioner(expert, axis, np.zeros(3), **SEARCH)
+    quasi_static = QuasiStaticSpin(CYLINDER, axis, np.zeros(3), expert.surface_contact, energy, mu=0.4,
+                                   finger_mu=0.25, limits="cone", contact_gap=0.005, tilt_limit=np.radians(5.0),
+                                   lying_exit=np.radians(15.0), outline_points=72, outline_band=0.001,
+                                   moment_reach=0.3, moment_grid=1201)
+    for spin in (energy, quasi_static):
+        motion = PhysicsMotion(expert, expert.p_object_centroid, spin=spin)
+        assert spin.simulates is False and motion.simulates is False
+        with pytest.raises(ValueError, match="has no simulator"):
+            spin.simulated_step(T1, T0, F1, F0)
+        with pytest.raises(ValueError, match="no simulator"):
+            motion.propose_simulated(particles, F1, F0, rng=np.random.default_rng(0))
+        turn = motion.condition_unobserved(T0, T1, T2, F1, F0)
+        assert turn.shape == (4, 4) and np.allclose(turn[:3, :3] @ axis, axis)  # a turn about the axis
+    assert PhysicsMotion(expert, expert.p_object_centroid).condition_unobserved(T0, T1, T2, F1, F0) is None

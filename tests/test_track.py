@@ -23,7 +23,12 @@ from tracker.observation.likelihood import SilhouetteLikelihood
 from tracker.motion import ConstantVelocityMotion, Particles, PhysicsMotion, apply_motion_about, motion_between
 from tracker.observation.segmentation import Observation, OccluderRenderer, Segmenter, object_mask_from_rgb
 from tracker.observation.silhouette import SilhouetteRenderer
+from tracker.settings import load_tracking_settings
 from predictors.formats.video import read_video, write_video
+
+OBSERVATION = load_tracking_settings().observation  # the shipped segmentation and likelihood
+COLOUR = dict(max_chroma_distance=OBSERVATION.max_chroma_distance, min_saturation=OBSERVATION.min_saturation,
+              min_value=OBSERVATION.min_value, min_neighbours=OBSERVATION.min_neighbours)
 
 
 def _frames(trial):
@@ -55,7 +60,7 @@ def test_silhouettes_match_pybullet_tinyrenderer(name, scene_cfg):
     iou = (batch & reference).sum((1, 2)) / (batch | reference).sum((1, 2))
     assert iou.min() > 0.9, iou  # cv2's fill includes the boundary pixels: a rim of about half a pixel
     # the tracker's renderer erodes that rim: inside the plain fill, and short of it by its boundary only
-    ours = SilhouetteRenderer(obj.mesh, camera)
+    ours = SilhouetteRenderer(obj.mesh, camera, erosions=1)
     eroded = ours.render_batch(T).astype(bool)
     interior = np.stack([cv2.erode(b.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)),
                                    borderValue=1) for b in batch]).astype(bool)
@@ -75,10 +80,10 @@ def test_segmentation_finds_the_object_and_masks_the_arm(box_trial):
     trial = box_trial
     frames = _frames(trial)
     truth = trial.ground_truth()
-    renderer = SilhouetteRenderer(trial.mesh, trial.camera)
+    renderer = SilhouetteRenderer(trial.mesh, trial.camera, erosions=OBSERVATION.erosions)
     occluders = OccluderRenderer(trial.camera, trial.finger, base_xyz=trial.meta["arm"]["base_xyz"])
     for k in (0, 75, 150):
-        mask = object_mask_from_rgb(frames[k], trial.meta["object"]["color"])
+        mask = object_mask_from_rgb(frames[k], trial.meta["object"]["color"], **COLOUR)
         true = renderer.render(truth[k]).astype(bool)
         assert (mask & true).sum() / (mask | true).sum() > 0.8
         # the arm's drawn silhouette covers the dark arm pixels of the frame (the arm is dark grey)
@@ -86,7 +91,8 @@ def test_segmentation_finds_the_object_and_masks_the_arm(box_trial):
         dark = frames[k].max(axis=2) < 60
         assert (dark & arm).sum() / dark.sum() > 0.8
     black = np.zeros_like(frames[0])
-    seg = Segmenter(trial.camera, trial.meta["object"]["color"], occluders=occluders)
+    seg = Segmenter(trial.camera, trial.meta["object"]["color"], **COLOUR, min_pixels=OBSERVATION.min_pixels,
+                    dilate=OBSERVATION.occluder_dilation, occluders=occluders)
     assert not seg.observe(black, trial.T_world_finger[0], trial.joints[0]).informative
     assert seg.observe(frames[0], trial.T_world_finger[0], trial.joints[0]).informative
 
@@ -95,9 +101,9 @@ def test_likelihood_is_sound_under_occlusion(box_trial):
     trial = box_trial
     frame = _frames(trial)[0]
     T_true = trial.ground_truth()[0]
-    renderer = SilhouetteRenderer(trial.mesh, trial.camera)
-    likelihood = SilhouetteLikelihood(renderer)
-    mask = object_mask_from_rgb(frame, trial.meta["object"]["color"])
+    renderer = SilhouetteRenderer(trial.mesh, trial.camera, erosions=OBSERVATION.erosions)
+    likelihood = SilhouetteLikelihood(renderer, sharpness=OBSERVATION.sharpness)
+    mask = object_mask_from_rgb(frame, trial.meta["object"]["color"], **COLOUR)
     none = np.zeros_like(mask)
     ys, xs = np.nonzero(mask)
     hidden = np.zeros_like(mask)

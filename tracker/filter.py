@@ -100,12 +100,13 @@ class ParticleFilter:
         retry_window: informative frames in the reference median.
         retry_simulated: retry first around the motion model's simulated step, when it has one (its
             ``simulates`` is true; ``propose_simulated``), before widening.
+
+    The values the tracker uses are configs/tracking.yaml's ``filter`` section (tracker.settings).
     """
 
     def __init__(self, motion: MotionModel, T_world_object_initial: np.ndarray, *, n_particles: int,
-                 rng: np.random.Generator, resample_fraction: float = 0.5, retry_margin: float | None = None,
-                 retry_spreads: tuple[float, ...] = (3.0, 9.0), retry_window: int = 10,
-                 retry_simulated: bool = True) -> None:
+                 rng: np.random.Generator, resample_fraction: float, retry_margin: float | None,
+                 retry_spreads: tuple[float, ...], retry_window: int, retry_simulated: bool) -> None:
         if n_particles < 1:
             raise ValueError("n_particles must be positive")
         self.motion = motion
@@ -146,7 +147,7 @@ class ParticleFilter:
         if informative and self.retry_margin is not None:
             reference = float(np.median(self._recent_best)) if self._recent_best else -np.inf
             # first around a simulated step, where the motion model has a simulator; then wider
-            simulates = self.retry_simulated and getattr(self.motion, "simulates", False)
+            simulates = self.retry_simulated and self.motion.simulates
             retries = ([None] if simulates else []) + list(self.retry_spreads)
             for widening in retries:
                 if best >= reference - self.retry_margin:
@@ -166,9 +167,8 @@ class ParticleFilter:
         estimate = average_transforms(T_next, w)
         # what the observation cannot see (the spin of a symmetric object) is set from the motion model,
         # given the rest of the estimated motion; the same body-frame turn for every particle
-        condition = getattr(self.motion, "condition_unobserved", None)
-        T_object_turned = None if condition is None else condition(estimate, *self._estimates, T_world_finger,
-                                                                   T_world_finger_next)
+        T_object_turned = self.motion.condition_unobserved(estimate, *self._estimates, T_world_finger,
+                                                           T_world_finger_next)
         if T_object_turned is not None:
             T_next = T_next @ T_object_turned
             estimate = average_transforms(T_next, w)

@@ -22,7 +22,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from predictors.se3 import average_transforms
-from tracker.spin.symmetry import SpinConditioner, spin_transforms
+from tracker.spin import SpinModel
+from tracker.spin.symmetry import spin_transforms
 
 
 @dataclass
@@ -49,7 +50,13 @@ class Particles:
 
 
 class MotionModel(Protocol):
-    """What the particle filter needs from a motion model."""
+    """What the particle filter needs from a motion model: everything the filter calls."""
+
+    @property
+    def simulates(self) -> bool:
+        """Whether :meth:`propose_simulated` can run (the filter then retries a badly explained frame around
+        the simulated step first)."""
+        ...
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -65,6 +72,27 @@ class MotionModel(Protocol):
         Returns:
             T_world_object_next: array, shape (N, 4, 4). log_weight: array, shape (N,), the log importance
             correction of the proposal (zeros when it samples the transition density itself).
+        """
+        ...
+
+    def propose_simulated(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
+                          *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`propose`, around the step a rigid-body simulation gives the weighted mean particle.
+
+        Raises:
+            ValueError: the model has no simulator (``simulates`` is false).
+        """
+        ...
+
+    def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                             T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
+                             T_world_finger: np.ndarray) -> np.ndarray | None:
+        """The body-frame turn that gives the filter's estimate what the observation cannot see (the spin of
+        a symmetric object), given the estimates at t, t − 1, t − 2 and the finger at t − 1 and t (arrays,
+        shape (4, 4)).
+
+        Returns:
+            array, shape (4, 4), ``T_object_turned``, the same for every particle; None: nothing unobserved.
         """
         ...
 
@@ -151,6 +179,19 @@ class ConstantVelocityMotion:
         c = particles.T_world_object[:, :3, :3] @ self.p_object_centre + particles.T_world_object[:, :3, 3]
         return apply_motion_about(c, particles.T_world_object, q), np.zeros(len(particles))
 
+    simulates = False
+
+    def propose_simulated(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
+                          *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A random walk has no simulator: raises ValueError."""
+        raise ValueError("the constant-velocity motion model has no simulator")
+
+    def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                             T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
+                             T_world_finger: np.ndarray) -> None:
+        """Nothing: a random walk has no model of what the observation cannot see."""
+        return None
+
 
 class PhysicsMotion:
     """The minimum-energy density (eq. 18) as the filter's transition density, sampled by importance resampling.
@@ -168,14 +209,14 @@ class PhysicsMotion:
         sigma_translation, sigma_rotation: the spread of g, per world axis (metres, radians): a number or
             one per axis.
         own_motion_fraction: the share of g around each particle's own last motion.
-        spin: a ``tracker.spin.symmetry.SpinConditioner`` for an object whose spin the silhouette cannot see,
-            or None.
+        spin: the spin model (:class:`tracker.spin.SpinModel`) of an object whose spin the silhouette cannot
+            see, or None.
     """
 
     def __init__(self, expert: DensityExpert, p_object_centre: np.ndarray, *, n_candidates: int = 6,
                  sigma_translation: float | tuple[float, float, float] = 0.0015,
                  sigma_rotation: float | tuple[float, float, float] = 0.015,
-                 own_motion_fraction: float = 0.0, spin: SpinConditioner | None = None) -> None:
+                 own_motion_fraction: float = 0.0, spin: SpinModel | None = None) -> None:
         self.expert = expert
         self.spin = spin
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
@@ -220,8 +261,8 @@ class PhysicsMotion:
     @property
     def simulates(self) -> bool:
         """Whether :meth:`propose_simulated` can run: only an object with a simulated spin has a simulator
-        (tracker/simulated_spin.py)."""
-        return hasattr(self.spin, "simulated_step")
+        (tracker/spin/simulated.py)."""
+        return self.spin is not None and self.spin.simulates
 
     def propose_simulated(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
                           *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,10 @@
-"""The particle filter's motion-model settings (configs/tracking.yaml)."""
+"""The tracker's settings (configs/tracking.yaml, a section per concern) and an object's calibration
+(configs/objects/NAME.yaml's ``calibration:`` section).
+
+Each dataclass's defaults are the shipped values (the schema the reader checks a file against);
+configs/tracking.yaml says what each value means and how to set it, docs/track.md how the shipped ones
+were chosen.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +15,81 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from predictors.io import config_path
 from predictors.errors import BadInput
-from predictors.io import dataclass_from_mapping, read_yaml_mapping
+from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 from tracker.spin.quasi_static import LIMITS as SPIN_LIMITS
-
 
 SPIN_MODELS = ("quasi_static", "energy", "simulated")
 
 
 @dataclass(frozen=True)
+class FilterSettings:
+    """The particle filter (tracker/filter.py).
+
+    Attributes:
+        resample_fraction: resample when the effective sample size falls below this share of the particles.
+        retry_iou_drop: propose a step again, wider, when its best particle's IoU falls this far below the
+            median of the last ``retry_window`` informative frames' best.
+        retry_window: informative frames in that median.
+        retry_spreads: the widening factors of the retries, tried in turn.
+        retry_simulated: retry first around the motion model's simulated step, where it has one.
+    """
+
+    resample_fraction: float = 0.5
+    retry_iou_drop: float = 0.04
+    retry_window: int = 10
+    retry_spreads: tuple[float, ...] = (3.0, 9.0)
+    retry_simulated: bool = True
+
+
+@dataclass(frozen=True)
+class ObservationSettings:
+    """Segmentation and the silhouette likelihood (tracker/observation/).
+
+    Attributes:
+        sharpness: log-likelihood per unit of silhouette IoU.
+        erosions: one-pixel erosions of each rendered silhouette.
+        max_chroma_distance, min_saturation, min_value, min_neighbours: which pixels have the object's
+            colour (``tracker.observation.segmentation.object_mask_from_rgb``).
+        min_pixels: fewer object pixels make a frame uninformative.
+        occluder_dilation: pixels by which the drawn arm and finger are grown.
+    """
+
+    sharpness: float = 40.0
+    erosions: int = 1
+    max_chroma_distance: float = 0.18
+    min_saturation: int = 40
+    min_value: int = 25
+    min_neighbours: int = 3
+    min_pixels: int = 12
+    occluder_dilation: int = 2
+
+
+@dataclass(frozen=True)
+class CreaseSettings:
+    """The internal-edge term of the likelihood (tracker/observation/creases.py).
+
+    Attributes:
+        weight: nats per pixel of mean crease distance; 0 leaves the term out.
+        min_angle_deg: degrees: edges whose faces meet at a smaller angle are no creases.
+        spacing: metres between samples along a crease.
+        canny_low, canny_high: the image edges' detector thresholds.
+        cap: pixels: distances are truncated here.
+        prior_samples: samples at ``cap / 2`` added to every pose's mean.
+    """
+
+    weight: float = 4.0
+    min_angle_deg: float = 30.0
+    spacing: float = 0.002
+    canny_low: int = 20
+    canny_high: int = 50
+    cap: float = 4.0
+    prior_samples: float = 4.0
+
+
+@dataclass(frozen=True)
 class MotionSettings:
-    """How the filter's motion model proposes; see configs/tracking.yaml for how each value was set.
+    """How the physics motion model proposes (tracker/motion.py ``PhysicsMotion``).
 
     Attributes:
         expert_points: the Boltzmann expert's object points.
@@ -30,21 +99,6 @@ class MotionSettings:
         sigma_rotation: radians per step, about the vertical axis.
         sigma_tilt: radians per step, about each horizontal axis.
         own_motion_fraction: share of the candidates drawn around each particle's own last motion.
-        condition_spin: give a rotationally symmetric object's unobservable spin its most likely value
-            given the rest of the estimated motion (tracker/symmetry.py).
-        spin_model: ``quasi_static`` (the moment balance about the finger, tracker/quasi_static.py, where it
-            applies, else the expert), ``energy`` (the Boltzmann expert's most likely spin always) or
-            ``simulated`` (quasi_static, but standing in contact one step simulated in ``spin_world``,
-            tracker/simulated_spin.py, for an object listed in ``centres_of_mass`` tracked with its arm's
-            joints, whose filter then also retries a badly explained frame around the simulated step;
-            quasi_static otherwise).
-        spin_limits: how quasi_static chooses a standing object's spin between rolling on the finger and
-            the zero-moment spin: ``cone`` (the finger's friction cone decides) or ``mean`` (their mean).
-        finger_mu: the finger's friction coefficient, for whether the finger sticks (``cone``).
-        spin_world: the world profile ``simulated`` runs in (a name or path, as sim/step.py's world_from_spec).
-        centres_of_mass: per object name, its centre of mass minus its geometric centre, object frame, metres.
-        physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
-        source: the file these came from (for the expert's error messages).
     """
 
     expert_points: int = 128
@@ -56,18 +110,86 @@ class MotionSettings:
     sigma_rotation: float = 0.015
     sigma_tilt: float = 0.015
     own_motion_fraction: float = 0.0
-    condition_spin: bool = True
-    spin_model: str = "quasi_static"
-    spin_limits: str = "cone"
+
+
+@dataclass(frozen=True)
+class RandomWalkSettings:
+    """The constant-velocity random walk (``--motion cv``, tracker/motion.py ``ConstantVelocityMotion``).
+
+    Attributes:
+        sigma_translation: metres per step, per axis.
+        sigma_rotation: radians per step, per axis.
+    """
+
+    sigma_translation: float = 0.002
+    sigma_rotation: float = 0.02
+
+
+@dataclass(frozen=True)
+class SpinSettings:
+    """A rotationally symmetric object's unobservable spin (tracker/spin/).
+
+    Attributes:
+        condition: give the spin its most likely value given the rest of the estimated motion.
+        model: ``quasi_static``, ``energy`` or ``simulated`` (configs/tracking.yaml).
+        limits: ``cone`` or ``mean``: how quasi_static chooses a standing object's spin.
+        finger_mu: the finger's friction coefficient, for whether the finger sticks (``cone``).
+        world: the world profile ``simulated`` runs in (a name or path, as sim.step.world_from_spec takes).
+        standing_tilt_deg: degrees: an axis this close to the vertical stands, this close to the horizontal lies.
+        lying_exit_deg: degrees: a lying object lies until its axis rises this far above the horizontal.
+        search_window, search_points: the expert's spin search (radians about the estimate's spin; points
+            per grid).
+        symmetry_points, symmetry_tolerance: the test for a symmetry axis.
+        outline_points, outline_band: the standing object's support outline (points; metres).
+        moment_reach, moment_grid: the zero-moment spin's search (radians per step about the current
+            spin; grid points).
+    """
+
+    condition: bool = True
+    model: str = "simulated"
+    limits: str = "cone"
     finger_mu: float = 0.25
-    spin_world: str = "virtual"
-    centres_of_mass: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    world: str = "virtual"
+    standing_tilt_deg: float = 5.0
+    lying_exit_deg: float = 15.0
+    search_window: float = 0.06
+    search_points: int = 25
+    symmetry_points: int = 4000
+    symmetry_tolerance: float = 0.03
+    outline_points: int = 72
+    outline_band: float = 0.001
+    moment_reach: float = 0.3
+    moment_grid: int = 1201
+
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    """Everything configs/tracking.yaml sets.
+
+    Attributes:
+        filter, observation, creases, motion, constant_velocity, spin: the sections.
+        physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
+        source: the file these came from (for the expert's error messages).
+    """
+
+    filter: FilterSettings = field(default_factory=FilterSettings)
+    observation: ObservationSettings = field(default_factory=ObservationSettings)
+    creases: CreaseSettings = field(default_factory=CreaseSettings)
+    motion: MotionSettings = field(default_factory=MotionSettings)
+    constant_velocity: RandomWalkSettings = field(default_factory=RandomWalkSettings)
+    spin: SpinSettings = field(default_factory=SpinSettings)
     physics: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
 
 
-def load_motion_settings(path: str | os.PathLike | None = None) -> MotionSettings:
-    """Read the motion-model settings.
+_SECTIONS = {"filter": FilterSettings, "observation": ObservationSettings, "creases": CreaseSettings,
+             "motion": MotionSettings, "constant_velocity": RandomWalkSettings, "spin": SpinSettings}
+# counts whose shipped value is positive but for which 0 is meaningful (no erosion, no dilation)
+_MAY_BE_ZERO = {"observation": ("erosions", "occluder_dilation")}
+
+
+def load_tracking_settings(path: str | os.PathLike | None = None) -> TrackingSettings:
+    """Read the tracker's settings.
 
     Args:
         path: a YAML file; configs/tracking.yaml when None.
@@ -77,25 +199,123 @@ def load_motion_settings(path: str | os.PathLike | None = None) -> MotionSetting
     """
     where = Path(path) if path is not None else config_path("tracking.yaml")
     raw = dict(read_yaml_mapping(where, what="tracking configuration"))
-    physics = raw.pop("physics", {})
+    physics = raw.pop("physics", None) or {}
     if not isinstance(physics, dict):
         raise BadInput(where, "physics must be a mapping of configs/predictors/physics.yaml keys")
-    centres = raw.pop("centres_of_mass", None) or {}
-    if not isinstance(centres, dict):
-        raise BadInput(where, "centres_of_mass must map object names to [x, y, z]")
-    for name, value in centres.items():
-        ok = isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                                  for v in value)
-        if not ok or not all(math.isfinite(v) for v in value):
-            raise BadInput(where, f"centres_of_mass.{name} must be [x, y, z] in metres, got {value!r}")
-    settings = dataclass_from_mapping(MotionSettings, raw, where,
-                                      exclude=frozenset({"physics", "source", "centres_of_mass"}))
-    settings = dataclasses.replace(settings, physics=physics, source=str(where),
-                                   centres_of_mass={str(k): tuple(float(v) for v in c) for k, c in centres.items()})
-    if settings.spin_model not in SPIN_MODELS:
-        raise BadInput(where, f"spin_model must be one of {', '.join(SPIN_MODELS)}, got {settings.spin_model!r}")
-    if settings.spin_limits not in SPIN_LIMITS:
-        raise BadInput(where, f"spin_limits must be one of {', '.join(SPIN_LIMITS)}, got {settings.spin_limits!r}")
-    if settings.own_motion_fraction > 1:
-        raise BadInput(where, f"own_motion_fraction must be in [0, 1], got {settings.own_motion_fraction}")
+    for key in raw:
+        if key not in _SECTIONS:
+            raise BadInput(where, f"unknown key {key} (sections: {', '.join([*_SECTIONS, 'physics'])})")
+    sections = {name: _section(cls, raw.get(name), where, name) for name, cls in _SECTIONS.items()}
+    settings = TrackingSettings(**sections, physics=physics, source=str(where))
+    _check(settings, where)
     return settings
+
+
+def _section(cls: type, raw: Any, where: Path, name: str) -> Any:
+    """One section, read with dataclass_from_mapping, plus the values it cannot check (lists, counts that
+    may be zero)."""
+    if raw is None:
+        return cls()
+    if not isinstance(raw, dict):
+        raise BadInput(where, f"{name} must be a mapping")
+    raw = dict(raw)
+    extra: dict[str, Any] = {}
+    for key in _MAY_BE_ZERO.get(name, ()):
+        if key in raw:
+            value = raw.pop(key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise BadInput(where, f"{name}.{key} must be a non-negative integer, got {value!r}")
+            extra[key] = value
+    if cls is FilterSettings and "retry_spreads" in raw:
+        value = raw.pop("retry_spreads")
+        ok = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                             and math.isfinite(v) and v > 0 for v in value)
+        if not ok:
+            raise BadInput(where, f"{name}.retry_spreads must be a list of positive numbers, got {value!r}")
+        extra["retry_spreads"] = tuple(float(v) for v in value)
+    return dataclasses.replace(dataclass_from_mapping(cls, raw, where, prefix=f"{name}."), **extra)
+
+
+def _check(s: TrackingSettings, where: Path) -> None:
+    """The ranges dataclass_from_mapping does not know."""
+    bounded = [("filter.resample_fraction", s.filter.resample_fraction, 1.0),
+               ("motion.own_motion_fraction", s.motion.own_motion_fraction, 1.0),
+               ("spin.symmetry_tolerance", s.spin.symmetry_tolerance, 1.0),
+               ("observation.min_saturation", s.observation.min_saturation, 255),
+               ("observation.min_value", s.observation.min_value, 255),
+               ("observation.min_neighbours", s.observation.min_neighbours, 9),
+               ("spin.standing_tilt_deg", s.spin.standing_tilt_deg, 90.0),
+               ("spin.lying_exit_deg", s.spin.lying_exit_deg, 90.0)]
+    for key, value, most in bounded:
+        if value > most:
+            raise BadInput(where, f"{key} must be in [0, {most}], got {value}")
+    at_least = [("observation.sharpness", s.observation.sharpness, 1e-12, "positive"),
+                ("spin.search_points", s.spin.search_points, 2, "at least 2"),
+                ("spin.moment_grid", s.spin.moment_grid, 2, "at least 2"),
+                ("spin.outline_points", s.spin.outline_points, 3, "at least 3")]
+    for key, value, least, what in at_least:
+        if value < least:
+            raise BadInput(where, f"{key} must be {what}, got {value}")
+    if s.creases.canny_low > s.creases.canny_high:
+        raise BadInput(where, f"creases.canny_low ({s.creases.canny_low}) must not exceed creases.canny_high"
+                              f" ({s.creases.canny_high})")
+    if s.spin.model not in SPIN_MODELS:
+        raise BadInput(where, f"spin.model must be one of {', '.join(SPIN_MODELS)}, got {s.spin.model!r}")
+    if s.spin.limits not in SPIN_LIMITS:
+        raise BadInput(where, f"spin.limits must be one of {', '.join(SPIN_LIMITS)}, got {s.spin.limits!r}")
+
+
+@dataclass(frozen=True)
+class ObjectCalibration:
+    """What was measured of one object for the tracker: configs/objects/NAME.yaml's ``calibration:``.
+
+    Attributes:
+        centre_of_mass: metres, the centre of mass minus the geometric centre, in the object frame.
+        source: how and from what it was measured.
+        path: the object's file.
+    """
+
+    centre_of_mass: tuple[float, float, float]
+    source: str
+    path: str
+
+
+def load_object_calibration(name: str) -> ObjectCalibration | None:
+    """The calibration of the built-in object ``name`` (configs/objects/NAME.yaml).
+
+    Returns:
+        None when ``name`` is no built-in object or its file has no ``calibration:`` section.
+
+    Raises:
+        BadInput: a malformed calibration section.
+    """
+    if not name or any(c in name for c in "/\\") or name.startswith("."):
+        return None
+    where = config_path("objects", f"{name}.yaml")
+    return read_object_calibration(where) if where.is_file() else None
+
+
+def read_object_calibration(path: str | os.PathLike) -> ObjectCalibration | None:
+    """The ``calibration:`` section of an object spec (a configs/objects/ YAML file), or None without one.
+
+    Raises:
+        BadInput: a missing or malformed file, or a malformed section.
+    """
+    where = Path(path)
+    raw = read_yaml_mapping(where, what="object spec").get("calibration")
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise BadInput(where, "calibration must be a mapping with centre_of_mass and source")
+    unknown = sorted(set(raw) - {"centre_of_mass", "source"})
+    if unknown:
+        raise BadInput(where, f"unknown key calibration.{unknown[0]}")
+    value = raw.get("centre_of_mass")
+    ok = isinstance(value, list) and len(value) == 3 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    if not ok:
+        raise BadInput(where, f"calibration.centre_of_mass must be [x, y, z] in metres, got {value!r}")
+    source = raw.get("source")
+    if not isinstance(source, str) or not source.strip():
+        raise BadInput(where, "calibration.source must say how the calibration was measured")
+    return ObjectCalibration(tuple(float(v) for v in value), source, str(where))

@@ -13,7 +13,7 @@ from tracker.filter import ParticleFilter
 from tracker.observation.creases import CreaseLikelihood
 from tracker.observation.likelihood import SilhouetteLikelihood
 from tracker.motion import MotionModel
-from tracker.settings import MotionSettings, load_motion_settings
+from tracker.settings import TrackingSettings, load_object_calibration, load_tracking_settings
 from tracker.observation.segmentation import OccluderRenderer, Segmenter
 from tracker.observation.silhouette import SilhouetteRenderer
 
@@ -49,10 +49,9 @@ class Track:
 def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh: trimesh.Trimesh,
           finger: FingerGeometry, T_world_finger: np.ndarray, T_world_object_initial: np.ndarray,
           color: np.ndarray, motion: MotionModel, n_particles: int, rng: np.random.Generator,
-          joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float = 40.0,
+          joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float | None = None,
           log_particles: bool = False, on_step: Callable[[int], None] | None = None,
-          renderer: SilhouetteRenderer | None = None, retry_iou_drop: float | None = 0.04,
-          crease_weight: float = 4.0) -> Track:
+          renderer: SilhouetteRenderer | None = None, settings: TrackingSettings | None = None) -> Track:
     """Run the particle filter over the frames (or open-loop when ``frames`` is None).
 
     Args:
@@ -69,28 +68,42 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         rng: the random generator.
         joints: array, shape (T+1, 5), the arm's joint angles, to mask the arm; None to mask the finger only.
         base_xyz: array, shape (3,), the arm base in the world (with joints).
-        sharpness: the likelihood's log-likelihood per unit IoU.
+        sharpness: the likelihood's log-likelihood per unit IoU, instead of the settings'
+            (``pushtrack track --sharpness``).
         log_particles: keep every step's particles.
         on_step: called with the step index after each step.
         renderer: draws the particles' silhouettes (default: :class:`SilhouetteRenderer`; the benchmark
             passes its pybullet baseline).
-        retry_iou_drop: propose a step again, wider, when its best IoU falls this far below the recent
-            frames' (:class:`tracker.filter.ParticleFilter`'s retry); None never retries.
-        crease_weight: nats per pixel of the internal-edge term (tracker/creases.py); 0: silhouette only.
+        settings: the filter's, the observation's and the crease term's settings (default:
+            configs/tracking.yaml).
 
     Returns:
         The :class:`Track`.
     """
+    s = settings if settings is not None else load_tracking_settings()
+    sharpness = s.observation.sharpness if sharpness is None else float(sharpness)
     n = len(T_world_finger)
+    f = s.filter
     pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng,
-                        retry_margin=None if retry_iou_drop is None else sharpness * retry_iou_drop)
+                        resample_fraction=f.resample_fraction, retry_margin=sharpness * f.retry_iou_drop,
+                        retry_spreads=f.retry_spreads, retry_window=f.retry_window,
+                        retry_simulated=f.retry_simulated)
     likelihood = segmenter = None
     if frames is not None:
-        renderer = renderer if renderer is not None else SilhouetteRenderer(mesh, camera)
-        creases = CreaseLikelihood(mesh, camera, weight=crease_weight) if crease_weight > 0 else None
+        o, c = s.observation, s.creases
+        renderer = renderer if renderer is not None else SilhouetteRenderer(mesh, camera, erosions=o.erosions)
+        creases = None
+        if c.weight > 0:
+            creases = CreaseLikelihood(mesh, camera, weight=c.weight, cap=c.cap, prior_samples=c.prior_samples,
+                                       min_angle=np.radians(c.min_angle_deg), spacing=c.spacing,
+                                       canny_low=c.canny_low, canny_high=c.canny_high)
         likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness, creases=creases)
         occluders = OccluderRenderer(camera, finger, base_xyz=base_xyz if joints is not None else None)
-        segmenter = Segmenter(camera, color, occluders=occluders, edges=creases is not None)
+        segmenter = Segmenter(camera, color, max_chroma_distance=o.max_chroma_distance,
+                              min_saturation=o.min_saturation, min_value=o.min_value,
+                              min_neighbours=o.min_neighbours, min_pixels=o.min_pixels,
+                              dilate=o.occluder_dilation, occluders=occluders,
+                              edge_map=None if creases is None else creases.edge_distance)
     out = np.empty((n, 4, 4))
     out[0] = np.asarray(T_world_object_initial, dtype=float)
     ess = np.full(n, float(n_particles))
@@ -149,8 +162,12 @@ MOTIONS = ("physics", "poe", "cv")
 
 
 def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
-                 model: str | None = None, settings: MotionSettings | None = None, trial=None) -> MotionModel:
+                 model: str | None = None, settings: TrackingSettings | None = None, trial=None) -> MotionModel:
     """The filter's motion model by name.
+
+    A mesh with a symmetry axis gets a spin model (tracker/spin/) for the spin about it, which no silhouette
+    shows: ``spin.model`` of the settings, where ``simulated`` needs the trial's object to carry a
+    calibrated centre of mass (:func:`simulated_spin`) and falls back to ``quasi_static`` otherwise.
 
     Args:
         kind: ``physics`` (the Boltzmann expert, eq. 18), ``poe`` (with the learned experts of ``model``),
@@ -159,8 +176,8 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         finger: the finger geometry.
         rng: draws the expert's points.
         model: a saved model (.npz), for ``poe``.
-        settings: the proposal and the expert's constants (default: configs/tracking.yaml).
-        trial: the trial being tracked (``predictors.formats.trial.Trial``), for ``spin_model: simulated``, which
+        settings: the proposal, the spin models' and the expert's settings (default: configs/tracking.yaml).
+        trial: the trial being tracked (``predictors.formats.trial.Trial``), for the simulated spin, which
             simulates its object, arm and finger; without it, or without its joints, that falls back to
             ``quasi_static``.
 
@@ -172,8 +189,11 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     from predictors.errors import BadInput
     from tracker.motion import ConstantVelocityMotion, PhysicsMotion
 
+    s = settings if settings is not None else load_tracking_settings()
     if kind == "cv":
-        return ConstantVelocityMotion(np.asarray(mesh.center_mass))
+        walk = s.constant_velocity
+        return ConstantVelocityMotion(np.asarray(mesh.center_mass), sigma_translation=walk.sigma_translation,
+                                      sigma_rotation=walk.sigma_rotation)
     if kind not in ("physics", "poe"):
         raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {kind!r}")
     if kind == "physics" and model is not None:
@@ -182,33 +202,16 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         raise BadInput("--model", "--motion poe needs the learned experts (train them with pushtrack learn)")
     from predictors.physics import PhysicsExpert, load_physics_config
 
-    s = settings if settings is not None else load_motion_settings()
+    m = s.motion
     config = load_physics_config(overrides=s.physics, overrides_from=s.source)
-    config = config.replace(de=dataclasses.replace(config.de, population=s.de_population,
-                                                   generations=s.de_generations))
-    expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=s.expert_points)
-    spin = None
-    if s.condition_spin:
-        from tracker.spin.symmetry import SpinConditioner, symmetry_axis_from_mesh
-
-        # the test points are part of the object's geometry, not of the run: their own fixed seed
-        axis = symmetry_axis_from_mesh(mesh, rng=np.random.default_rng(0))
-        if axis is not None:
-            centre = np.asarray(mesh.center_mass, dtype=float)
-            spin = SpinConditioner(expert, axis, centre)
-            if s.spin_model in ("quasi_static", "simulated"):
-                from predictors.physics.finger_contact import FingerContact
-                from tracker.spin.quasi_static import QuasiStaticSpin
-
-                contact = expert.surface_contact if expert.surface_contact is not None else FingerContact(mesh, finger)
-                spin = QuasiStaticSpin(mesh, axis, centre, contact, spin, mu=config.C_f / config.gravity,
-                                       finger_mu=s.finger_mu, limits=s.spin_limits,
-                                       contact_gap=config.finger_contact)
-            if s.spin_model == "simulated":
-                spin = _simulated_spin(spin, mesh, trial, s) or spin
-    proposal = dict(n_candidates=s.candidates, sigma_translation=(s.sigma_horizontal, s.sigma_horizontal,
-                                                                  s.sigma_vertical),
-                    sigma_rotation=(s.sigma_tilt, s.sigma_tilt, s.sigma_rotation), own_motion_fraction=s.own_motion_fraction, spin=spin)
+    config = config.replace(de=dataclasses.replace(config.de, population=m.de_population,
+                                                   generations=m.de_generations))
+    expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=m.expert_points)
+    spin = _spin_model(expert, mesh, finger, config, s, trial) if s.spin.condition else None
+    proposal = dict(n_candidates=m.candidates, sigma_translation=(m.sigma_horizontal, m.sigma_horizontal,
+                                                                  m.sigma_vertical),
+                    sigma_rotation=(m.sigma_tilt, m.sigma_tilt, m.sigma_rotation),
+                    own_motion_fraction=m.own_motion_fraction, spin=spin)
     if kind == "poe":
         from predictors.poe import PoEModel
         from tracker.poe_motion import ProductMotion
@@ -217,30 +220,70 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     return PhysicsMotion(expert, expert.p_object_centroid, **proposal)
 
 
-def _simulated_spin(base, mesh: trimesh.Trimesh, trial, settings: MotionSettings):
-    """``base`` with the standing spin simulated (tracker/simulated_spin.py), or None when the trial cannot
-    be simulated: none given, no joints, or an object without a calibrated centre of mass.
+def _spin_model(expert, mesh: trimesh.Trimesh, finger: FingerGeometry, config, s: TrackingSettings, trial):
+    """The spin model of a mesh with a symmetry axis (``spin.model``), or None for a mesh without one."""
+    from tracker.spin.symmetry import SpinConditioner, symmetry_axis_from_mesh
+
+    p = s.spin
+    # the test points are part of the object's geometry, not of the run: their own fixed seed
+    axis = symmetry_axis_from_mesh(mesh, rng=np.random.default_rng(0), points=p.symmetry_points,
+                                   tolerance=p.symmetry_tolerance)
+    if axis is None:
+        return None
+    centre = np.asarray(mesh.center_mass, dtype=float)
+    spin = SpinConditioner(expert, axis, centre, window=p.search_window, points=p.search_points)
+    if p.model == "energy":
+        return spin
+    from predictors.physics.finger_contact import FingerContact
+    from tracker.spin.quasi_static import QuasiStaticSpin
+
+    contact = expert.surface_contact if expert.surface_contact is not None else FingerContact(mesh, finger)
+    spin = QuasiStaticSpin(mesh, axis, centre, contact, spin, mu=config.C_f / config.gravity, finger_mu=p.finger_mu,
+                           limits=p.limits, contact_gap=config.finger_contact,
+                           tilt_limit=np.radians(p.standing_tilt_deg), lying_exit=np.radians(p.lying_exit_deg),
+                           outline_points=p.outline_points, outline_band=p.outline_band,
+                           moment_reach=p.moment_reach, moment_grid=p.moment_grid)
+    if p.model == "simulated":
+        return simulated_spin(spin, mesh, trial, s) or spin
+    return spin
+
+
+def simulated_spin(base, mesh: trimesh.Trimesh, trial, settings: TrackingSettings):
+    """``base`` (a ``tracker.spin.quasi_static.QuasiStaticSpin``) with the standing spin simulated
+    (tracker/spin/simulated.py), or None when the trial's object cannot be simulated.
+
+    The one place the tracker builds a simulator (``sim.step.StepSimulator``, in the world
+    ``spin.world``). It needs the trial's joints and its object's calibrated centre of mass: the trial's
+    ``meta.json`` names a built-in object (configs/objects/NAME.yaml) with a ``calibration:`` section, and
+    the trial's mesh is that object's (``sim.objects.object_for_trial`` finds the built-in spec). An object
+    without a calibration — any other built-in object, a mesh of one's own, a trial of another object by the
+    same name — gets None, so the quasi-static spin (and no simulated retry).
 
     Raises:
-        BadInput: ``spin_world`` is not a world profile, or the trial's object cannot be simulated.
+        BadInput: ``spin.world`` is not a world profile, a malformed calibration, or an object that cannot
+            be simulated.
     """
     if trial is None or trial.joints is None:
         return None
     name = str(trial.meta["object"]["name"])
-    if name not in settings.centres_of_mass:
+    calibration = load_object_calibration(name)
+    if calibration is None:
         return None
     import dataclasses
 
     from predictors.errors import BadInput
+    from sim.objects import object_for_trial
     from sim.step import StepSimulator, world_from_spec
     from tracker.spin.simulated import SimulatedSpin
 
+    if object_for_trial(trial).primitive == "mesh":  # not the built-in object the calibration is of
+        return None
     try:
-        world = world_from_spec(settings.spin_world)
+        world = world_from_spec(settings.spin.world)
     except ValueError as exc:
-        raise BadInput(settings.source or "configs/tracking.yaml", f"spin_world: {exc}") from None
+        raise BadInput(settings.source or "configs/tracking.yaml", f"spin.world: {exc}") from None
     world = dataclasses.replace(world, com_offsets={**world.com_offsets,
-                                                    name: np.asarray(settings.centres_of_mass[name], dtype=float)})
+                                                    name: np.asarray(calibration.centre_of_mass, dtype=float)})
     try:
         simulator = StepSimulator(world, trial)
     except ValueError as exc:

@@ -34,8 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--particles-log", default=None, metavar="P.npz",
                    help="save every step's particles before resampling and their weights (for pushtrack view):"
                         " 'T_world_object' (T+1, N, 4, 4), 'weights' (T+1, N), 't' (T+1,)")
-    p.add_argument("--sharpness", type=float, default=40.0,
-                   help="log-likelihood per unit of silhouette IoU (default: 40)")
+    p.add_argument("--sharpness", type=float, default=None,
+                   help="log-likelihood per unit of silhouette IoU (default: configs/tracking.yaml's"
+                        " observation.sharpness, 40)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     return p
 
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
     if args.motion not in MOTIONS:
         raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {args.motion!r}")
-    if not np.isfinite(args.sharpness) or args.sharpness <= 0:
+    if args.sharpness is not None and (not np.isfinite(args.sharpness) or args.sharpness <= 0):
         raise BadInput("--sharpness", f"must be a positive number, got {args.sharpness}")
     out = Path(args.out)
     if out.is_dir():

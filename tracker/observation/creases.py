@@ -19,8 +19,8 @@ from predictors.formats.trial import Camera
 from predictors.se3 import invert_transform
 
 
-def crease_samples_from_mesh(mesh: trimesh.Trimesh, *, min_angle: float = np.radians(30.0),
-                             spacing: float = 0.002) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def crease_samples_from_mesh(mesh: trimesh.Trimesh, *, min_angle: float,
+                             spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points along the mesh's sharp edges, with the normals of the two faces that meet there.
 
     Args:
@@ -48,11 +48,13 @@ def crease_samples_from_mesh(mesh: trimesh.Trimesh, *, min_angle: float = np.rad
     return np.concatenate(points), np.concatenate(na), np.concatenate(nb)
 
 
-def edge_distance_from_rgb(rgb: np.ndarray, *, low: int = 20, high: int = 50, cap: float = 4.0) -> np.ndarray:
+def edge_distance_from_rgb(rgb: np.ndarray, *, low: int, high: int, cap: float) -> np.ndarray:
     """Each pixel's distance to the nearest Canny edge of the frame, truncated at ``cap``.
 
     Args:
         rgb: array, shape (H, W, 3), uint8.
+        low, high: Canny's hysteresis thresholds (gradient magnitude, 8-bit grey levels).
+        cap: pixels.
 
     Returns:
         array, shape (H, W), float32, pixels.
@@ -72,12 +74,17 @@ class CreaseLikelihood:
         cap: pixels: distances are truncated here (an edge the detector missed costs no more than this).
         prior_samples: a pose with few visible samples is pulled towards ``cap / 2`` as if it had this many
             more at that distance (so that hiding every crease is neither rewarded nor punished).
+        min_angle, spacing: which edges are creases and how densely they are sampled
+            (:func:`crease_samples_from_mesh`).
+        canny_low, canny_high: the image edges' detector (:func:`edge_distance_from_rgb`).
     """
 
-    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, weight: float = 4.0, cap: float = 4.0,
-                 prior_samples: float = 4.0) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, weight: float, cap: float, prior_samples: float,
+                 min_angle: float, spacing: float, canny_low: int, canny_high: int) -> None:
         self.camera = camera
-        self.p_object_samples, self.n_object_a, self.n_object_b = crease_samples_from_mesh(mesh)
+        self.canny_low, self.canny_high = int(canny_low), int(canny_high)
+        self.p_object_samples, self.n_object_a, self.n_object_b = crease_samples_from_mesh(
+            mesh, min_angle=min_angle, spacing=spacing)
         self.weight = float(weight)
         self.cap = float(cap)
         self.prior_samples = float(prior_samples)
@@ -86,12 +93,16 @@ class CreaseLikelihood:
         self._offset_a = np.einsum("si,si->s", self.p_object_samples, self.n_object_a)
         self._offset_b = np.einsum("si,si->s", self.p_object_samples, self.n_object_b)
 
+    def edge_distance(self, rgb: np.ndarray) -> np.ndarray:
+        """:func:`edge_distance_from_rgb` of a frame with this term's detector and cap: array, shape (H, W)."""
+        return edge_distance_from_rgb(rgb, low=self.canny_low, high=self.canny_high, cap=self.cap)
+
     def mean_distance(self, T_world_object: np.ndarray, edge_distance: np.ndarray, unknown: np.ndarray) -> np.ndarray:
         """Mean truncated distance of each pose's visible crease samples to the image's edges.
 
         Args:
             T_world_object: array, shape (N, 4, 4).
-            edge_distance: array, shape (H, W), from :func:`edge_distance_from_rgb`.
+            edge_distance: array, shape (H, W), from :meth:`edge_distance`.
             unknown: array, shape (H, W), bool: hidden pixels (the finger and arm), not counted.
 
         Returns:

@@ -5,7 +5,7 @@ silhouette and O the object's pixels in the frame. Pixels hidden by the arm or f
 both the intersection and the union, so occlusion neither confirms nor contradicts a particle; a frame
 without any object pixels gives every particle the same likelihood (no information).
 
-With ``creases``, the object's internal edges add their chamfer term (tracker/creases.py):
+With ``creases``, the object's internal edges add their chamfer term (tracker/observation/creases.py):
 log p(z | x) = sharpness · IoU − weight · mean crease distance to the frame's edges.
 """
 
@@ -27,7 +27,7 @@ class SilhouetteLikelihood:
         creases: the internal-edge term, used for observations that carry ``edge_distance``; None: IoU only.
     """
 
-    def __init__(self, renderer: SilhouetteRenderer, *, sharpness: float = 40.0,
+    def __init__(self, renderer: SilhouetteRenderer, *, sharpness: float,
                  creases: CreaseLikelihood | None = None) -> None:
         self.renderer = renderer
         self.sharpness = float(sharpness)

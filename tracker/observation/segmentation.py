@@ -8,6 +8,7 @@ numpy forward kinematics; no simulator is involved). Never the simulator's segme
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -38,8 +39,8 @@ class Observation:
     edge_distance: np.ndarray | None = None
 
 
-def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_distance: float = 0.18,
-                         min_saturation: int = 40, min_value: int = 25) -> np.ndarray:
+def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_distance: float, min_saturation: int,
+                         min_value: int, min_neighbours: int) -> np.ndarray:
     """Pixels whose colour matches the object's, whatever the shading.
 
     Chromaticity (r, g, b) / (r + g + b) is unchanged by the Lambertian shading of the object's faces, so
@@ -49,6 +50,10 @@ def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_dista
     Args:
         rgb: array, shape (H, W, 3), uint8.
         color: array, shape (3,), the object's RGB in [0, 1].
+        max_chroma_distance: the largest Euclidean distance of a pixel's chromaticity from the object's.
+        min_saturation, min_value: HSV floors, 0–255.
+        min_neighbours: a pixel is kept when at least this many of the 3 × 3 pixels around it (itself
+            included) pass.
 
     Returns:
         array, shape (H, W), bool.
@@ -67,7 +72,7 @@ def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_dista
     mask = flat.reshape(mask.shape)
     # drop isolated specks (compression noise at edges) without eroding thin parts of the object
     count = cv2.boxFilter(mask.view(np.uint8), cv2.CV_16U, (3, 3), normalize=False)
-    return mask & (count >= 3)
+    return mask & (count >= min_neighbours)
 
 
 def _parse_origin(element: ET.Element | None) -> np.ndarray:
@@ -183,15 +188,22 @@ class Segmenter:
     Args:
         camera: the camera.
         color: array, shape (3,), the object's RGB in [0, 1].
-        occluders: draws the arm and finger, or None to assume nothing hides the object.
+        max_chroma_distance, min_saturation, min_value, min_neighbours: the object's colour
+            (:func:`object_mask_from_rgb`).
         min_pixels: fewer object pixels than this make a frame uninformative.
         dilate: pixels by which the occluders' silhouette is grown (model and calibration error).
-        edges: also measure each pixel's distance to the frame's edges (for ``tracker.creases``).
+        occluders: draws the arm and finger, or None to assume nothing hides the object.
+        edge_map: maps a frame to each pixel's distance to its edges (array, shape (H, W); for the crease
+            term: ``tracker.observation.creases.CreaseLikelihood.edge_distance``), or None.
     """
 
-    def __init__(self, camera: Camera, color: np.ndarray, *, occluders: OccluderRenderer | None = None,
-                 min_pixels: int = 12, dilate: int = 2, edges: bool = False) -> None:
-        self.edges = bool(edges)
+    def __init__(self, camera: Camera, color: np.ndarray, *, max_chroma_distance: float, min_saturation: int,
+                 min_value: int, min_neighbours: int, min_pixels: int, dilate: int,
+                 occluders: OccluderRenderer | None = None,
+                 edge_map: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        self.edge_map = edge_map
+        self.colour = dict(max_chroma_distance=max_chroma_distance, min_saturation=min_saturation,
+                           min_value=min_value, min_neighbours=min_neighbours)
         self.camera = camera
         self.color = np.asarray(color, dtype=float)
         self.occluders = occluders
@@ -211,7 +223,7 @@ class Segmenter:
         if rgb is None:
             empty = np.zeros((H, W), bool)
             return Observation(empty, empty, False)
-        mask = object_mask_from_rgb(rgb, self.color)
+        mask = object_mask_from_rgb(rgb, self.color, **self.colour)
         if self.occluders is not None:
             occ = self.occluders.render(T_world_finger, joints)
             if self.kernel is not None:
@@ -220,8 +232,6 @@ class Segmenter:
         else:
             unknown = np.zeros((H, W), bool)
         edge_distance = None
-        if self.edges:
-            from tracker.observation.creases import edge_distance_from_rgb
-
-            edge_distance = edge_distance_from_rgb(rgb)
+        if self.edge_map is not None:
+            edge_distance = self.edge_map(rgb)
         return Observation(mask, unknown, int(mask.sum()) >= self.min_pixels, edge_distance)

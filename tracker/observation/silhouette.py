@@ -48,10 +48,9 @@ class SilhouetteRenderer:
     The fill is eroded by one pixel (4-neighbour): cv2's polygon fill takes every pixel its edges touch,
     0.5–0.75 px more than the pixels whose centres lie inside, and the segmentation loses the pixels
     where the object's colour blends with the background. Uncorrected, the best-matching pose sat
-    farther from the camera than the true one, where the silhouette is smaller: on 4 development trials
-    per object (seeds 100/101, 8 frames each) by 2.4–3.4 mm on average along the horizontal viewing
-    direction, 1.2–1.8 mm after the erosion; the true pose's IoU rose from 0.91–0.93 to 0.94–0.95
-    (bench/silhouette_bias.py; ``erosions=0`` gives the plain fill).
+    farther from the camera than the true one, where the silhouette is smaller: by 2.4–3.4 mm on average
+    along the horizontal viewing direction, 1.2–1.8 mm after one erosion (docs/track.md, "Rendering";
+    ``erosions=0`` gives the plain fill).
 
     Args:
         mesh: the object's mesh in its own frame.
@@ -61,7 +60,7 @@ class SilhouetteRenderer:
 
     SHIFT = SHIFT
 
-    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, erosions: int = 1) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, camera: Camera, *, erosions: int) -> None:
         self.camera = camera
         self.erosions = int(erosions)
         self.convex = bool(mesh.is_convex)

@@ -18,18 +18,13 @@ leading edge, moving its centre by h · F / (m g) = mu h in the push's direction
 The support is the base's outline (its convex hull's boundary), where a rigid base on a rigid table
 bears its load, with an exponential pressure profile whose centre sits at that shift.
 
-Measured on the 40 development cylinders (seeds 102 and 103, recorded 2026-12-16; ground-truth poses of the
-3558 steps in which the cylinder stands upright, moves and touches the finger; ``python bench/spin_models.py
-dev3_cylinder dev4_cylinder``): summed over a trial, the spin of :class:`QuasiStaticSpin` with the friction
-cone deciding is off by 0.25 rad on average (worst 0.68), against 0.37 for always rolling, 0.36 for always
-the moment balance, 0.56 for the moment balance under an evenly loaded rim, 0.61 for the Boltzmann
-expert's most likely spin (tracker/symmetry.py) and 0.92 for no spin; the mean of the two limits
-(``limits="mean"``) 0.20, which did not make the tracks better (configs/tracking.yaml). Much of what is left
-depends on the real cylinder's centre of mass, 5 mm off its axis and unknown to the tracker: the real
-world's own simulation, run one step from each true pose, is off by 0.14 rad with it and by 0.25 with the
-centre of mass moved to the axis (``--simulate real real:com-on-axis``), no better than the rule, while
-the virtual world's wrong friction and masses with the real centre of mass get 0.14
-(``--simulate virtual:com-of-real``).
+Measured on the ground truth of the 40 development cylinders (docs/track.md, "The spin models on ground
+truth"): summed over a trial, the spin of :class:`QuasiStaticSpin` with the friction cone deciding is off
+by 0.25 rad on average, against 0.37 for always rolling, 0.36 for always the moment balance, 0.61 for the
+Boltzmann expert's most likely spin (tracker/spin/symmetry.py) and 0.92 for no spin. Much of what is left
+depends on the real cylinder's centre of mass, off its axis by millimetres and unknown to the tracker; an
+object whose centre of mass is calibrated gets its standing spin from a simulation instead
+(tracker/spin/simulated.py).
 """
 
 from __future__ import annotations
@@ -39,11 +34,12 @@ import trimesh
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
+from tracker.spin import no_simulator
 from tracker.spin.symmetry import spin_between, spin_transforms
 
 
 def support_outlines_from_mesh(mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, *,
-                               points: int = 72, band: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
+                               points: int, band: float) -> tuple[np.ndarray, np.ndarray]:
     """The outlines of the two ends of the mesh along an axis, where it stands on the table.
 
     Args:
@@ -142,7 +138,7 @@ def sticks(d: np.ndarray, omega: float, p_contact: np.ndarray, p_support: np.nda
 
 
 def spin_from_moment_balance(d: np.ndarray, p_contact: np.ndarray, p_support: np.ndarray, weight: np.ndarray,
-                             *, near: float = 0.0, reach: float = 0.3, grid: int = 1201) -> float:
+                             *, reach: float, grid: int, near: float = 0.0) -> float:
     """The spin for which the table's friction has no moment about the finger's contact point.
 
     Velocities per unit step of the support points are ``d + omega z × p``; their friction directions are
@@ -191,7 +187,8 @@ class QuasiStaticSpin:
       for a tipping step (neither standing nor lying) searched about the step without twist (a tip about
       the rim), so that the result does not depend on the twist the filter's proposals gave the estimate.
 
-    It has the interface of :class:`tracker.spin.symmetry.SpinConditioner`.
+    A :class:`tracker.spin.SpinModel` without a simulator (:class:`tracker.spin.simulated.SimulatedSpin`
+    adds one).
 
     Args:
         mesh: the object's mesh.
@@ -208,13 +205,19 @@ class QuasiStaticSpin:
         tilt_limit: radians.
         lying_exit: radians: an object found lying counts as lying until its axis rises this far above the
             horizontal. Nothing holds a cylinder a few degrees off its side, but a fast-rolling one's
-            estimate wobbles by 5–7°, and a step classed as tipping loses the roll (seed-200 check trial
-            15, filter seed 1: 2.1 rad of spin lost in six such steps).
+            estimate wobbles by 5–7°, and a step classed as tipping loses the roll (docs/track.md).
+        outline_points, outline_band: the support's outline (:func:`support_outlines_from_mesh`'s ``points``
+            and ``band``).
+        moment_reach, moment_grid: the zero-moment spin's search (:func:`spin_from_moment_balance`'s
+            ``reach`` and ``grid``).
     """
 
+    simulates = False
+
     def __init__(self, mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, contact, fallback, *,
-                 mu: float, finger_mu: float, limits: str = "cone", contact_gap: float = 0.005,
-                 tilt_limit: float = np.radians(5.0), lying_exit: float = np.radians(15.0)) -> None:
+                 mu: float, finger_mu: float, limits: str, contact_gap: float, tilt_limit: float,
+                 lying_exit: float, outline_points: int, outline_band: float, moment_reach: float,
+                 moment_grid: int) -> None:
         if limits not in LIMITS:
             raise ValueError(f"limits must be one of {', '.join(LIMITS)}, got {limits!r}")
         self.limits = limits
@@ -230,8 +233,11 @@ class QuasiStaticSpin:
         self.sin_tilt_limit = float(np.sin(tilt_limit))
         self.cos_tilt_limit = float(np.cos(tilt_limit))
         self.sin_lying_exit = float(np.sin(lying_exit))
+        self.outline_points, self.outline_band = int(outline_points), float(outline_band)
+        self.moment_reach, self.moment_grid = float(moment_reach), int(moment_grid)
         self._lying = False  # the last step's estimate lay on its side
-        self.p_object_outlines = support_outlines_from_mesh(mesh, self.axis, self.p_object_centre)
+        self.p_object_outlines = support_outlines_from_mesh(mesh, self.axis, self.p_object_centre,
+                                                            points=self.outline_points, band=self.outline_band)
         # steps per regime, for the record
         self.steps = {"rolls on the finger": 0, "slides on the finger": 0, "between the limits": 0,
                       "rolls on the table": 0, "fallback": 0}
@@ -241,7 +247,7 @@ class QuasiStaticSpin:
                          T_world_finger: np.ndarray) -> float:
         """The turn about the axis of ``T_world_object`` that gives the step its quasi-static spin.
 
-        Args and return as :meth:`tracker.spin.symmetry.SpinConditioner.most_likely_spin`.
+        Arguments and return as :meth:`tracker.spin.SpinModel.most_likely_spin`.
         """
         T, T_prev = np.asarray(T_world_object, dtype=float), np.asarray(T_world_object_prev, dtype=float)
         up, up_prev = T[:3, :3] @ self.axis, T_prev[:3, :3] @ self.axis
@@ -295,12 +301,23 @@ class QuasiStaticSpin:
         omega = rolling_spin(d, u, p_contact)
         if self.limits == "mean":
             self.steps["between the limits"] += 1
-            return 0.5 * (omega + spin_from_moment_balance(d, p_contact, p_support, weight, near=omega_now))
+            return 0.5 * (omega + self._zero_moment_spin(d, p_contact, p_support, weight, omega_now))
         if sticks(d, omega, p_contact, p_support, weight, finger_mu=self.finger_mu):
             self.steps["rolls on the finger"] += 1
             return omega
         self.steps["slides on the finger"] += 1
-        return spin_from_moment_balance(d, p_contact, p_support, weight, near=omega_now)
+        return self._zero_moment_spin(d, p_contact, p_support, weight, omega_now)
+
+    def _zero_moment_spin(self, d: np.ndarray, p_contact: np.ndarray, p_support: np.ndarray, weight: np.ndarray,
+                          near: float) -> float:
+        """:func:`spin_from_moment_balance` with this model's search."""
+        return spin_from_moment_balance(d, p_contact, p_support, weight, near=near, reach=self.moment_reach,
+                                        grid=self.moment_grid)
+
+    def simulated_step(self, T_world_object_prev: np.ndarray, T_world_object: np.ndarray,
+                       T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> np.ndarray:
+        """There is no simulator: raises ValueError (:meth:`tracker.spin.SpinModel.simulated_step`)."""
+        raise no_simulator(self)
 
 
 def rolling_on_table_spin(d: np.ndarray, axis: np.ndarray, radius: float) -> float:

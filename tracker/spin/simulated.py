@@ -2,12 +2,13 @@
 
 No silhouette shows a uniformly coloured cylinder's spin about its axis; while it stands and the finger
 pushes it, the spin is set mostly by where its centre of mass lies, off the axis by a few millimetres
-(docs/track.md). The quasi-static rule (tracker/quasi_static.py) cannot know that, nor can a simulator
-that is not told it. Given the centre of mass — calibrated from earlier tracks of the same object with
-``bench/com_fit.py`` and listed in configs/tracking.yaml — one step of a pybullet simulation (sim/step.py;
-the arm following its recorded joints) started at the filter's estimate gives the spin. The simulator is
-the mis-tuned ``virtual`` world: the wrong friction and masses, as an engineer would guess them, matter
-less than the centre of mass (bench/spin_models.py).
+(docs/track.md). The quasi-static rule (tracker/spin/quasi_static.py) cannot know that, nor can a
+simulator that is not told it. Given the centre of mass — the object's calibration in
+configs/objects/NAME.yaml — one step of a rigid-body simulation (the arm following its recorded joints)
+started at the filter's estimate gives the spin. The simulator is injected (:class:`tracker.spin.StepSimulator`;
+tracker.tracking builds a ``sim.step.StepSimulator`` of the world ``spin.world`` of configs/tracking.yaml, the
+mis-tuned ``virtual`` one, whose wrong friction and masses, as an engineer would guess them, matter less than
+the centre of mass: docs/track.md).
 
 Every other step (lying, tipping, not touched) is :class:`tracker.spin.quasi_static.QuasiStaticSpin`'s. The same
 simulator gives the filter's retry its proposal (:meth:`SimulatedSpin.simulated_step`,
@@ -20,6 +21,7 @@ import numpy as np
 import trimesh
 
 from predictors.se3 import transform_from_rotation_translation, turn_about_vertical
+from tracker.spin import StepSimulator
 from tracker.spin.quasi_static import QuasiStaticSpin
 
 
@@ -34,16 +36,20 @@ class SimulatedSpin(QuasiStaticSpin):
     Args:
         mesh: the object's mesh.
         base: the quasi-static conditioner whose axis, contact, constants and fallback this one shares.
-        simulator: a ``sim.step.StepSimulator`` of the trial in the world to simulate.
+        simulator: steps the trial's push in the world to simulate (``sim.step.StepSimulator``); this closes it.
         T_world_finger: array, shape (T+1, 4, 4), the finger's poses of the trial.
         joints: array, shape (T+1, 5), the arm's joints at those steps.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh, base: QuasiStaticSpin, simulator, T_world_finger: np.ndarray,
-                 joints: np.ndarray) -> None:
+    simulates = True
+
+    def __init__(self, mesh: trimesh.Trimesh, base: QuasiStaticSpin, simulator: StepSimulator,
+                 T_world_finger: np.ndarray, joints: np.ndarray) -> None:
         super().__init__(mesh, base.axis, base.p_object_centre, base.contact, base.fallback, mu=base.mu,
                          finger_mu=base.finger_mu, limits=base.limits, contact_gap=base.contact_gap,
-                         tilt_limit=base.tilt_limit, lying_exit=base.lying_exit)
+                         tilt_limit=base.tilt_limit, lying_exit=base.lying_exit,
+                         outline_points=base.outline_points, outline_band=base.outline_band,
+                         moment_reach=base.moment_reach, moment_grid=base.moment_grid)
         self.simulator = simulator
         self.p_world_finger = np.asarray(T_world_finger, dtype=float)[:, :3, 3]
         self.joints = np.asarray(joints, dtype=float)

@@ -12,7 +12,7 @@ symmetry axis that minimises the expert's energy (eq. 13) given the *estimated* 
 most likely spin under p(spin | observed translation and tilt) ∝ p_Boltzmann(q), since the likelihood is
 flat in it — and turns every particle by the same amount about its own axis, which leaves every particle's
 likelihood as it was. On 20 development cylinders (seed 102), with the silhouette erosion in place, the
-tracks never lost rose from 13 to 17 of 20 (``condition_spin`` in configs/tracking.yaml).
+tracks never lost rose from 13 to 17 of 20 (``spin.condition`` in configs/tracking.yaml).
 """
 
 from __future__ import annotations
@@ -24,16 +24,17 @@ from scipy.spatial.transform import Rotation
 from predictors.geometry import inside_mesh
 from predictors.se3 import rotation_from_rotvec
 from predictors.se3 import transform_from_rotation_translation
+from tracker.spin import no_simulator
 
 
-def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, points: int = 4000,
-                            tolerance: float = 0.03) -> np.ndarray | None:
+def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, points: int,
+                            tolerance: float) -> np.ndarray | None:
     """The axis about which the mesh is rotationally symmetric, if it has one.
 
     The candidates are the principal axes of inertia through the volume centroid; an axis counts when
     turning the solid by 37°, 71° and 113° about it changes which of ``points`` random points lie inside
-    for at most ``tolerance`` of the points inside (seed 0: a 32-sided cylinder about its axis 0–0.9 %; a
-    cube, or a square prism about its long axis, 24–36 %).
+    for at most ``tolerance`` of the points inside (configs/tracking.yaml ``spin.symmetry_points``,
+    ``spin.symmetry_tolerance``; what they give: docs/track.md).
 
     Args:
         mesh: a closed mesh.
@@ -125,6 +126,8 @@ class SpinConditioner:
     against 18 and 13): a tracked cylinder tilted by 2–3°, touching the table on one side only, kept
     spinning after the push had ended. Why the random points do better is not understood.
 
+    A :class:`tracker.spin.SpinModel` without a simulator.
+
     Args:
         expert: the Boltzmann expert (``predictors.physics.PhysicsExpert``).
         axis: array, shape (3,), the symmetry axis in the object frame.
@@ -133,8 +136,10 @@ class SpinConditioner:
         points: grid points per search (a coarse grid, then a fine one around its best).
     """
 
-    def __init__(self, expert, axis: np.ndarray, p_object_centre: np.ndarray, *, window: float = 0.06,
-                 points: int = 25) -> None:
+    simulates = False
+
+    def __init__(self, expert, axis: np.ndarray, p_object_centre: np.ndarray, *, window: float,
+                 points: int) -> None:
         self.expert = expert
         self.axis = np.asarray(axis, dtype=float)
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
@@ -144,16 +149,8 @@ class SpinConditioner:
     def most_likely_spin(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                          T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
                          T_world_finger: np.ndarray) -> float:
-        """The turn about the axis of ``T_world_object`` that makes the step from the previous pose most likely.
-
-        Args:
-            T_world_object: array, shape (4, 4), the filter's estimate now (t).
-            T_world_object_prev, T_world_object_prev2: array, shape (4, 4), at t − 1 and t − 2.
-            T_world_finger_prev, T_world_finger: array, shape (4, 4), the finger at t − 1 and t.
-
-        Returns:
-            radians: ``T_world_object @ spin_transforms(axis, centre, [angle])[0]`` is the most likely pose.
-        """
+        """The turn about the axis that makes the step from the previous pose least costly in the expert's
+        energy (eq. 13); arguments and return as :meth:`tracker.spin.SpinModel.most_likely_spin`."""
         best, width = 0.0, self.window
         for _ in range(2):
             angle = best + np.linspace(-width, width, self.points)
@@ -164,3 +161,8 @@ class SpinConditioner:
             best = float(angle[int(np.argmin(E))])
             width *= 2.0 / (self.points - 1)
         return best
+
+    def simulated_step(self, T_world_object_prev: np.ndarray, T_world_object: np.ndarray,
+                       T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> np.ndarray:
+        """There is no simulator: raises ValueError (:meth:`tracker.spin.SpinModel.simulated_step`)."""
+        raise no_simulator(self)
