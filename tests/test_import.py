@@ -83,7 +83,7 @@ def test_probe_stays_on_the_hexagon_boundary(hex_trial):
     normals = np.array([[np.cos(a), np.sin(a)] for a in np.pi / 6 + np.arange(6) * np.pi / 3])
     along_normal = (p[:, :2] @ normals.T).max(axis=1)
     np.testing.assert_allclose(along_normal[in_contact], 0.057, atol=0.002)
-    # measured (bench/import_contact.py): at steps 0-3 the probe presses the face near its corner, centre
+    # measured (docs/import.md, the contact check): at steps 0-3 the probe presses the face near its corner, centre
     # distance 0.0646 m (no force) and 0.0627 m (7 N); from step 4 on the contact is mid-face
     centre = np.linalg.norm(p[:, :2], axis=1)
     late = in_contact & (np.arange(len(p)) >= 4)
