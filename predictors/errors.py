@@ -8,8 +8,11 @@ import os
 class BadInput(Exception):
     """Bad input from the user: the command line reports it in one line and exits with status 2.
 
+    Library code names the file or the setting (a parameter's name, e.g. ``mass``), never a command-line
+    flag: the command line reports a setting by its flag when it has one.
+
     Args:
-        where: the file (or option) that is wrong.
+        where: the file (or setting) that is wrong.
         problem: what is wrong with it, in a few words.
     """
 

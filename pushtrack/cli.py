@@ -1,7 +1,8 @@
 """The ``pushtrack`` command line: subcommands, exit statuses and one-line errors.
 
 Exit status: 0 done; 2 bad input (one line on stderr naming the file and the problem, no traceback);
-1 an internal failure.
+1 an internal failure. Bad input that the library reports by a setting's name (``BadInput("mass", ...)``)
+is reported by the command's flag for it (``--mass``) when the command has one of that name.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
         module = importlib.import_module(f"pushtrack.commands.{MODULES.get(name, name)}")
-        module.add_parser(sub).set_defaults(_run=module.run)
+        command = module.add_parser(sub)
+        flags = {action.dest: action.option_strings[-1] for action in command._actions if action.option_strings}
+        command.set_defaults(_run=module.run, _flags=flags)
     return parser
 
 
@@ -38,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except BadInput as exc:
-        print(f"pushtrack {args.command}: error: {exc}", file=sys.stderr)
+        where = args._flags.get(exc.where, exc.where)
+        print(f"pushtrack {args.command}: error: {where}: {exc.problem}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"pushtrack {args.command}: interrupted", file=sys.stderr)

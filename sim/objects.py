@@ -138,14 +138,14 @@ def load_object(name_or_path: str | os.PathLike, *, mass: float | None = None,
     elif os.sep in text or "." in Path(text).name:
         mesh = load_mesh(path)
         if mass is None:
-            raise BadInput(path, "a mesh object needs --mass")
+            raise BadInput(path, "a mesh object needs a mass (kg)")
         spec = ObjectSpec(path.stem, mesh, 1.0, DEFAULT_COLOR, "mesh", source=str(path.resolve()))
     else:
         raise BadInput(text, f"unknown object; built-in objects are {', '.join(builtin_object_names())},"
-                             " or give a mesh file (OBJ/STL) with --mass")
+                             " or give a mesh file (OBJ/STL) and its mass")
     if mass is not None:
         if not np.isfinite(mass) or mass <= 0:
-            raise BadInput("--mass", f"must be positive, got {mass}")
+            raise BadInput("mass", f"must be positive, got {mass}")
         spec.mass = float(mass)
     if color is not None:
         spec.color = tuple(float(c) for c in color)

@@ -140,7 +140,7 @@ def record_set(out: str | os.PathLike, obj: ObjectSpec, world: WorldProfile, cfg
         The trial directories.
     """
     if trials < 1:
-        raise BadInput("--trials", f"must be at least 1, got {trials}")
+        raise BadInput("trials", f"must be at least 1, got {trials}")
     out = check_output_dir(out)
     written = []
     with PushScene(world, obj, cfg) as scene:

@@ -36,7 +36,7 @@ def test_mesh_object_needs_mass_and_watertightness(tmp_path):
     trimesh.creation.icosphere(radius=0.04).export(good)
     obj = load_object(good, mass=0.2)
     assert obj.primitive == "mesh" and obj.mass == 0.2
-    with pytest.raises(BadInput, match="needs --mass"):
+    with pytest.raises(BadInput, match="needs a mass"):
         load_object(good)
     broken = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
     broken.update_faces(np.arange(len(broken.faces)) != 0)

@@ -160,6 +160,7 @@ def _bad_inputs(tmp_path):
         (["--object", str(tmp_path / "open.obj"), "--mass", "1"], "not watertight"),
         (["--object", "box", "--world", str(tmp_path / "bad.yaml")], "malformed YAML"),
         (["--object", "box", "--trials", "0"], "--trials"),
+        (["--object", "box", "--mass", "-1"], "--mass: must be positive"),  # the library names the setting
         (["--object", "box", "--world", "mars"], "no such world profile"),
     ]
 

@@ -93,14 +93,14 @@ class Bootstrap:
         self.on_progress = on_progress
         paths = trial_dirs(set_path)
         if options.rounds < 0:
-            raise BadInput("--rounds", f"must be at least 0, got {options.rounds}")
+            raise BadInput("rounds", f"must be at least 0, got {options.rounds}")
         if options.particles < 1:
-            raise BadInput("--particles", f"must be at least 1, got {options.particles}")
+            raise BadInput("particles", f"must be at least 1, got {options.particles}")
         if options.jobs < 1:
-            raise BadInput("--jobs", f"must be at least 1, got {options.jobs}")
+            raise BadInput("jobs", f"must be at least 1, got {options.jobs}")
         if not 1 <= options.holdout <= len(paths) - 2:
-            raise BadInput("--holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
-                                        f" got {options.holdout}")
+            raise BadInput("holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
+                                      f" got {options.holdout}")
         self.trials = [load_trial(p) for p in paths]
         for trial in self.trials:
             if trial.video is None or trial.camera is None:
@@ -124,7 +124,7 @@ class Bootstrap:
             old = json.loads(path.read_text())
             if old != plan:
                 changed = sorted(k for k in plan if old.get(k) != plan[k])
-                raise BadInput(path, f"was made by a run with other {', '.join(changed)}; use another --out")
+                raise BadInput(path, f"was made by a run with other {', '.join(changed)}; use another output directory")
         else:
             try:
                 atomic_write_json(path, plan)
