@@ -53,11 +53,6 @@ PREDICTORS: dict[str, Callable[..., Predictor]] = {
 }
 
 
-def predictor_names() -> list[str]:
-    """The registered names."""
-    return list(PREDICTORS)
-
-
 def make_predictor(name: str, *, model_path: str | os.PathLike | None = None, with_physics: bool = False,
                    **options: Any) -> Predictor:
     """A predictor by name.

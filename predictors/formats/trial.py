@@ -19,7 +19,7 @@ import trimesh
 from predictors.io import atomic_write_json, atomic_write_text
 from predictors.errors import BadInput
 from predictors.io import read_json
-from predictors.se3 import pq_from_transform, transform_from_pq
+from predictors.se3 import transform_from_pq
 from predictors.formats.tum import format_tum, read_tum
 
 FORMAT = "pushtrack-trial/1"
@@ -329,8 +329,3 @@ def write_trial_files(directory: str | os.PathLike, *, meta: dict[str, Any], t: 
                           + "\n" + body + "\n")
     atomic_write_json(directory / "meta.json", meta)
 
-
-def pose_to_list(T: np.ndarray) -> list[float]:
-    """``[x, y, z, qx, qy, qz, qw]`` of a pose, for JSON."""
-    p, q = pq_from_transform(T)
-    return [float(v) for v in (*p, *q)]
