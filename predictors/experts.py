@@ -25,7 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from predictors.se3 import invert_transform, pq_from_transform, rotation_angle
+from predictors.geometry import points_on_surface
+from predictors.se3 import (body_from_inertial_motion, inertial_motion_from_poses, invert_transform, pq_from_transform,
+                            rotation_angle)
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -154,13 +156,7 @@ def surface_patches(mesh: trimesh.Trimesh, count: int, *, rng: np.random.Generat
     Returns:
         array, shape (count, 4, 4), ``T_object_patch``: z the outward normal, x the object's z projected.
     """
-    areas = mesh.area_faces
-    face = rng.choice(len(areas), size=candidates, p=areas / areas.sum())
-    u, v = rng.uniform(size=(2, candidates))
-    flip = u + v > 1
-    u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
-    tri = mesh.triangles[face]
-    points = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+    points, face = points_on_surface(mesh, candidates, rng=rng)
     chosen = [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
     dist = np.linalg.norm(points - points[chosen[0]], axis=1)
     for _ in range(1, count):
@@ -198,16 +194,16 @@ def body_motions(T_world_X: np.ndarray, T_in: np.ndarray) -> tuple[np.ndarray, n
         T_in: array, shape (..., 4, 4).
 
     Returns:
-        p: array, shape (..., 3). q: array, shape (..., 4).
+        p: array, shape (..., 3). quat: array, shape (..., 4).
     """
-    return pq_from_transform(invert_transform(T_world_X) @ T_in @ T_world_X)
+    return pq_from_transform(body_from_inertial_motion(T_world_X, T_in))
 
 
 @dataclass
 class TrainingData:
     """Conditioning variables and body-frame motions for each expert, from recorded trials.
 
-    Each of ``global_``, ``local``, ``environment`` is a tuple (conditions (N, d), p (N, 3), q (N, 4)).
+    Each of ``global_``, ``local``, ``environment`` is a tuple (conditions (N, d), p (N, 3), quat (N, 4)).
     """
 
     global_: tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -241,7 +237,7 @@ def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_fin
     """
     T_t, T_next = T_world_object[:-1], T_world_object[1:]
     p_f, p_f_next = T_world_finger[:-1, :3, 3], T_world_finger[1:, :3, 3]
-    T_in = T_next @ invert_transform(T_t)
+    T_in = inertial_motion_from_poses(T_t, T_next)
     g = (global_conditions(T_t, p_f, p_f_next), *body_motions(T_t, T_in))
     frames = local_frames(mesh, T_t, p_f, tip_radius)
     loc = (local_conditions(frames, p_f, p_f_next), *body_motions(frames.T_world_Bl, T_in))
@@ -250,6 +246,6 @@ def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_fin
     moving = (np.linalg.norm(T_next[:, :3, 3] - T_t[:, :3, 3], axis=1)
               + 0.1 * rotation_angle(T_in)) > rest_threshold
     contact = (cond[..., 0] <= contact_distance) & moving[:, None]
-    p_env, q_env = body_motions(T_world_patch, np.broadcast_to(T_in[:, None], T_world_patch.shape))
-    env = (cond[contact], p_env[contact], q_env[contact])
+    p_env, quat_env = body_motions(T_world_patch, np.broadcast_to(T_in[:, None], T_world_patch.shape))
+    env = (cond[contact], p_env[contact], quat_env[contact])
     return TrainingData(g, loc, env)

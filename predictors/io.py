@@ -201,12 +201,12 @@ def read_yaml_mapping(path: str | os.PathLike, *, what: str, empty_ok: bool = Fa
 
 
 def dataclass_from_mapping(cls: type, raw: Any, where: str | os.PathLike, *, prefix: str = "",
-                           exclude: frozenset[str] = frozenset()) -> Any:
+                           exclude: frozenset[str] = frozenset(), positive: frozenset[str] = frozenset()) -> Any:
     """A configuration dataclass from a mapping, each value checked against its field's default.
 
     A string default takes strings, a bool true/false, an int an integer (at least 1, or at least 0 when the
-    default is 0), anything else a finite non-negative number (stored as float). Fields missing from the
-    mapping keep their defaults.
+    default is 0), anything else a finite non-negative number (stored as float; positive for the fields in
+    ``positive``). Fields missing from the mapping keep their defaults.
 
     Args:
         cls: the dataclass.
@@ -214,6 +214,7 @@ def dataclass_from_mapping(cls: type, raw: Any, where: str | os.PathLike, *, pre
         where: the file, for the messages.
         prefix: the section's name and a dot, for the messages (``"de."``).
         exclude: fields the file may not set.
+        positive: number fields that must be greater than 0.
 
     Raises:
         BadInput: not a mapping, an unknown key, or a value of the wrong kind.
@@ -240,7 +241,10 @@ def dataclass_from_mapping(cls: type, raw: Any, where: str | os.PathLike, *, pre
                 raise BadInput(where, f"{prefix}{key} must be {kind} integer, got {value!r}")
         else:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise BadInput(where, f"{prefix}{key} must be a non-negative number, got {value!r}")
+                kind = "a positive" if key in positive else "a non-negative"
+                raise BadInput(where, f"{prefix}{key} must be {kind} number, got {value!r}")
+            if value == 0 and key in positive:
+                raise BadInput(where, f"{prefix}{key} must be a positive number, got {value!r}")
             value = float(value)
         values[key] = value
     return cls(**values)

@@ -1,10 +1,10 @@
 """Conditional kernel densities over rigid-body motions (section II-B of the paper).
 
-A motion is a position p (3,) and a unit quaternion q (4,) x y z w. The motion kernel is a Gaussian in
-position times a quaternion kernel, with distance lin·|p − p'|² + ang·(1 − |q·q'|) (so q and −q are the
-same rotation); lin = 1 / (2 σ_p²). The conditioning variables c (d,) get a product of Gaussian kernels,
-one per dimension, with widths h·s_d (s_d the spread of dimension d in the training data). The
-conditional density is
+A motion is a position p (3,) and a unit quaternion quat (4,) x y z w. The motion kernel is a Gaussian in
+position times a quaternion kernel, with distance lin·|p − p'|² + ang·(1 − |quat·quat'|) (so quat and
+−quat are the same rotation); lin = 1 / (2 σ_p²). The conditioning variables c (d,) get a product of
+Gaussian kernels, one per dimension, with widths h·s_d (s_d the spread of dimension d in the training
+data). The conditional density is
 
     p(m | c) = Σ_j K_c(c, c_j) K_m(m, m_j) / Σ_j K_c(c, c_j),
 
@@ -26,13 +26,7 @@ import numpy as np
 from scipy import integrate, optimize
 from scipy.spatial import cKDTree
 
-
-def logsumexp(a: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
-    """log Σ exp(a) along an axis (scipy's is several times slower on small arrays); −inf-safe."""
-    m = np.max(a, axis=axis, keepdims=True)
-    m = np.where(np.isfinite(m), m, 0.0)
-    out = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
-    return out if keepdims else np.squeeze(out, axis=axis)
+from predictors.sampling import logsumexp
 
 
 @functools.lru_cache(maxsize=4096)
@@ -93,62 +87,28 @@ class BandwidthBounds:
     h_max: float = 5.0
 
 
-def quaternion_products(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products a ⊗ b of x y z w quaternions.
-
-    Args:
-        a: array, shape (..., 4).
-        b: array, shape (..., 4).
-
-    Returns:
-        array, shape (...broadcast, 4).
-    """
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
-
-
-def quaternions_from_rotvecs(r: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x y z w) of rotation vectors.
-
-    Args:
-        r: array, shape (..., 3).
-
-    Returns:
-        array, shape (..., 4).
-    """
-    theta = np.linalg.norm(r, axis=-1, keepdims=True)
-    half = 0.5 * theta
-    # sin(θ/2)/θ → 1/2 as θ → 0
-    scale = np.where(theta > 1e-12, np.sin(half) / np.maximum(theta, 1e-300), 0.5)
-    return np.concatenate([r * scale, np.cos(half)], axis=-1)
-
-
 class ConditionalMotionKDE:
     """p(motion | conditioning variables), a kernel density with a neighbour search (section II-B).
 
     Args:
         conditions: array, shape (N, d), the training conditioning variables.
         p: array, shape (N, 3), the training motions' positions.
-        q: array, shape (N, 4), their quaternions (x y z w, unit).
+        quat: array, shape (N, 4), their quaternions (x y z w, unit).
         scale: array, shape (d,), the spread s_d of each conditioning dimension.
         bandwidths: the kernel widths.
         k: how many nearest training points (in the scaled conditioning space) each query sums over.
     """
 
-    def __init__(self, conditions: np.ndarray, p: np.ndarray, q: np.ndarray, scale: np.ndarray,
+    def __init__(self, conditions: np.ndarray, p: np.ndarray, quat: np.ndarray, scale: np.ndarray,
                  bandwidths: Bandwidths, *, k: int = 64) -> None:
         self.conditions = np.asarray(conditions, dtype=float)
         self.p = np.asarray(p, dtype=float)
-        self.q = np.asarray(q, dtype=float)
+        self.quat = np.asarray(quat, dtype=float)
         self.scale = np.asarray(scale, dtype=float)
         self.bandwidths = bandwidths
         self.k = int(min(k, len(self.p)))
-        if self.conditions.ndim != 2 or len(self.conditions) != len(self.p) or len(self.p) != len(self.q):
-            raise ValueError("conditions, p and q must have the same number of rows")
+        if self.conditions.ndim != 2 or len(self.conditions) != len(self.p) or len(self.p) != len(self.quat):
+            raise ValueError("conditions, p and quat must have the same number of rows")
         if len(self.p) == 0:
             raise ValueError("a kernel density needs at least one training motion")
         self._tree = cKDTree(self.conditions / (self.scale * bandwidths.h))
@@ -159,7 +119,7 @@ class ConditionalMotionKDE:
         return len(self.p)
 
     @classmethod
-    def fit(cls, conditions: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.random.Generator,
+    def fit(cls, conditions: np.ndarray, p: np.ndarray, quat: np.ndarray, *, rng: np.random.Generator,
             scale_floor: np.ndarray | float = 1e-6, bounds: BandwidthBounds = BandwidthBounds(),
             fit_samples: int = 600, k: int = 64, groups: np.ndarray | None = None,
             dim_groups: list[list[int]] | None = None) -> "ConditionalMotionKDE":
@@ -168,7 +128,7 @@ class ConditionalMotionKDE:
         Args:
             conditions: array, shape (N, d).
             p: array, shape (N, 3).
-            q: array, shape (N, 4).
+            quat: array, shape (N, 4).
             rng: draws the subsample the bandwidths are fitted on.
             scale_floor: array, shape (d,) or scalar, the smallest spread s_d (for nearly constant dimensions).
             bounds: the bandwidth search bounds.
@@ -182,13 +142,13 @@ class ConditionalMotionKDE:
                 position); None: all share one.
         """
         conditions = np.asarray(conditions, dtype=float)
-        p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
-        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        p, quat = np.asarray(p, dtype=float), np.asarray(quat, dtype=float)
+        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
         scale = np.maximum(conditions.std(axis=0), scale_floor) if len(conditions) > 1 else \
             np.maximum(np.ones(conditions.shape[1]), scale_floor)
-        bandwidths = fit_bandwidths(conditions / scale, p, q, rng=rng, bounds=bounds, fit_samples=fit_samples,
+        bandwidths = fit_bandwidths(conditions / scale, p, quat, rng=rng, bounds=bounds, fit_samples=fit_samples,
                                     groups=groups, dim_groups=dim_groups)
-        return cls(conditions, p, q, scale, bandwidths, k=k)
+        return cls(conditions, p, quat, scale, bandwidths, k=k)
 
     def neighbours(self, condition: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The training points nearest to one condition and their normalised log conditioning weights.
@@ -207,30 +167,30 @@ class ConditionalMotionKDE:
         return index, log_w - logsumexp(log_w, axis=-1, keepdims=True)
 
     def log_density_given(self, index: np.ndarray, log_weight: np.ndarray, p: np.ndarray,
-                          q: np.ndarray) -> np.ndarray:
+                          quat: np.ndarray) -> np.ndarray:
         """log p(m | c) for many candidate motions sharing one condition (from :meth:`neighbours`).
 
         Args:
             index, log_weight: from :meth:`neighbours`, arrays, shape (k,), or (F, k) for F conditions.
             p: array, shape (..., 3), or (..., F, 3): candidate positions (for each condition).
-            q: array, shape (..., 4), or (..., F, 4): candidate unit quaternions.
+            quat: array, shape (..., 4), or (..., F, 4): candidate unit quaternions.
 
         Returns:
             array, shape (...).
         """
         bw = self.bandwidths
         dp2 = ((p[..., None, :] - self.p[index]) ** 2).sum(-1)
-        dq = 1.0 - np.abs(np.einsum("...i,...ki->...k", q, self.q[index]))
-        log_k = log_weight - dp2 / (2.0 * bw.sigma_p**2) - bw.ang * dq
+        d_quat = 1.0 - np.abs(np.einsum("...i,...ki->...k", quat, self.quat[index]))
+        log_k = log_weight - dp2 / (2.0 * bw.sigma_p**2) - bw.ang * d_quat
         return logsumexp(log_k, axis=-1) + self._log_norm
 
-    def log_density(self, conditions: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def log_density(self, conditions: np.ndarray, p: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """log p(m_i | c_i) for pairs of conditions and motions.
 
         Args:
             conditions: array, shape (M, d).
             p: array, shape (M, 3).
-            q: array, shape (M, 4).
+            quat: array, shape (M, 4).
 
         Returns:
             array, shape (M,).
@@ -238,13 +198,13 @@ class ConditionalMotionKDE:
         out = np.empty(len(p))
         for i in range(len(p)):
             index, log_w = self.neighbours(conditions[i])
-            out[i] = self.log_density_given(index, log_w, p[i], q[i])
+            out[i] = self.log_density_given(index, log_w, p[i], quat[i])
         return out
 
     def arrays(self, prefix: str) -> dict[str, np.ndarray]:
         """The density as plain arrays (for an .npz model file, no pickle)."""
         bw = self.bandwidths
-        return {f"{prefix}/conditions": self.conditions, f"{prefix}/p": self.p, f"{prefix}/q": self.q,
+        return {f"{prefix}/conditions": self.conditions, f"{prefix}/p": self.p, f"{prefix}/q": self.quat,
                 f"{prefix}/scale": self.scale,
                 f"{prefix}/bandwidths": np.array([bw.sigma_p, bw.ang]), f"{prefix}/h": np.asarray(bw.h, dtype=float),
                 f"{prefix}/k": np.array(self.k)}
@@ -260,7 +220,7 @@ class ConditionalMotionKDE:
                    arrays[f"{prefix}/scale"], Bandwidths(sigma_p, ang, h), k=int(arrays[f"{prefix}/k"]))
 
 
-def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.random.Generator,
+def fit_bandwidths(z: np.ndarray, p: np.ndarray, quat: np.ndarray, *, rng: np.random.Generator,
                    bounds: BandwidthBounds = BandwidthBounds(), fit_samples: int = 600,
                    groups: np.ndarray | None = None, dim_groups: list[list[int]] | None = None) -> Bandwidths:
     """Bandwidths maximising the leave-one-out conditional log-likelihood on a random subsample.
@@ -268,7 +228,7 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
     Args:
         z: array, shape (N, d), conditioning variables already divided by their spread.
         p: array, shape (N, 3).
-        q: array, shape (N, 4), unit.
+        quat: array, shape (N, 4), unit.
         rng: draws the subsample.
         bounds: the search box.
         fit_samples: the subsample's size.
@@ -285,7 +245,7 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
     n = len(p)
     if n > fit_samples:
         pick = rng.choice(n, size=fit_samples, replace=False)
-        z, p, q, groups = z[pick], p[pick], q[pick], groups[pick]
+        z, p, quat, groups = z[pick], p[pick], quat[pick], groups[pick]
         n = fit_samples
     d = z.shape[1]
     dim_groups = [list(range(d))] if dim_groups is None else [list(g) for g in dim_groups]
@@ -302,7 +262,7 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
                           ang=float(np.clip(1000.0, bounds.ang_min, bounds.ang_max)), h=np.ones(d))
     dz2 = np.stack([((z[:, None, dims] - z[None, :, dims]) ** 2).sum(-1) for dims in dim_groups])  # (G, n, n)
     dp2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)
-    dq = 1.0 - np.abs(q @ q.T)
+    d_quat = 1.0 - np.abs(quat @ quat.T)
     eye = groups[:, None] == groups[None, :]
     if eye.all():  # a single group: fall back to leaving out single samples
         eye = np.eye(n, dtype=bool)
@@ -312,7 +272,7 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
     def negative_loo(theta: np.ndarray) -> float:
         sigma_p, ang, *h = np.exp(np.clip(theta, lo, hi))
         log_kc = np.where(eye, -np.inf, -np.einsum("g,gij->ij", 0.5 / np.square(h), dz2))
-        log_km = -dp2 / (2.0 * sigma_p**2) - ang * dq
+        log_km = -dp2 / (2.0 * sigma_p**2) - ang * d_quat
         ll = logsumexp(log_kc + log_km, axis=1) - logsumexp(log_kc, axis=1)
         ll = ll[np.isfinite(ll)]  # a sample whose group is all there is has no left-out estimate
         value = -(ll.mean() + log_motion_normaliser(sigma_p, ang))
@@ -321,8 +281,8 @@ def fit_bandwidths(z: np.ndarray, p: np.ndarray, q: np.ndarray, *, rng: np.rando
 
     # rule-of-thumb start: Scott's factor for the conditioning, the data's spread for the motion
     spread_p = float(np.sqrt(np.mean(np.var(p, axis=0)))) + bounds.sigma_p_min
-    spread_q = float(np.mean(dq)) + 1.0 / bounds.ang_max
-    start = np.clip(np.log([0.3 * spread_p, 1.0 / spread_q] + [n ** (-1.0 / (d + 4))] * G), lo, hi)
+    spread_quat = float(np.mean(d_quat)) + 1.0 / bounds.ang_max
+    start = np.clip(np.log([0.3 * spread_p, 1.0 / spread_quat] + [n ** (-1.0 / (d + 4))] * G), lo, hi)
     # a simplex that starts wide (factors of e) so a poor start is left quickly
     simplex = np.vstack([start, start + np.diag([1.0, 1.5] + [1.0] * G)])
     best = optimize.minimize(negative_loo, start, method="Nelder-Mead",

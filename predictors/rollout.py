@@ -3,16 +3,18 @@
 At each step t the most likely motion q* = argmin E(q) (eq. 12) moves the object from t to t+1, with the
 finger at t+1 (finger.txt) as the obstacle. With ``samples=K`` it also draws K trajectories from the
 Boltzmann density (eq. 18): each sample proposes motions around q* and around its own previous motion,
-weighs them by exp(−E/kT) / proposal density (importance weights), and keeps one by resampling.
+weighs them by exp(−E/kT) / proposal density (importance weights), and keeps one by resampling
+(predictors/sampling.py).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from predictors.formats.trial import Trial
 from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
 from predictors.predictor import Prediction
-from predictors.formats.trial import Trial
+from predictors.sampling import importance_resample, log_mixture, mixture_candidates
 
 
 def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,
@@ -43,11 +45,6 @@ def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarra
     return T, qs
 
 
-def _gaussian_logpdf(x: np.ndarray, mean: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    z = (x - mean) / sigma
-    return -0.5 * np.einsum("...i,...i->...", z, z)
-
-
 def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,
                     q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator) -> np.ndarray:
     """K trajectories drawn from the Boltzmann density by per-step importance resampling.
@@ -72,20 +69,14 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
     for t in range(n - 1):
         T_now = out[:, t]
         T_prev = out[:, t - 1] if t > 0 else out[:, 0]
+        # an equal mixture g around q* and around each sample's own last motion, both centres candidates too
         centres = np.stack([np.broadcast_to(q_most_likely[t], (K, 6)), q_own], axis=1)  # (K, 2, 6)
-        pick = rng.integers(0, 2, size=(K, M))
-        mean = np.take_along_axis(centres, pick[..., None], axis=1)  # (K, M, 6)
-        Q = mean + rng.normal(size=(K, M, 6)) * sigma
+        Q = mixture_candidates(centres, sigma, rng.integers(0, 2, size=(K, M)), rng=rng)  # (K, M, 6)
         Q[:, 0] = q_most_likely[t]
         Q[:, 1] = q_own
-        log_q = np.logaddexp(_gaussian_logpdf(Q, centres[:, :1], sigma), _gaussian_logpdf(Q, centres[:, 1:], sigma))
-        log_w = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t]) - log_q
-        log_w -= log_w.max(axis=1, keepdims=True)
-        w = np.exp(log_w)
-        w /= w.sum(axis=1, keepdims=True)
-        u = rng.uniform(size=(K, 1))
-        choice = np.minimum((np.cumsum(w, axis=1) < u).sum(axis=1), M - 1)
-        q = Q[np.arange(K), choice]
+        log_g = log_mixture(Q, centres, sigma, np.array([0.5, 0.5]))
+        log_p = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t])
+        q = importance_resample(Q, log_p, log_g, rng=rng)
         out[:, t + 1] = expert.apply_motion(T_now, q)
         q_own = q
     return out

@@ -1,7 +1,9 @@
 """Rigid-body transformations: poses as 4x4 matrices, motions, and the paper's frame conversions.
 
 A pose ``T_a_b`` is the pose of frame b in frame a; it maps points in b to a. Batches have shape
-(..., 4, 4). Quaternions are x, y, z, w (scipy, pybullet).
+(..., 4, 4). Quaternions ``quat`` are x, y, z, w (scipy, pybullet). A candidate motion ``q`` is a 6-vector
+(translation, rotation vector): a rigid motion in the world frame about a centre, x ↦ R (x − c) + c + t
+(:func:`motion_about_centre`).
 
 Motions follow section II-A of the paper: ``T_in`` is a motion expressed in the inertial frame I and
 ``T_body`` the same motion seen from the moving body's frame (eq. 3, 4).
@@ -33,49 +35,49 @@ def transform_from_rotation_translation(R: np.ndarray, p: np.ndarray) -> np.ndar
     return T
 
 
-def transform_from_pq(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def transform_from_pq(p: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """Poses from positions and quaternions.
 
     Args:
         p: array, shape (..., 3).
-        q: array, shape (..., 4), x y z w; need not be normalised.
+        quat: array, shape (..., 4), x y z w; need not be normalised.
 
     Returns:
         array, shape (..., 4, 4).
     """
-    q = np.asarray(q, dtype=float)
-    flat = q.reshape(-1, 4)
-    R = Rotation.from_quat(flat).as_matrix().reshape(q.shape[:-1] + (3, 3))
+    quat = np.asarray(quat, dtype=float)
+    flat = quat.reshape(-1, 4)
+    R = Rotation.from_quat(flat).as_matrix().reshape(quat.shape[:-1] + (3, 3))
     return transform_from_rotation_translation(R, p)
 
 
 def pq_from_transform(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and quaternions of poses, with w ≥ 0 (the canonical one of q and −q).
+    """Positions and quaternions of poses, with w ≥ 0 (the canonical one of quat and −quat).
 
     Args:
         T: array, shape (..., 4, 4).
 
     Returns:
-        p: array, shape (..., 3). q: array, shape (..., 4), x y z w.
+        p: array, shape (..., 3). quat: array, shape (..., 4), x y z w.
     """
     T = np.asarray(T, dtype=float)
     R = T[..., :3, :3].reshape(-1, 3, 3)
-    q = Rotation.from_matrix(R).as_quat().reshape(T.shape[:-2] + (4,))
-    q = canonical_quaternion(q)
-    return T[..., :3, 3].copy(), q
+    quat = Rotation.from_matrix(R).as_quat().reshape(T.shape[:-2] + (4,))
+    quat = canonical_quaternion(quat)
+    return T[..., :3, 3].copy(), quat
 
 
-def canonical_quaternion(q: np.ndarray) -> np.ndarray:
-    """Pick the representative of q ≡ −q with w ≥ 0.
+def canonical_quaternion(quat: np.ndarray) -> np.ndarray:
+    """Pick the representative of quat ≡ −quat with w ≥ 0.
 
     Args:
-        q: array, shape (..., 4), x y z w.
+        quat: array, shape (..., 4), x y z w.
 
     Returns:
         array, shape (..., 4).
     """
-    q = np.asarray(q, dtype=float)
-    return np.where(q[..., 3:4] < 0.0, -q, q)
+    quat = np.asarray(quat, dtype=float)
+    return np.where(quat[..., 3:4] < 0.0, -quat, quat)
 
 
 def invert_transform(T: np.ndarray) -> np.ndarray:
@@ -193,37 +195,22 @@ def body_motion_from_poses(T_I_X_t: np.ndarray, T_I_X_next: np.ndarray) -> np.nd
     return invert_transform(T_I_X_t) @ T_I_X_next
 
 
-def relative_pose_in_frame(T_I_L: np.ndarray, T_in_A_B: np.ndarray) -> np.ndarray:
-    """Eq. 8: the relative transformation ``T_in^{A,B}`` seen from the local frame L.
+def average_quaternions(quat: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Weighted mean rotation (Markley et al. 2007): the top eigenvector of Σ w quat quatᵀ.
 
-    ``T^{A^l, B^l} = (T_I_L)^-1 · T_in^{A,B} · T_I_L``.
-
-    Args:
-        T_I_L: array, shape (..., 4, 4).
-        T_in_A_B: array, shape (..., 4, 4).
-
-    Returns:
-        array, shape (..., 4, 4).
-    """
-    return body_from_inertial_motion(T_I_L, T_in_A_B)
-
-
-def average_quaternions(q: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Weighted mean rotation (Markley et al. 2007): the top eigenvector of sum w q qᵀ.
-
-    Invariant to the sign of each quaternion, so q and −q count as the same rotation.
+    Invariant to the sign of each quaternion, so quat and −quat count as the same rotation.
 
     Args:
-        q: array, shape (N, 4), x y z w.
+        quat: array, shape (N, 4), x y z w.
         weights: array, shape (N,), non-negative; uniform when None.
 
     Returns:
         array, shape (4,), unit, w ≥ 0.
     """
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w = np.ones(len(q)) if weights is None else np.asarray(weights, dtype=float)
-    M = np.einsum("n,ni,nj->ij", w, q, q)
+    quat = np.asarray(quat, dtype=float)
+    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    w = np.ones(len(quat)) if weights is None else np.asarray(weights, dtype=float)
+    M = np.einsum("n,ni,nj->ij", w, quat, quat)
     _, vecs = np.linalg.eigh(M)
     return canonical_quaternion(vecs[:, -1])
 
@@ -238,10 +225,10 @@ def average_transforms(T: np.ndarray, weights: np.ndarray | None = None) -> np.n
     Returns:
         array, shape (4, 4).
     """
-    p, q = pq_from_transform(T)
+    p, quat = pq_from_transform(T)
     w = np.ones(len(p)) if weights is None else np.asarray(weights, dtype=float)
     p_mean = (w[:, None] * p).sum(0) / w.sum()
-    return transform_from_pq(p_mean, average_quaternions(q, w))
+    return transform_from_pq(p_mean, average_quaternions(quat, w))
 
 
 def rotation_angle(T: np.ndarray) -> np.ndarray:
@@ -327,3 +314,74 @@ def motion_about_centre(q: np.ndarray, p_world_centre: np.ndarray) -> np.ndarray
     M[..., :3, 3] = c + q[..., :3] - np.einsum("...ij,...j->...i", R, c)
     M[..., 3, 3] = 1.0
     return M
+
+
+def apply_motion_about_centre(T_world_object: np.ndarray, q: np.ndarray, p_object_centre: np.ndarray) -> np.ndarray:
+    """Move poses by candidate motions about a point fixed in the object (its centroid): ``M(q, c) · T``.
+
+    Args:
+        T_world_object: array, shape (..., 4, 4).
+        q: array, shape (..., 6), translation and rotation vector, broadcastable against the poses' leading
+            dims.
+        p_object_centre: array, shape (3,), the centre in the object frame.
+
+    Returns:
+        array, shape (..., 4, 4).
+    """
+    T = np.asarray(T_world_object, dtype=float)
+    return motion_about_centre(q, T[..., :3, :3] @ p_object_centre + T[..., :3, 3]) @ T
+
+
+def motion_from_poses(T_world_object: np.ndarray, T_world_object_next: np.ndarray,
+                      p_object_centre: np.ndarray) -> np.ndarray:
+    """The candidate motion about a point fixed in the object that takes one pose to the next (the inverse
+    of :func:`apply_motion_about_centre`, the rotation vector's angle at most π).
+
+    Args:
+        T_world_object, T_world_object_next: array, shape (..., 4, 4).
+        p_object_centre: array, shape (3,), the centre in the object frame.
+
+    Returns:
+        array, shape (..., 6): the centre's translation, the rotation vector.
+    """
+    T0 = np.asarray(T_world_object, dtype=float)
+    T1 = np.asarray(T_world_object_next, dtype=float)
+    R = T1[..., :3, :3] @ np.swapaxes(T0[..., :3, :3], -1, -2)
+    rotvec = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+    c0 = T0[..., :3, :3] @ p_object_centre + T0[..., :3, 3]
+    c1 = T1[..., :3, :3] @ p_object_centre + T1[..., :3, 3]
+    return np.concatenate([c1 - c0, rotvec], axis=-1)
+
+
+def quaternion_products(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """Hamilton products a ⊗ b of x y z w quaternions.
+
+    Args:
+        quat_a: array, shape (..., 4).
+        quat_b: array, shape (..., 4).
+
+    Returns:
+        array, shape (...broadcast, 4).
+    """
+    ax, ay, az, aw = np.moveaxis(quat_a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(quat_b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def quaternions_from_rotvecs(r: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x y z w) of rotation vectors.
+
+    Args:
+        r: array, shape (..., 3).
+
+    Returns:
+        array, shape (..., 4).
+    """
+    theta = np.linalg.norm(r, axis=-1, keepdims=True)
+    half = 0.5 * theta
+    # sin(θ/2)/θ → 1/2 as θ → 0
+    scale = np.where(theta > 1e-12, np.sin(half) / np.maximum(theta, 1e-300), 0.5)
+    return np.concatenate([r * scale, np.cos(half)], axis=-1)

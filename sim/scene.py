@@ -171,9 +171,9 @@ class PushScene:
         # pybullet's base frame is the inertial frame: shapes are placed relative to the centre of mass
         vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(self._mesh_file), rgbaColor=[*obj.color, 1],
                                    visualFramePosition=list(-self.p_object_com), physicsClientId=c)
-        p, q = pq_from_transform(T_world_object @ self.T_object_com)
+        p, quat = pq_from_transform(T_world_object @ self.T_object_com)
         self.body = pb.createMultiBody(obj.mass * self.world.mass_scale, self._collision_shape(), vis,
-                                       basePosition=p.tolist(), baseOrientation=q.tolist(), physicsClientId=c)
+                                       basePosition=p.tolist(), baseOrientation=quat.tolist(), physicsClientId=c)
         pb.changeDynamics(self.body, -1, lateralFriction=1.0, restitution=1.0,
                           rollingFriction=self.world.rolling_friction, spinningFriction=self.world.spinning_friction,
                           physicsClientId=c)
@@ -192,8 +192,8 @@ class PushScene:
 
     def object_pose(self) -> np.ndarray:
         """``T_world_object`` of the mesh frame (not pybullet's inertial frame), array, shape (4, 4)."""
-        p, q = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        return transform_from_pq(np.array(p), np.array(q)) @ invert_transform(self.T_object_com)
+        p, quat = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        return transform_from_pq(np.array(p), np.array(quat)) @ invert_transform(self.T_object_com)
 
     def finger_pose(self) -> np.ndarray:
         """``T_world_finger`` read back from the simulation, array, shape (4, 4)."""

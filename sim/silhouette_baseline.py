@@ -49,8 +49,8 @@ class PybulletSilhouetteRenderer:
         x0, y0, w, h = roi if roi is not None else (0, 0, self.camera.width, self.camera.height)
         out = np.zeros((len(T_world_object), h, w), np.uint8)
         for i, T in enumerate(np.asarray(T_world_object, dtype=float)):
-            p, q = pq_from_transform(T)
-            pb.resetBasePositionAndOrientation(self.body, p.tolist(), q.tolist(), physicsClientId=self.client)
+            p, quat = pq_from_transform(T)
+            pb.resetBasePositionAndOrientation(self.body, p.tolist(), quat.tolist(), physicsClientId=self.client)
             _, seg = self.pb_camera.render(self.client, segmentation=True)
             out[i] = seg[y0:y0 + h, x0:x0 + w] == self.body
         return out

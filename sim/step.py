@@ -91,8 +91,8 @@ class StepSimulator:
         scene, c = self.scene, self.scene.client
         T_world_com = T_world_object @ scene.T_object_com
         T_world_com_prev = T_world_object_prev @ scene.T_object_com
-        p, q = pq_from_transform(T_world_com)
-        pb.resetBasePositionAndOrientation(scene.body, p.tolist(), q.tolist(), physicsClientId=c)
+        p, quat = pq_from_transform(T_world_com)
+        pb.resetBasePositionAndOrientation(scene.body, p.tolist(), quat.tolist(), physicsClientId=c)
         v = (T_world_com[:3, 3] - T_world_com_prev[:3, 3]) / self.dt
         w = Rotation.from_matrix(T_world_com[:3, :3] @ T_world_com_prev[:3, :3].T).as_rotvec() / self.dt
         pb.resetBaseVelocity(scene.body, v.tolist(), w.tolist(), physicsClientId=c)

@@ -48,7 +48,7 @@ def test_the_rod_keeps_out_of_the_object_from_above():
 
 
 def test_spinning_a_cylinder_about_its_axis_moves_no_surface_into_the_finger():
-    from predictors.physics.energy import penetration_energy
+    from predictors.physics.energy import finger_depth, penetration_energy
 
     cylinder = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=48)
     T_world_object = finger_at(0.0, 0.0, 0.05)
@@ -64,8 +64,10 @@ def test_spinning_a_cylinder_about_its_axis_moves_no_surface_into_the_finger():
     # over 128 particles (the prediction's E_r, with its 3 mm finger margin) the same spins change E_r
     config = load_physics_config()
     expert = PhysicsExpert(cylinder, FINGER, config=config, rng=np.random.default_rng(0), n_particles=128)
-    particles = penetration_energy(expert.particles(T_spun), T_world_finger, FINGER, C_r=config.C_r,
-                                   finger_margin=config.finger_margin)
+    p_world = expert.particles(T_spun)
+    particles = (penetration_energy(finger_depth(p_world, T_world_finger, FINGER, margin=config.finger_margin)[0],
+                                    C_r=config.C_r)
+                 + penetration_energy(config.ground_margin - p_world[..., 2], C_r=config.C_r))
     assert np.ptp(particles) > 0.1  # 10 kT: why the tracker measures the contact on the surface
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from predictors.kde import (ConditionalMotionKDE, _log_quaternion_normaliser, quaternion_products,
-                            quaternions_from_rotvecs)
+from predictors.kde import ConditionalMotionKDE, _log_quaternion_normaliser
+from predictors.se3 import quaternions_from_rotvecs
 
 SIGMA_P = 0.001  # metres: a per-step translation spread like a slow push's
 SIGMA_R = 0.03   # radians
@@ -77,13 +77,3 @@ def test_sign_of_quaternions_does_not_matter():
     kde = ConditionalMotionKDE.fit(c, p, q, rng=rng)
     flipped = ConditionalMotionKDE(c, p, -q, kde.scale, kde.bandwidths)
     assert np.allclose(kde.log_density(c[:20], p[:20], q[:20]), flipped.log_density(c[:20], p[:20], -q[:20]))
-
-
-def test_quaternion_product_matches_scipy():
-    from scipy.spatial.transform import Rotation
-
-    rng = np.random.default_rng(10)
-    a, b = Rotation.random(5, random_state=1), Rotation.random(5, random_state=2)
-    assert np.allclose(np.abs(np.sum(quaternion_products(a.as_quat(), b.as_quat()) * (a * b).as_quat(), -1)), 1)
-    r = rng.normal(size=(5, 3))
-    assert np.allclose(np.abs(np.sum(quaternions_from_rotvecs(r) * Rotation.from_rotvec(r).as_quat(), -1)), 1)

@@ -10,7 +10,7 @@ import trimesh
 from predictors.errors import BadInput
 from predictors.metrics import metric_points, score_trial
 from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
-from predictors.physics.energy import (acceleration_energy, finger_friction_energy, finger_penetration,
+from predictors.physics.energy import (acceleration_energy, finger_depth, finger_friction_energy, finger_penetration,
                                        friction_energy, gravity_energy, penetration_energy)
 from predictors.se3 import rotation_from_rotvec
 from predictors.se3 import transform_from_exp, transform_from_rotation_translation
@@ -31,9 +31,9 @@ def test_a_particle_1mm_inside_the_fingertip_adds_C_r_times_1mm():
     C_r = 1000.0
     p = np.array([[0.5, 0.3, 0.2], [0.5 + 0.015 - 0.001, 0.0, 0.2], [0.9, 0.9, 0.2]])  # only the 2nd is inside
     T_f = finger_at([0.5, 0.0, 0.2])
-    E = penetration_energy(p, T_f, KATANA, C_r=C_r)
+    E = penetration_energy(finger_depth(p, T_f, KATANA)[0], C_r=C_r)
     assert E == pytest.approx(C_r * 0.001, rel=1e-9)
-    assert penetration_energy(p[[0, 2]], T_f, KATANA, C_r=C_r) == 0.0
+    assert penetration_energy(finger_depth(p[[0, 2]], T_f, KATANA)[0], C_r=C_r) == 0.0
 
 
 def test_a_particle_1mm_inside_the_fingertip_through_the_expert():

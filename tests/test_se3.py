@@ -84,3 +84,13 @@ def test_the_turn_about_the_vertical_of_a_rotation_about_z_is_its_angle(rng):
     np.testing.assert_allclose(se3.turn_about_vertical(T[:, :3, :3]), angle, atol=1e-12)
     # a tilt about x alone turns nothing about the vertical
     assert se3.turn_about_vertical(se3.transform_from_exp(np.array([0, 0, 0, 0.4, 0, 0]))[:3, :3]) == pytest.approx(0.0)
+
+
+def test_quaternion_product_matches_scipy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(10)
+    a, b = Rotation.random(5, random_state=1), Rotation.random(5, random_state=2)
+    assert np.allclose(np.abs(np.sum(se3.quaternion_products(a.as_quat(), b.as_quat()) * (a * b).as_quat(), -1)), 1)
+    r = rng.normal(size=(5, 3))
+    assert np.allclose(np.abs(np.sum(se3.quaternions_from_rotvecs(r) * Rotation.from_rotvec(r).as_quat(), -1)), 1)

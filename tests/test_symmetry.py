@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.formats.trial import FingerGeometry
+from predictors.se3 import apply_motion_about_centre
 from tracker.filter import ParticleFilter
 from tracker.motion import ConstantVelocityMotion, PhysicsMotion
 from tracker.spin.symmetry import SpinConditioner, spin_between, spin_transforms, symmetry_axis_from_mesh, with_spin_of
@@ -126,13 +127,11 @@ def test_a_frame_explained_badly_is_proposed_again_wider(retry):
 class _NoDensity:
     """A flat density over q (stands in for a density expert): only the proposal decides."""
 
-    def log_density(self, T, T_prev, Tf, q):
+    def log_density_near(self, T, T_prev, Tf, q, *, T_world_object_mean, T_world_finger=None):
         return np.zeros(q.shape[:-1])
 
     def apply_motion(self, T, q):
-        from tracker.motion import apply_motion_about
-
-        return apply_motion_about(T[..., :3, 3], T, q)
+        return apply_motion_about_centre(T, q, np.zeros(3))
 
     def most_likely_motion(self, T, T_prev, Tf, *, rng, T_world_finger=None, window_scale=1.0):
         return np.zeros(6)  # a quasi-static expert that foresees no motion

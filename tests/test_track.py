@@ -18,9 +18,10 @@ from predictors.formats.trial import load_trial, trial_dirs
 from sim.camera import camera_from_config
 from sim.objects import load_object
 from tests.conftest import run_cli
-from tracker.filter import effective_sample_size, normalise_log_weights, systematic_resample
+from predictors.sampling import effective_sample_size, normalise_log_weights, systematic_resample
+from predictors.se3 import apply_motion_about_centre, motion_from_poses
 from tracker.observation.likelihood import SilhouetteLikelihood
-from tracker.motion import ConstantVelocityMotion, Particles, PhysicsMotion, apply_motion_about, motion_between
+from tracker.motion import ConstantVelocityMotion, Particles, PhysicsMotion
 from tracker.observation.segmentation import Observation, OccluderRenderer, Segmenter, object_mask_from_rgb
 from tracker.observation.silhouette import SilhouetteRenderer
 from tracker.settings import load_tracking_settings
@@ -152,11 +153,11 @@ class _GaussianExpert:
     def __init__(self, mu, s):
         self.mu, self.s = np.asarray(mu, float), float(s)
 
-    def log_density(self, T, T_prev, Tf, q):
+    def log_density_near(self, T, T_prev, Tf, q, *, T_world_object_mean, T_world_finger=None):
         return -0.5 * np.sum(((q - self.mu) / self.s) ** 2, axis=-1)
 
     def apply_motion(self, T, q):
-        return apply_motion_about(T[..., :3, 3], T, q)
+        return apply_motion_about_centre(T, q, np.zeros(3))
 
     def most_likely_motion(self, T, T_prev, Tf, *, rng, T_world_finger=None, window_scale=1.0):
         return self.mu + 0.001  # slightly off: the candidates must still find the density
@@ -170,7 +171,7 @@ def test_physics_motion_samples_the_density_it_is_given():
     T = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
     particles = Particles(T, T.copy(), np.full(n, -np.log(n)))
     T_next, log_w = motion.propose(particles, np.eye(4), np.eye(4), rng=np.random.default_rng(0))
-    q = motion_between(np.zeros(3), T, T_next)
+    q = motion_from_poses(T, T_next, np.zeros(3))
     assert np.all(log_w == 0)
     assert np.allclose(q.mean(axis=0), mu, atol=3e-4)
     assert np.allclose(q.std(axis=0), 0.001, rtol=0.25)
@@ -180,11 +181,11 @@ def test_constant_velocity_repeats_the_last_motion():
     c = np.array([0.01, 0.0, 0.0])
     q0 = np.array([0.002, 0.001, 0.0, 0.0, 0.0, 0.05])
     T_prev = np.broadcast_to(np.eye(4), (3, 4, 4)).copy()
-    T = apply_motion_about(np.broadcast_to(c, (3, 3)), T_prev, np.broadcast_to(q0, (3, 6)))
+    T = apply_motion_about_centre(T_prev, np.broadcast_to(q0, (3, 6)), c)
     motion = ConstantVelocityMotion(c, sigma_translation=0.0, sigma_rotation=0.0)
     T_next, _ = motion.propose(Particles(T, T_prev, np.full(3, -np.log(3))), np.eye(4), np.eye(4),
                                rng=np.random.default_rng(0))
-    assert np.allclose(motion_between(c, T, T_next), q0)
+    assert np.allclose(motion_from_poses(T, T_next, c), q0)
 
 
 # -- the command ------------------------------------------------------------------------------------------

@@ -12,50 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from predictors.sampling import effective_sample_size, normalise_log_weights, systematic_resample
 from predictors.se3 import average_transforms
 from tracker.motion import MotionModel, Particles
-
-
-def normalise_log_weights(log_weight: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Normalise log weights so that their exponentials sum to 1.
-
-    Args:
-        log_weight: array, shape (N,); NaN counts as −inf.
-
-    Returns:
-        array, shape (N,), and False when the weights were degenerate (no finite entry) and were reset to uniform.
-    """
-    lw = np.where(np.isnan(log_weight), -np.inf, np.asarray(log_weight, dtype=float))
-    m = lw.max()
-    if not np.isfinite(m):
-        return np.full(len(lw), -np.log(len(lw))), False
-    lw = lw - m
-    return lw - np.log(np.exp(lw).sum()), True
-
-
-def effective_sample_size(log_weight: np.ndarray) -> float:
-    """1 / Σ w² of normalised weights, in [1, N]."""
-    w = np.exp(log_weight)
-    return float(1.0 / np.sum(w * w))
-
-
-def systematic_resample(weight: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Systematic resampling (the algorithm of ``filterpy.monte_carlo.systematic_resample``).
-
-    Written here because filterpy's draws from numpy's global random state, which would make tracks
-    irreproducible under ``--seed``.
-
-    Args:
-        weight: array, shape (N,), summing to 1.
-
-    Returns:
-        array, shape (N,), int indices.
-    """
-    n = len(weight)
-    positions = (rng.random() + np.arange(n)) / n
-    cumulative = np.cumsum(weight)
-    cumulative[-1] = 1.0  # guard against rounding
-    return np.searchsorted(cumulative, positions, side="right").clip(0, n - 1)
 
 
 @dataclass

@@ -9,7 +9,7 @@ world frame about the object's current centroid (the convention of ``predictors.
 - :class:`ConstantVelocityMotion`: the baseline random walk (each particle repeats its last motion, plus
   Gaussian noise).
 - :class:`PhysicsMotion`: the Boltzmann minimum-energy expert (eq. 13–18) as the transition density.
-  A learned product of experts (eq. 9, 11, 20) joins by providing the same ``log_density`` and
+  A learned product of experts (eq. 9, 11, 20) joins by providing the same ``log_density_near`` and
   ``most_likely_motion`` (see :class:`DensityExpert`).
 """
 
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from predictors.se3 import average_transforms
+from predictors.sampling import importance_resample, log_mixture, mixture_candidates
+from predictors.se3 import apply_motion_about_centre, average_transforms, motion_from_poses
 from tracker.spin import SpinModel
 from tracker.spin.symmetry import spin_transforms
 
@@ -100,9 +100,12 @@ class MotionModel(Protocol):
 class DensityExpert(Protocol):
     """A density over one step's motion q (the Boltzmann expert, or a product of experts)."""
 
-    def log_density(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
-                    T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Unnormalised log p(q), array of shape (..., S), for q of shape (..., S, 6) and poses (..., 4, 4)."""
+    def log_density_near(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                         T_world_finger_next: np.ndarray, q: np.ndarray, *, T_world_object_mean: np.ndarray,
+                         T_world_finger: np.ndarray | None = None) -> np.ndarray:
+        """Unnormalised log p(q), array of shape (N, K), for each of N poses (N, 4, 4) and its K candidates q
+        (N, K, 6); the poses lie near ``T_world_object_mean`` (4, 4), which the expert may use to save work.
+        ``T_world_finger`` (4, 4) is the finger now, for friction with the finger."""
         ...
 
     def apply_motion(self, T_world_object: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -115,47 +118,6 @@ class DensityExpert(Protocol):
         """The motion of highest density for one pose (array, shape (6,)), searched in a box widened by
         ``window_scale``."""
         ...
-
-
-def apply_motion_about(p_world_centre: np.ndarray, T_world_object: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Apply a world-frame motion about a centre: rotate by q[3:] about the centre, then translate by q[:3].
-
-    Args:
-        p_world_centre: array, shape (..., 3).
-        T_world_object: array, shape (..., 4, 4).
-        q: array, shape (..., 6).
-
-    Returns:
-        array, shape (..., 4, 4).
-    """
-    shape = np.broadcast_shapes(T_world_object.shape[:-2], q.shape[:-1], p_world_centre.shape[:-1])
-    R = Rotation.from_rotvec(np.array(np.broadcast_to(q[..., 3:], shape + (3,))).reshape(-1, 3)).as_matrix().reshape(shape + (3, 3))
-    T = np.broadcast_to(T_world_object, shape + (4, 4))
-    c = np.broadcast_to(p_world_centre, shape + (3,))
-    out = np.zeros(shape + (4, 4))
-    out[..., :3, :3] = R @ T[..., :3, :3]
-    out[..., :3, 3] = np.einsum("...ij,...j->...i", R, T[..., :3, 3] - c) + c + q[..., :3]
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def motion_between(p_object_centre: np.ndarray, T_world_object_prev: np.ndarray,
-                   T_world_object: np.ndarray) -> np.ndarray:
-    """The world-frame motion about the centroid that takes the previous pose to the current one.
-
-    Args:
-        p_object_centre: array, shape (3,), the centroid in the object frame.
-        T_world_object_prev: array, shape (..., 4, 4).
-        T_world_object: array, shape (..., 4, 4).
-
-    Returns:
-        array, shape (..., 6).
-    """
-    R = T_world_object[..., :3, :3] @ np.swapaxes(T_world_object_prev[..., :3, :3], -1, -2)
-    c_prev = T_world_object_prev[..., :3, :3] @ p_object_centre + T_world_object_prev[..., :3, 3]
-    c = T_world_object[..., :3, :3] @ p_object_centre + T_world_object[..., :3, 3]
-    rotvec = Rotation.from_matrix(np.array(R).reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
-    return np.concatenate([c - c_prev, rotvec], axis=-1)
 
 
 class ConstantVelocityMotion:
@@ -174,10 +136,9 @@ class ConstantVelocityMotion:
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator, spread: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        q = motion_between(self.p_object_centre, particles.T_world_object_prev, particles.T_world_object)
+        q = motion_from_poses(particles.T_world_object_prev, particles.T_world_object, self.p_object_centre)
         q = q + rng.normal(size=q.shape) * (self.sigma * spread)
-        c = particles.T_world_object[:, :3, :3] @ self.p_object_centre + particles.T_world_object[:, :3, 3]
-        return apply_motion_about(c, particles.T_world_object, q), np.zeros(len(particles))
+        return apply_motion_about_centre(particles.T_world_object, q, self.p_object_centre), np.zeros(len(particles))
 
     simulates = False
 
@@ -198,8 +159,8 @@ class PhysicsMotion:
 
     Per step: one search for the most likely motion q* of the weighted mean particle (the expensive part,
     done once, not per particle); then ``n_candidates`` motions per particle drawn from a Gaussian g around
-    q* and the particle's own last motion, all scored by one batched ``log_density`` call; each particle
-    keeps one candidate drawn with probability ∝ p(q)/g(q) (sampling–importance–resampling), which
+    q* and the particle's own last motion, all scored by one batched ``log_density_near`` call; each particle
+    keeps one candidate drawn with probability ∝ p(q)/g(q) (``predictors.sampling.importance_resample``), which
     approximates a draw from the normalised density p(q | particle), so the particle's weight is unchanged.
 
     Args:
@@ -224,7 +185,6 @@ class PhysicsMotion:
         self.sigma = np.concatenate([np.broadcast_to(np.asarray(sigma_translation, dtype=float), (3,)),
                                      np.broadcast_to(np.asarray(sigma_rotation, dtype=float), (3,))])
         self.own_motion_fraction = float(own_motion_fraction)
-        self.last_q_star = np.zeros(6)
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator, spread: float = 1.0,
@@ -243,19 +203,15 @@ class PhysicsMotion:
                                 dtype=float)
         else:
             q_star = np.asarray(q_centre, dtype=float)
-        self.last_q_star = q_star
         # a mixture proposal g: around q* (where the mean particle's energy is least) and around each
         # particle's own last motion (which covers particles whose contact differs from the mean's)
-        q_own = motion_between(self.p_object_centre, particles.T_world_object_prev, particles.T_world_object)
+        q_own = motion_from_poses(particles.T_world_object_prev, particles.T_world_object, self.p_object_centre)
         centres = np.stack([np.broadcast_to(q_star, (n, 6)), q_own], axis=1)  # (N, 2, 6)
-        pick = (rng.random((n, k)) < self.own_motion_fraction).astype(int)
-        mean = np.take_along_axis(centres, pick[..., None], axis=1)  # (N, K, 6)
-        q = mean + rng.normal(size=(n, k, 6)) * sigma
-        log_g = _log_mixture(q, centres, sigma, self.own_motion_fraction)
+        fraction = self.own_motion_fraction
+        q = mixture_candidates(centres, sigma, (rng.random((n, k)) < fraction).astype(int), rng=rng)  # (N, K, 6)
+        log_g = log_mixture(q, centres, sigma, np.array([1 - fraction, fraction]))
         log_p = self._log_density(particles, T_mean, T_world_finger, T_world_finger_next, q)
-        log_r = np.where(np.isfinite(log_p), log_p - log_g, -np.inf)
-        choice = _sample_rows(log_r, rng)
-        q_chosen = q[np.arange(n), choice]
+        q_chosen = importance_resample(q, log_p, log_g, rng=rng)
         return self.expert.apply_motion(particles.T_world_object, q_chosen), np.zeros(n)
 
     @property
@@ -280,7 +236,7 @@ class PhysicsMotion:
         T_mean = average_transforms(particles.T_world_object, w)
         T_mean_prev = average_transforms(particles.T_world_object_prev, w)
         T_next = self.spin.simulated_step(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
-        q_centre = motion_between(self.p_object_centre, T_mean, T_next)
+        q_centre = motion_from_poses(T_mean, T_next, self.p_object_centre)
         return self.propose(particles, T_world_finger, T_world_finger_next, rng=rng, q_centre=q_centre)
 
     def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
@@ -304,47 +260,7 @@ class PhysicsMotion:
 
     def _log_density(self, particles: Particles, T_mean: np.ndarray, T_world_finger: np.ndarray,
                      T_world_finger_next: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """log p(q) for every particle's candidates, array, shape (N, K).
-
-        For the Boltzmann expert, only the object points that any candidate of any particle could bring into
-        contact with the table or the finger are evaluated (the other points add nothing to E_f and E_r,
-        and E_a, E_g depend on the centroid only): the same density, several times cheaper.
-        """
-        T, T_prev = particles.T_world_object, particles.T_world_object_prev
-        expert = self.expert
-        if not (hasattr(expert, "relevant_particles") and hasattr(expert, "energy") and hasattr(expert, "radius")):
-            return np.asarray(expert.log_density(T, T_prev, T_world_finger_next, q), dtype=float)
-        radius = float(expert.radius)
-        # how far any point of any particle's pose lies from the mean pose, plus how far a candidate moves it
-        offset = np.linalg.norm(T[:, :3, 3] - T_mean[:3, 3], axis=1) + radius * np.linalg.norm(
-            T[:, :3, :3] - T_mean[:3, :3], ord=2, axis=(1, 2))
-        move = np.linalg.norm(q[..., :3], axis=-1) + radius * np.linalg.norm(q[..., 3:], axis=-1)
-        reach = float(offset.max() + move.max()) + 1e-4
-        subset = expert.relevant_particles(T_mean, T_world_finger_next, reach=reach)
-        # Friction with the finger joins the candidates' score only when the expert measures the contact on
-        # the object's surface: over the particles it rewarded spins that merely moved particles out of the
-        # finger, which made the seed-100/101 cylinder tracks worse (docs/track.md).
-        surface = getattr(expert, "surface_contact", None) is not None
-        E = expert.energy(T, T_prev, T_world_finger_next, q, subset=subset,
-                          T_world_finger=T_world_finger if surface else None)
-        return -np.asarray(E, dtype=float) / expert.config.kT
-
-
-def _log_mixture(q: np.ndarray, centres: np.ndarray, sigma: np.ndarray, own_fraction: float) -> np.ndarray:
-    """log g(q) of the two-component diagonal Gaussian mixture (constants dropped), array of shape (N, K)."""
-    d = (q[:, :, None, :] - centres[:, None, :, :]) / sigma  # (N, K, 2, 6)
-    log_comp = -0.5 * np.sum(d * d, axis=-1) + np.log([1 - own_fraction + 1e-12, own_fraction + 1e-12])
-    m = log_comp.max(axis=-1, keepdims=True)
-    return (m + np.log(np.exp(log_comp - m).sum(axis=-1, keepdims=True)))[..., 0]
-
-
-def _sample_rows(log_r: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """One column index per row, drawn ∝ exp(log_r); uniform in rows with no finite entry. Shape (N,)."""
-    m = np.max(log_r, axis=1, keepdims=True)
-    m = np.where(np.isfinite(m), m, 0.0)
-    p = np.exp(log_r - m)
-    p = np.where(np.isfinite(p), p, 0.0)
-    total = p.sum(axis=1, keepdims=True)
-    p = np.where(total > 0, p / np.where(total > 0, total, 1), 1.0 / log_r.shape[1])
-    u = rng.random((len(p), 1))
-    return np.minimum((np.cumsum(p, axis=1) < u).sum(axis=1), log_r.shape[1] - 1)
+        """log p(q) for every particle's candidates, array, shape (N, K)."""
+        return np.asarray(self.expert.log_density_near(particles.T_world_object, particles.T_world_object_prev,
+                                                       T_world_finger_next, q, T_world_object_mean=T_mean,
+                                                       T_world_finger=T_world_finger), dtype=float)

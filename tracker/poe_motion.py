@@ -14,12 +14,9 @@ the neighbour search (the costly part) runs once per step instead of once per pa
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import trimesh
 
-from predictors.experts import surface_patches
 from predictors.physics import PhysicsExpert
 from predictors.poe import PoEModel, PoEPredictor
 from predictors.se3 import average_transforms
@@ -44,8 +41,8 @@ class ProductMotion(PhysicsMotion):
         self.predictor = PoEPredictor(model, with_physics=True, physics_config=physics.config)
         settings = self.predictor.settings
         self.temperature = settings.temperature
-        self.T_object_patch = surface_patches(mesh, settings.patches, rng=np.random.default_rng(settings.patch_seed))
-        self._object = SimpleNamespace(mesh=mesh, finger=finger)  # what the experts' frames need of a trial
+        self.T_object_patch = self.predictor.patches(mesh)
+        self.mesh, self.finger = mesh, finger
         self._step = None
         self._c_mean = np.zeros(3)
 
@@ -53,8 +50,8 @@ class ProductMotion(PhysicsMotion):
                 rng: np.random.Generator, spread: float = 1.0,
                 q_centre: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         T_mean = average_transforms(particles.T_world_object, particles.weight)
-        self._step = self.predictor._step_experts(T_mean, T_world_finger[:3, 3], T_world_finger_next[:3, 3],
-                                                  self._object, self.T_object_patch)
+        self._step = self.predictor.experts_at(T_mean, T_world_finger[:3, 3], T_world_finger_next[:3, 3],
+                                               mesh=self.mesh, finger=self.finger, T_object_patch=self.T_object_patch)
         self._c_mean = T_mean[:3, :3] @ self.p_object_centre + T_mean[:3, 3]
         return super().propose(particles, T_world_finger, T_world_finger_next, rng=rng, spread=spread,
                                q_centre=q_centre)

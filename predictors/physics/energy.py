@@ -137,11 +137,6 @@ def finger_penetration(p_world: np.ndarray, T_world_finger: np.ndarray, finger: 
     return np.maximum(finger_depth(p_world, T_world_finger, finger, margin=margin)[0], 0.0)
 
 
-def ground_penetration(p_world: np.ndarray, *, margin: float = 0.0) -> np.ndarray:
-    """How deep each particle lies below the table top (z = margin), metres, array, shape (..., N)."""
-    return np.maximum(margin - p_world[..., 2], 0.0)
-
-
 def finger_friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, T_world_finger_next: np.ndarray,
                            T_world_finger: np.ndarray, finger: FingerGeometry, *, C_ff: float,
                            contact_distance: float, margin: float = 0.0,
@@ -173,23 +168,15 @@ def finger_friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, T_worl
     return C_ff * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(count, 1)
 
 
-def penetration_energy(p_world_next: np.ndarray, T_world_finger_next: np.ndarray, finger: FingerGeometry, *,
-                       C_r: float, finger_margin: float = 0.0, ground_margin: float = 0.0,
-                       finger_depth_next: np.ndarray | None = None) -> np.ndarray:
-    """E_r (eq. 17): ``C_r · Σ_{i∈V_r} d_i`` over penetration into the finger and into the table.
+def penetration_energy(depth: np.ndarray, *, C_r: float) -> np.ndarray:
+    """E_r (eq. 17): ``C_r · Σ_{i∈V_r} d_i``, a plain sum over the particles that penetrate.
 
     Args:
-        p_world_next: array, shape (..., N, 3), the particles after the motion.
-        T_world_finger_next: array, shape (..., 4, 4), the finger at t+1.
-        finger: its geometry.
-        finger_depth_next: :func:`finger_depth` of ``p_world_next``, if already computed.
+        depth: array, shape (..., N), how deep each particle lies inside the finger or below the table
+            (:func:`finger_depth`, ``margin − z``), metres; the particles at depth ≤ 0 are not in V_r.
+        C_r: the penetration constant.
 
     Returns:
         array, shape (...).
     """
-    if finger_depth_next is None:
-        d = finger_penetration(p_world_next, T_world_finger_next, finger, margin=finger_margin)
-    else:
-        d = np.maximum(finger_depth_next, 0.0)
-    d = d + ground_penetration(p_world_next, margin=ground_margin)
-    return C_r * d.sum(axis=-1)
+    return C_r * np.maximum(depth, 0.0).sum(axis=-1)

@@ -16,14 +16,15 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from predictors.de import SpreadBelow, initial_population, minimise, polish_axes, search_window
 from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry
 from predictors.physics.config import PhysicsConfig, load_physics_config
 from predictors.physics.energy import (acceleration_energy, finger_depth, finger_friction_energy,
-                                       finger_penetration, friction_energy, gravity_energy, ground_penetration)
+                                       finger_penetration, friction_energy, gravity_energy, penetration_energy)
 from predictors.physics.finger_contact import FingerContact, finger_contact_energy
 from predictors.physics.particles import sample_surface, sample_volume
-from predictors.se3 import motion_about_centre, rotation_from_rotvec
+from predictors.se3 import apply_motion_about_centre, motion_about_centre, motion_from_poses, rotation_from_rotvec
 
 
 _CHUNK_ELEMENTS = 2_000_000  # candidates x particles per energy call in log_density (memory bound)
@@ -56,7 +57,7 @@ class PhysicsExpert:
         else:
             n = int(n_particles if n_particles is not None else self.config.n_particles)
             if n < 1:
-                raise BadInput("--particles", f"must be at least 1, got {n}")
+                raise BadInput("n_particles", f"must be at least 1, got {n}")
             n_surface = int(round(self.config.surface_fraction * n))
             # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so
             # the finger and the table would sink into the object by that much; a share on the surface fixes
@@ -97,8 +98,7 @@ class PhysicsExpert:
         Returns:
             array, shape (..., 4, 4): ``M(q, c) · T_world_object``.
         """
-        T = np.asarray(T_world_object, dtype=float)
-        return motion_about_centre(q, self.centroid(T)) @ T
+        return apply_motion_about_centre(T_world_object, q, self.p_object_centroid)
 
     def motion_from_poses(self, T_world_object: np.ndarray, T_world_object_next: np.ndarray) -> np.ndarray:
         """The candidate motion q that takes one pose to the next (inverse of :meth:`apply_motion`).
@@ -109,14 +109,7 @@ class PhysicsExpert:
         Returns:
             array, shape (..., 6).
         """
-        from scipy.spatial.transform import Rotation
-
-        T0 = np.asarray(T_world_object, dtype=float)
-        T1 = np.asarray(T_world_object_next, dtype=float)
-        R = T1[..., :3, :3] @ np.swapaxes(T0[..., :3, :3], -1, -2)
-        rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
-        t = self.centroid(T1) - self.centroid(T0)
-        return np.concatenate([t, rv], axis=-1)
+        return motion_from_poses(T_world_object, T_world_object_next, self.p_object_centroid)
 
     # -- the energy and the density --------------------------------------------------------------------
 
@@ -173,7 +166,7 @@ class PhysicsExpert:
             p_now, p_next = ground
             E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
                                     tangential=cfg.friction_tangential)
-            E = E + cfg.C_r * ground_penetration(p_next, margin=cfg.ground_margin).sum(axis=-1)  # eq. 17, table
+            E = E + penetration_energy(cfg.ground_margin - p_next[..., 2], C_r=cfg.C_r)  # eq. 17, the table
         if self.surface_contact is not None:  # configs: finger_model surface (predictors/finger_contact.py)
             T_next = motion_about_centre(q, c[..., 0, :]) @ T[..., None, :, :]  # (..., S, 4, 4)
             return E + finger_contact_energy(self.surface_contact, T, T_next, T_world_finger, Tf, C_r=cfg.C_r,
@@ -189,7 +182,7 @@ class PhysicsExpert:
                 E = E + finger_friction_energy(p_next, p_now, Tf[..., None, :, :], To[..., None, :, :],
                                                self.finger, C_ff=cfg.C_ff, contact_distance=cfg.finger_contact,
                                                margin=cfg.finger_margin, depth_normal=(depth, normal))
-            E = E + cfg.C_r * np.maximum(depth, 0.0).sum(axis=-1)  # eq. 17, finger
+            E = E + penetration_energy(depth, C_r=cfg.C_r)  # eq. 17, the finger
         return E
 
     def _rms_acceleration_energy(self, T: np.ndarray, T_prev: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -245,6 +238,41 @@ class PhysicsExpert:
             out[j] = self.energy(T[j], T_prev[j], Tf[j], q[j], T_world_finger=None if To is None else To[j])
         return (-out / self.config.kT).reshape(lead + (q.shape[-2],))
 
+    def log_density_near(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
+                         T_world_finger_next: np.ndarray, q: np.ndarray, *, T_world_object_mean: np.ndarray,
+                         T_world_finger: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`log_density` of the candidates of many poses that lie near one mean pose (a particle filter's).
+
+        Only the particles that some candidate of some pose could bring into contact with the table or the
+        finger are evaluated, found once at the mean pose (the others add nothing to E_f and E_r, and E_a,
+        E_g depend on the centroid only): the same density, several times cheaper.
+
+        Args:
+            T_world_object: array, shape (N, 4, 4), the poses now.
+            T_world_object_prev: array, shape (N, 4, 4), one step ago.
+            T_world_finger_next: array, shape (4, 4), the finger at t+1.
+            q: array, shape (N, K, 6), each pose's candidate motions.
+            T_world_object_mean: array, shape (4, 4), a pose near all of them.
+            T_world_finger: array, shape (4, 4), the finger at t: adds friction with the finger, with the
+                contact measured on the surface (``finger_model: surface``) only. Over the particles it
+                rewarded spins that merely moved particles out of the finger, which made the seed-100/101
+                cylinder tracks worse (docs/track.md).
+
+        Returns:
+            array, shape (N, K).
+        """
+        T, T_prev, T_mean = T_world_object, T_world_object_prev, T_world_object_mean
+        radius = float(self.radius)
+        # how far any point of any pose lies from the mean pose, plus how far a candidate moves it
+        offset = np.linalg.norm(T[:, :3, 3] - T_mean[:3, 3], axis=1) + radius * np.linalg.norm(
+            T[:, :3, :3] - T_mean[:3, :3], ord=2, axis=(1, 2))
+        move = np.linalg.norm(q[..., :3], axis=-1) + radius * np.linalg.norm(q[..., 3:], axis=-1)
+        reach = float(offset.max() + move.max()) + 1e-4
+        subset = self.relevant_particles(T_mean, T_world_finger_next, reach=reach)
+        E = self.energy(T, T_prev, T_world_finger_next, q, subset=subset,
+                        T_world_finger=T_world_finger if self.surface_contact is not None else None)
+        return -np.asarray(E, dtype=float) / self.config.kT
+
     def relevant_particles(self, T_world_object: np.ndarray, T_world_finger_next: np.ndarray, *,
                            reach: float) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the particles that a motion moving no particle farther than ``reach`` could bring
@@ -273,16 +301,15 @@ class PhysicsExpert:
                       ) -> np.ndarray:
         """Half-widths of the DE search box about the previous motion, array, shape (6,)."""
         de = self.config.de
-        step = 0.0
-        if T_world_finger is not None and T_world_finger_next is not None:
-            step = float(np.linalg.norm(np.asarray(T_world_finger_next)[:3, 3] - np.asarray(T_world_finger)[:3, 3]))
-        return np.array([de.translation_window + 2.0 * step] * 3 + [de.rotation_window] * 3)
+        return search_window(None if T_world_finger is None else np.asarray(T_world_finger)[:3, 3],
+                             None if T_world_finger_next is None else np.asarray(T_world_finger_next)[:3, 3],
+                             translation=de.translation_window, rotation=de.rotation_window)
 
     def most_likely_motion(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                            T_world_finger_next: np.ndarray, *, rng: np.random.Generator,
                            q_start: np.ndarray | None = None, T_world_finger: np.ndarray | None = None,
                            window_scale: float = 1.0) -> np.ndarray:
-        """Minimise E(q) by differential evolution (eq. 12), vectorised over the population.
+        """Minimise E(q) by differential evolution (eq. 12; predictors/de.py).
 
         The search box is centred on ``q_start`` (default: the previous motion, which warm-starts the
         population); zero motion and ``q_start`` are always in the first population, and the answer is
@@ -321,67 +348,12 @@ class PhysicsExpert:
         def f(X: np.ndarray) -> np.ndarray:
             return self.energy(T, T_prev, Tf_next, X, subset=subset, T_world_finger=T_world_finger)
 
-        P = de.population
-        X = rng.uniform(lo, hi, size=(P, 6))
-        X[0] = 0.0
-        X[1] = q_start
-        # half of the rest near the warm start: the motion rarely changes much in 1/15 s
-        k = P // 2
-        X[2:k] = q_start + rng.normal(scale=0.15, size=(k - 2, 6)) * half
-        X = np.clip(X, lo, hi)
-        X[0] = 0.0  # zero motion may lie outside the box; it is a candidate all the same
-        fx = f(X)
-        rows = np.arange(P)
-        for _ in range(de.generations):
-            best = X[np.argmin(fx)]
-            # two distinct partners per member, both different from it
-            r1 = (rows + rng.integers(1, P, size=P)) % P
-            r2 = (r1 + rng.integers(1, P - 1, size=P)) % P
-            r2 = np.where(r2 == rows, (r2 + 1) % P, r2)
-            r2 = np.where(r2 == r1, (r2 + 1) % P, r2)
-            V = X + de.F * (best - X) + de.F * (X[r1] - X[r2])
-            cross = rng.uniform(size=(P, 6)) < de.CR
-            cross[rows, rng.integers(0, 6, size=P)] = True
-            U = np.clip(np.where(cross, V, X), lo, hi)
-            fu = f(U)
-            better = fu <= fx
-            X[better], fx[better] = U[better], fu[better]
-            if fx.max() - fx.min() < de.tol:
-                break
+        # half of the population near the warm start (rows 2 to P/2), besides zero motion and the start itself
+        X0 = initial_population(q_start, half, size=de.population, near=slice(2, de.population // 2), rng=rng)
+        X, fx = minimise(f, X0, lo, hi, rng=rng, F=de.F, CR=de.CR, generations=de.generations,
+                         stop=SpreadBelow(de.tol))
         i = int(np.argmin(fx))
         x, best = X[i].copy(), float(fx[i])
         for _ in range(de.polish):
-            x, best = _polish_axes(f, x, best, lo, hi)
+            x, best = polish_axes(f, x, best, lo, hi)
         return x, best
-
-
-def _polish_axes(f, x: np.ndarray, fx: float, lo: np.ndarray, hi: np.ndarray, *, points: int = 11
-                 ) -> tuple[np.ndarray, float]:
-    """One round of coordinate line searches from the DE's best (as scipy's DE polishes its answer).
-
-    Along each of the six axes in turn, a coarse grid over a quarter of the search box, then a fine one
-    around its best; each grid is one batched energy call. The energy is flat along some directions (the
-    spin of a sliding object changes the work by ~1e-3 per degree) where the population alone leaves the
-    answer off by the population's spread.
-
-    Args:
-        f: energies of candidates, array (S, 6) -> (S,).
-        x: array, shape (6,), the start.
-        fx: its energy.
-        lo, hi: array, shape (6,), the search box.
-
-    Returns:
-        The polished motion (array, shape (6,)) and its energy; never worse than the start.
-    """
-    x = x.copy()
-    for axis in range(6):
-        width = (hi[axis] - lo[axis]) / 8.0
-        for _ in range(2):
-            X = np.repeat(x[None], points, axis=0)
-            X[:, axis] = np.clip(x[axis] + np.linspace(-width, width, points), lo[axis], hi[axis])
-            fX = f(X)
-            j = int(np.argmin(fX))
-            if fX[j] < fx:
-                x, fx = X[j].copy(), float(fX[j])
-            width *= 2.0 / (points - 1)
-    return x, fx

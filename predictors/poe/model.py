@@ -9,12 +9,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from predictors.errors import BadInput
 from predictors.experts import (DIM_GROUPS, ENV_SCALE_FLOOR, GLOBAL_SCALE_FLOOR, LOCAL_SCALE_FLOOR, TrainingData,
                                 surface_patches, training_data)
-from predictors.formats.trial import Trial
-from predictors.io import atomic_savez, config_path, read_npz, read_yaml_mapping
+from predictors.formats.trial import FingerGeometry, Trial
+from predictors.io import atomic_savez, config_path, dataclass_from_mapping, read_npz, read_yaml_mapping
 from predictors.kde import BandwidthBounds, ConditionalMotionKDE
 
 
@@ -63,20 +64,9 @@ def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -
     where = Path(path) if path is not None else config_path("predictors", "poe.yaml")
     raw = read_yaml_mapping(where, what="product-of-experts configuration", empty_ok=True)
     raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
-    known = {f.name: f for f in fields(PoESettings)}
-    values = {}
-    for key, value in raw.items():
-        if key not in known:
-            raise BadInput(where, f"unknown key {key}")
-        default = known[key].default
-        if isinstance(default, int):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise BadInput(where, f"{key} must be a positive integer, got {value!r}")
-        elif (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0
-              or (value == 0 and key != "environment_weight")):
-            raise BadInput(where, f"{key} must be a positive number, got {value!r}")
-        values[key] = type(default)(value)
-    return PoESettings(**values)
+    # every number must be positive, but the environment expert's weight may be 0 (leave it out)
+    positive = frozenset(f.name for f in fields(PoESettings) if f.name != "environment_weight")
+    return dataclass_from_mapping(PoESettings, raw, where, positive=positive)
 
 
 @dataclass
@@ -131,14 +121,20 @@ class PoEModel:
 
 def trial_training_data(trial: Trial, settings: PoESettings) -> TrainingData:
     """The experts' samples from one recorded trial: its finger.txt and its whole object.txt."""
-    patches = surface_patches(trial.mesh, settings.patches, rng=np.random.default_rng(settings.patch_seed))
-    return training_data(trial.mesh, trial.ground_truth(), trial.T_world_finger, tip_radius=_tip_radius(trial),
-                         T_object_patch=patches, contact_distance=settings.contact_distance)
+    return training_data(trial.mesh, trial.ground_truth(), trial.T_world_finger,
+                         tip_radius=contact_radius(trial.finger), T_object_patch=object_patches(trial.mesh, settings),
+                         contact_distance=settings.contact_distance)
 
 
-def _tip_radius(trial: Trial) -> float:
-    f = trial.finger
-    return f.tip_radius if f.shape == "sphere_rod" else f.radius
+def object_patches(mesh: trimesh.Trimesh, settings: PoESettings) -> np.ndarray:
+    """The environment expert's surface patches on an object, array, shape (K, 4, 4), ``T_object_patch``
+    (drawn with the settings' own seed: they are part of the model, not of a run)."""
+    return surface_patches(mesh, settings.patches, rng=np.random.default_rng(settings.patch_seed))
+
+
+def contact_radius(finger: FingerGeometry) -> float:
+    """The radius of the finger's part that touches the object: the tip sphere's, or the probe cylinder's."""
+    return finger.tip_radius if finger.shape == "sphere_rod" else finger.radius
 
 
 def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESettings | None = None,
@@ -165,13 +161,13 @@ def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESetting
     experts = {}
     for name, key, floor in (("global", "global_", GLOBAL_SCALE_FLOOR), ("local", "local", LOCAL_SCALE_FLOOR),
                              ("environment", "environment", ENV_SCALE_FLOOR)):
-        (c, p, q), g = getattr(joined, key), group[key]
+        (c, p, quat), g = getattr(joined, key), group[key]
         if len(c) == 0:  # no patch ever touched the ground: a flat density that never prefers anything
-            c, p, q, g = np.zeros((1, len(floor))), np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0, 1.0]]), np.zeros(1)
+            c, p, quat, g = np.zeros((1, len(floor))), np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0, 1.0]]), np.zeros(1)
         if len(c) > settings.max_samples:
             keep = np.sort(rng.choice(len(c), size=settings.max_samples, replace=False))
-            c, p, q, g = c[keep], p[keep], q[keep], g[keep]
-        experts[name] = ConditionalMotionKDE.fit(c, p, q, rng=rng, scale_floor=floor, bounds=bounds,
+            c, p, quat, g = c[keep], p[keep], quat[keep], g[keep]
+        experts[name] = ConditionalMotionKDE.fit(c, p, quat, rng=rng, scale_floor=floor, bounds=bounds,
                                                  fit_samples=settings.fit_samples, k=settings.neighbours, groups=g,
                                                  dim_groups=DIM_GROUPS[name])
     worlds = sorted({str(t.meta.get("world", "unknown")) for t in trials})

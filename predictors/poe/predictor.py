@@ -15,37 +15,41 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import trimesh
 
-from predictors.experts import environment_conditions, global_conditions, local_conditions, local_frames, surface_patches
-from predictors.formats.trial import Trial
-from predictors.kde import ConditionalMotionKDE, logsumexp, quaternion_products, quaternions_from_rotvecs
+from predictors.de import Stalled, initial_population, minimise, search_window
+from predictors.experts import environment_conditions, global_conditions, local_conditions, local_frames
+from predictors.formats.trial import FingerGeometry, Trial
+from predictors.kde import ConditionalMotionKDE
 from predictors.physics import PhysicsExpert, load_physics_config
-from predictors.poe.model import PoEModel, PoESettings, _tip_radius
+from predictors.poe.model import PoEModel, PoESettings, contact_radius, object_patches
 from predictors.predictor import Prediction
-from predictors.se3 import exp_from_transform, invert_transform, motion_about_centre, pq_from_transform, rotation_from_rotvec
+from predictors.sampling import logsumexp
+from predictors.se3 import (apply_motion_about_centre, exp_from_transform, inertial_from_body_motion, pq_from_transform,
+                            quaternion_products, quaternions_from_rotvecs, rotation_from_rotvec, transform_from_pq)
 
 
 def body_motions_of_candidates(q: np.ndarray, p_world_centre: np.ndarray, T_world_X: np.ndarray,
-                               q_X: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                               quat_X: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 7b for candidate motions about a centre, seen from frames X, without building matrices.
 
     A candidate moves a point x to R (x − c) + c + t; frame X (R_X, p_X) then moves by
     ``T_body = (R_Xᵀ R R_X, R_Xᵀ (R (p_X − c) + c + t − p_X))``.
 
     Args:
-        q: array, shape (S, 6).
+        q: array, shape (S, 6), the candidate motions.
         p_world_centre: array, shape (3,).
         T_world_X: array, shape (F, 4, 4).
-        q_X: array, shape (F, 4), the frames' quaternions (computed when None).
+        quat_X: array, shape (F, 4), the frames' quaternions (computed when None).
 
     Returns:
         p: array, shape (S, F, 3). quat: array, shape (S, F, 4).
     """
-    Q = quaternions_from_rotvecs(q[:, 3:])  # (S, 4)
-    if q_X is None:
-        _, q_X = pq_from_transform(T_world_X)  # (F, 4)
-    q_X_inv = q_X * np.array([-1.0, -1.0, -1.0, 1.0])
-    quat = quaternion_products(quaternion_products(q_X_inv[None], Q[:, None]), q_X[None])
+    quat_candidates = quaternions_from_rotvecs(q[:, 3:])  # (S, 4)
+    if quat_X is None:
+        _, quat_X = pq_from_transform(T_world_X)  # (F, 4)
+    quat_X_inv = quat_X * np.array([-1.0, -1.0, -1.0, 1.0])
+    quat = quaternion_products(quaternion_products(quat_X_inv[None], quat_candidates[:, None]), quat_X[None])
     R = rotation_from_rotvec(q[:, 3:])  # (S, 3, 3)
     d = T_world_X[:, :3, 3] - p_world_centre  # (F, 3)
     moved = np.einsum("sij,fj->sfi", R, d) + p_world_centre + q[:, None, :3] - T_world_X[:, :3, 3]
@@ -53,20 +57,18 @@ def body_motions_of_candidates(q: np.ndarray, p_world_centre: np.ndarray, T_worl
     return p, quat
 
 
-def candidates_from_body_motions(p_body: np.ndarray, q_body: np.ndarray, T_world_X: np.ndarray,
+def candidates_from_body_motions(p_body: np.ndarray, quat_body: np.ndarray, T_world_X: np.ndarray,
                                  p_world_centre: np.ndarray) -> np.ndarray:
     """Inverse of :func:`body_motions_of_candidates` for one frame: eq. 4, then (t, rotation vector).
 
     Args:
-        p_body: array, shape (M, 3). q_body: array, shape (M, 4). T_world_X: array, shape (4, 4).
+        p_body: array, shape (M, 3). quat_body: array, shape (M, 4). T_world_X: array, shape (4, 4).
         p_world_centre: array, shape (3,).
 
     Returns:
-        array, shape (M, 6).
+        array, shape (M, 6), the candidate motions.
     """
-    from predictors.se3 import transform_from_pq
-
-    T_in = T_world_X @ transform_from_pq(p_body, q_body) @ invert_transform(T_world_X)
+    T_in = inertial_from_body_motion(T_world_X, transform_from_pq(p_body, quat_body))
     xi = exp_from_transform(T_in)
     moved_centre = np.einsum("mij,j->mi", T_in[:, :3, :3], p_world_centre) + T_in[:, :3, 3]
     return np.concatenate([moved_centre - p_world_centre, xi[:, 3:]], axis=-1)
@@ -86,24 +88,32 @@ class StepExperts:
         self.frames = frames
         self.slots = slots
         self.weights = [1.0] * len(slots) if weights is None else list(weights)
-        _, self.q_frames = pq_from_transform(frames)
+        _, self.quat_frames = pq_from_transform(frames)
         # the neighbours' motions, gathered once per step rather than once per candidate batch
         self._gathered = []
         for kde, index, log_w, cols in slots:
             bw = kde.bandwidths
             index = index.reshape(-1, index.shape[-1])
-            self._gathered.append((kde.p[index], kde.q[index], log_w.reshape(index.shape) + kde._log_norm - bw.ang,
+            self._gathered.append((kde.p[index], kde.quat[index], log_w.reshape(index.shape) + kde._log_norm - bw.ang,
                                    1.0 / (2.0 * bw.sigma_p**2), bw.ang, cols))
 
     def log_density(self, q: np.ndarray, p_world_centre: np.ndarray) -> np.ndarray:
-        """Sum of the experts' log densities of candidates, array, shape (S, 6) → (S,)."""
-        p, quat = body_motions_of_candidates(q, p_world_centre, self.frames, self.q_frames)
+        """The weighted sum of the experts' log densities of candidate motions about a centre.
+
+        Args:
+            q: array, shape (S, 6), the candidate motions.
+            p_world_centre: array, shape (3,), the centre they move about (the object's centroid).
+
+        Returns:
+            array, shape (S,).
+        """
+        p, quat = body_motions_of_candidates(q, p_world_centre, self.frames, self.quat_frames)
         total = np.zeros(len(q))
-        for (P_nb, Q_nb, log_c, lin, ang, cols), weight in zip(self._gathered, self.weights):
+        for (p_nb, quat_nb, log_c, lin, ang, cols), weight in zip(self._gathered, self.weights):
             if weight == 0.0:
                 continue
-            dp2 = ((p[:, cols, None, :] - P_nb) ** 2).sum(-1)  # (S, F_e, k)
-            dot = np.abs(np.einsum("sfi,fki->sfk", quat[:, cols], Q_nb))
+            dp2 = ((p[:, cols, None, :] - p_nb) ** 2).sum(-1)  # (S, F_e, k)
+            dot = np.abs(np.einsum("sfi,fki->sfk", quat[:, cols], quat_nb))
             log_k = log_c - lin * dp2 + ang * dot
             total += weight * logsumexp(log_k, axis=-1).sum(-1)
         return total
@@ -128,8 +138,22 @@ class PoEPredictor:
             else load_physics_config()
         self.name = "poe+physics" if with_physics else "poe"
 
-    def _step_experts(self, T_world_object: np.ndarray, p_finger: np.ndarray, p_finger_next: np.ndarray,
-                      trial: Trial, T_object_patch: np.ndarray) -> StepExperts:
+    def patches(self, mesh: trimesh.Trimesh) -> np.ndarray:
+        """The environment expert's surface patches on an object (``predictors.poe.model.object_patches``)."""
+        return object_patches(mesh, self.settings)
+
+    def experts_at(self, T_world_object: np.ndarray, p_finger: np.ndarray, p_finger_next: np.ndarray, *,
+                   mesh: trimesh.Trimesh, finger: FingerGeometry, T_object_patch: np.ndarray) -> StepExperts:
+        """The experts' density of candidate motions at one pose (eq. 11, or eq. 20 without its Boltzmann
+        factor): ``experts_at(...).log_density(q, p_world_centre)``.
+
+        Args:
+            T_world_object: array, shape (4, 4), the object now.
+            p_finger, p_finger_next: array, shape (3,), the fingertip now and one step on.
+            mesh: the object's mesh.
+            finger: the finger's geometry.
+            T_object_patch: array, shape (K, 4, 4), from :meth:`patches`.
+        """
         experts, s = self.model.experts, self.settings
         frames, slots, weights = [], [], []
         if not self.with_physics:
@@ -137,7 +161,7 @@ class PoEPredictor:
             slots.append((experts["global"], *experts["global"].neighbours(c), slice(0, 1)))
             weights.append(1.0)
             frames.append(T_world_object)
-        lf = local_frames(trial.mesh, T_world_object[None], p_finger[None], _tip_radius(trial))
+        lf = local_frames(mesh, T_world_object[None], p_finger[None], contact_radius(finger))
         c = local_conditions(lf, p_finger[None], p_finger_next[None])[0]
         n = len(frames)
         slots.append((experts["local"], *experts["local"].neighbours(c), slice(n, n + 1)))
@@ -162,7 +186,7 @@ class PoEPredictor:
             array, shape (T+1, 4, 4).
         """
         s = self.settings
-        T_object_patch = surface_patches(trial.mesh, s.patches, rng=np.random.default_rng(s.patch_seed))
+        T_object_patch = self.patches(trial.mesh)
         p_object_centre = physics.p_object_centroid if physics is not None else np.asarray(trial.mesh.center_mass)
         Tf = trial.T_world_finger
         n = len(Tf)
@@ -172,7 +196,8 @@ class PoEPredictor:
         for t in range(n - 1):
             T, T_prev = out[t], out[t - 1] if t > 0 else out[0]
             c = T[:3, :3] @ p_object_centre + T[:3, 3]
-            step = self._step_experts(T, Tf[t, :3, 3], Tf[t + 1, :3, 3], trial, T_object_patch)
+            step = self.experts_at(T, Tf[t, :3, 3], Tf[t + 1, :3, 3], mesh=trial.mesh, finger=trial.finger,
+                                   T_object_patch=T_object_patch)
 
             def f(q: np.ndarray) -> np.ndarray:
                 value = step.log_density(q, c)
@@ -181,8 +206,8 @@ class PoEPredictor:
                 return value
 
             seeds = self._seeds(step, c)
-            finger_step = float(np.linalg.norm(Tf[t + 1, :3, 3] - Tf[t, :3, 3]))
-            half = np.array([s.translation_window + 2.0 * finger_step] * 3 + [s.rotation_window] * 3)
+            half = search_window(Tf[t, :3, 3], Tf[t + 1, :3, 3], translation=s.translation_window,
+                                 rotation=s.rotation_window)
             X, fx = maximise(f, q_prev, half, seeds, rng=rng, settings=s)
             if draw:
                 w = np.exp(fx - fx.max())
@@ -190,14 +215,14 @@ class PoEPredictor:
             else:
                 i = int(np.argmax(fx))
             q_prev = X[i]
-            out[t + 1] = motion_about_centre(q_prev, c) @ T
+            out[t + 1] = apply_motion_about_centre(T, q_prev, p_object_centre)
         return out
 
     def _seeds(self, step: StepExperts, c: np.ndarray) -> np.ndarray:
         """Candidates from the heaviest neighbours of the first expert (global, or local with physics)."""
         kde, index, log_w, cols = step.slots[0]
         top = np.argsort(log_w)[::-1][: self.settings.seeds]
-        return candidates_from_body_motions(kde.p[index[top]], kde.q[index[top]], step.frames[cols.start], c)
+        return candidates_from_body_motions(kde.p[index[top]], kde.quat[index[top]], step.frames[cols.start], c)
 
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
         physics = None
@@ -213,10 +238,11 @@ class PoEPredictor:
 
 def maximise(f: Any, q_start: np.ndarray, half: np.ndarray, seeds: np.ndarray, *, rng: np.random.Generator,
              settings: PoESettings) -> tuple[np.ndarray, np.ndarray]:
-    """Differential evolution (current-to-best/1/bin), vectorised over the population, maximising f.
+    """Maximise f by differential evolution (predictors/de.py) in the box ``q_start ± half``.
 
-    The box is ``q_start ± half``; zero motion, ``q_start`` and the expert seeds (clipped into the box)
-    are in the first population.
+    Half of the first population is drawn about ``q_start``; zero motion, ``q_start`` and the expert seeds
+    (clipped into the box) are in it too. The search stops when the best has gained less than ``tol`` over
+    the last ``patience`` generations.
 
     Args:
         f: maps array, shape (S, 6) to array, shape (S,).
@@ -224,38 +250,14 @@ def maximise(f: Any, q_start: np.ndarray, half: np.ndarray, seeds: np.ndarray, *
         half: array, shape (6,).
         seeds: array, shape (M, 6).
         rng: the random generator.
-        settings: population, generations, F, CR, tol.
+        settings: population, generations, F, CR, tol, patience.
 
     Returns:
         The final population, array, shape (P, 6), and its values, array, shape (P,).
     """
     P = settings.population
-    lo, hi = q_start - half, q_start + half
-    X = rng.uniform(lo, hi, size=(P, 6))
-    k = P // 2
-    X[:k] = q_start + rng.normal(scale=0.15, size=(k, 6)) * half
-    m = min(len(seeds), P - 2)
-    X[2:2 + m] = seeds[:m]
-    X = np.clip(X, lo, hi)
-    X[0], X[1] = 0.0, q_start
-    fx = f(X)
-    rows = np.arange(P)
-    history = [fx.max()]
-    for _ in range(settings.generations):
-        best = X[np.argmax(fx)]
-        r1 = (rows + rng.integers(1, P, size=P)) % P
-        r2 = (r1 + rng.integers(1, P - 1, size=P)) % P
-        r2 = np.where(r2 == rows, (r2 + 1) % P, r2)
-        r2 = np.where(r2 == r1, (r2 + 1) % P, r2)
-        V = X + settings.F * (best - X) + settings.F * (X[r1] - X[r2])
-        cross = rng.uniform(size=(P, 6)) < settings.CR
-        cross[rows, rng.integers(0, 6, size=P)] = True
-        U = np.clip(np.where(cross, V, X), lo, hi)
-        fu = f(U)
-        better = fu >= fx
-        X[better], fx[better] = U[better], fu[better]
-        history.append(fx.max())
-        # stop when the best has gained less than tol over the last `patience` generations
-        if len(history) > settings.patience and history[-1] - history[-1 - settings.patience] < settings.tol:
-            break
-    return X, fx
+    X0 = initial_population(q_start, half, size=P, near=slice(0, P // 2), rng=rng, seeds=seeds)
+    X, negative = minimise(lambda X: -f(X), X0, q_start - half, q_start + half, rng=rng, F=settings.F,
+                           CR=settings.CR, generations=settings.generations,
+                           stop=Stalled(settings.tol, settings.patience))
+    return X, -negative
