@@ -182,19 +182,6 @@ def inertial_motion_from_poses(T_I_X_t: np.ndarray, T_I_X_next: np.ndarray) -> n
     return T_I_X_next @ invert_transform(T_I_X_t)
 
 
-def body_motion_from_poses(T_I_X_t: np.ndarray, T_I_X_next: np.ndarray) -> np.ndarray:
-    """The body-frame motion from pose t to pose t+1: ``T_body = T_I_X(t)^-1 · T_I_X(t+1)``.
-
-    Args:
-        T_I_X_t: array, shape (..., 4, 4).
-        T_I_X_next: array, shape (..., 4, 4).
-
-    Returns:
-        array, shape (..., 4, 4).
-    """
-    return invert_transform(T_I_X_t) @ T_I_X_next
-
-
 def average_quaternions(quat: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
     """Weighted mean rotation (Markley et al. 2007): the top eigenvector of Σ w quat quatᵀ.
 

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy import integrate
 
 from predictors.kde import ConditionalMotionKDE, _log_quaternion_normaliser
 from predictors.se3 import quaternions_from_rotvecs

@@ -48,7 +48,7 @@ def test_body_inertial_conversions_are_inverse_and_consistent(rng):
     T_I_X, T_I_X_next = random_poses(rng, 2)
     T_in = se3.inertial_motion_from_poses(T_I_X, T_I_X_next)
     T_body = se3.body_from_inertial_motion(T_I_X, T_in)  # eq. 3
-    np.testing.assert_allclose(T_body, se3.body_motion_from_poses(T_I_X, T_I_X_next), atol=1e-12)
+    np.testing.assert_allclose(T_I_X @ T_body, T_I_X_next, atol=1e-12)
     np.testing.assert_allclose(se3.inertial_from_body_motion(T_I_X, T_body), T_in, atol=1e-12)  # eq. 4
     # T^{I,X_{t+1}} = T_in T^{I,X_t} = T^{I,X_t} T_body (section II-A)
     np.testing.assert_allclose(T_in @ T_I_X, T_I_X @ T_body, atol=1e-12)
