@@ -29,7 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         module = importlib.import_module(f"pushtrack.commands.{MODULES.get(name, name)}")
         command = module.add_parser(sub)
-        flags = {action.dest: action.option_strings[-1] for action in command._actions if action.option_strings}
+        # each option's dest → its longest spelling (``mass`` → ``--mass``), to report the library's settings
+        flags = {a.dest: max(a.option_strings, key=len) for a in command._actions if a.option_strings}
         command.set_defaults(_run=module.run, _flags=flags)
     return parser
 
