@@ -2,7 +2,7 @@
 
 This is the paper's "PhysX" role: a physics engine set up as well as a user could without the real
 object's parameters (configs/worlds/virtual.yaml: guessed friction, centre of mass at the geometric
-centre, masses weighed heavy, some bounce). The predictor reads only what DESIGN.md allows: meta.json
+centre, masses weighed heavy, some bounce). The predictor reads only what docs/design.md allows a predictor: meta.json
 (object name and mass, finger, arm base), object.obj, finger.txt and the initial object pose.
 """
 

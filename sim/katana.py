@@ -1,6 +1,6 @@
 """The Katana 6M180 (5 axes) with one rigid finger: kinematics, closed-form IK and our own URDF.
 
-Numbers from ../shared/katana.md. Zero pose: the arm stretched along the base's +x at the height of J2.
+Numbers from the Katana 6M180's published dimensions, masses and joint limits. Zero pose: the arm stretched along the base's +x at the height of J2.
 Axes at zero: J1 +z, J2 −y, J3 −y, J4 +y, J5 −x, so the tool pitch (elevation of the forearm axis) is
 q2 + q3 − q4 and a finger pointing straight down has q4 = q2 + q3 + π/2.
 

@@ -1,4 +1,4 @@
-"""Recording random push trials into a set in the trial format (DESIGN.md §A trial)."""
+"""Recording random push trials into a set in the trial format (docs/design.md, the trial format)."""
 
 from __future__ import annotations
 

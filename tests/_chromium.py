@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-# the flags that work here (REFERENCE.md)
+# the flags Debian's chromium needs to run headless in a container as root
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
          "--enable-unsafe-swiftshader"]

@@ -13,10 +13,10 @@
 n_particles: 256
 surface_fraction: 0.5    # this share of the particles lies on the mesh surface, the rest inside it
 gravity: 9.81            # |G|, m/s^2, pointing down (-z in the world)
-C_a: 1.0                 # REFERENCE.md: the authors' "momentum" constant 1
+C_a: 1.0                 # the authors' early code's "momentum" constant 1 (docs/physics.md)
 C_g: 1.0                 # G already carries |g|: the potential energy per kg
 C_f: 4.0                 # = mu * gravity with a guessed table friction mu ~ 0.4 (the real mu is unknown to us)
-C_r: 1000.0              # REFERENCE.md: the authors' penetration constant 1000
+C_r: 1000.0              # the authors' early code's penetration constant 1000 (docs/physics.md)
 kT: 0.01                 # Boltzmann temperature k*T (eq. 18): set so that --samples spread about as far as physics errs on seed-7 trials
 finger_margin: 0.003     # m: the finger is inflated by this (particles are a sample, the surface lies beyond them)
 ground_contact: 0.002    # m: particles this close to the table count as in contact (V_f)

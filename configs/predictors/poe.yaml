@@ -6,7 +6,7 @@ contact_distance: 0.006 # m: patches at most this high above the table are envir
 fit_samples: 600        # leave-one-out bandwidth fit on this many random samples per expert
 max_samples: 60000      # at most this many training samples kept per expert
 sigma_p_min: 5.0e-4     # m: smallest position bandwidth; with ang_max the finest kernel the authors used
-                        # (REFERENCE.md: 0.0005 m, 2000). Simulated pushes are deterministic, so leave-one-out
+                        # (the authors' code: 0.0005 m, 2000; docs/poe.md). Simulated pushes are deterministic, so leave-one-out
                         # alone would shrink the kernels to the data's resolution and the rollout, which
                         # leaves the training states, would find no support.
 ang_max: 2000           # largest quaternion concentration (angle sigma about 2/sqrt(ang) = 0.045 rad)

@@ -1,4 +1,4 @@
-# The reference world: its recordings play the part of real observations (DESIGN.md §The two worlds).
+# The reference world: its recordings play the part of real observations (docs/design.md, the two worlds).
 #
 # Friction and restitution in Bullet are products of the two bodies' coefficients, so the objects carry
 # 1.0 and the table and the finger carry the pair values below.

@@ -1,4 +1,4 @@
-"""The trial format (DESIGN.md §A trial): the one reader and validator for every part of pushtrack.
+"""The trial format (docs/design.md, the trial format): the one reader and validator for every part of pushtrack.
 
 A trial is a directory with meta.json, object.obj, finger.txt, object.txt and optionally joints.txt and
 video.mp4. A predictor may read the meta, the mesh, the finger and only the *initial* object pose;

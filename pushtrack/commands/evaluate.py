@@ -25,7 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | None = None) -> dict:
-    """Predict and score trials; the report of DESIGN.md's ``evaluate --json`` contract.
+    """Predict and score trials; the report of ``evaluate --json`` (docs/design.md, the command line).
 
     Args:
         paths: trial directories.

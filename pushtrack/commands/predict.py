@@ -1,4 +1,4 @@
-"""``pushtrack predict``: open-loop prediction of one trial (DESIGN.md §Predictions and tracks)."""
+"""``pushtrack predict``: open-loop prediction of one trial (docs/design.md, other files)."""
 
 from __future__ import annotations
 
