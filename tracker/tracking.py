@@ -195,11 +195,11 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         return ConstantVelocityMotion(np.asarray(mesh.center_mass), sigma_translation=walk.sigma_translation,
                                       sigma_rotation=walk.sigma_rotation)
     if kind not in ("physics", "poe"):
-        raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {kind!r}")
+        raise BadInput("motion", f"must be one of {', '.join(MOTIONS)}, got {kind!r}")
     if kind == "physics" and model is not None:
-        raise BadInput("--model", "only --motion poe takes a model")
+        raise BadInput("model", "only the poe motion model takes learned experts")
     if kind == "poe" and model is None:
-        raise BadInput("--model", "--motion poe needs the learned experts (train them with pushtrack learn)")
+        raise BadInput("model", "the poe motion model needs the learned experts (train them with pushtrack learn)")
     from predictors.physics import PhysicsExpert, load_physics_config
 
     m = s.motion

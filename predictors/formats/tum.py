@@ -73,10 +73,10 @@ def format_tum(t: np.ndarray, T: np.ndarray, *, header: str | None = None) -> st
     T = np.asarray(T, dtype=float)
     if not np.all(np.isfinite(T)):
         raise ValueError("refusing to write a trajectory with NaN or infinite values")
-    p, q = pq_from_transform(T)
+    p, quat = pq_from_transform(T)
     lines = [f"# {header}"] if header else []
-    for ti, pi, qi in zip(np.asarray(t, dtype=float), p, q):
-        lines.append(" ".join(f"{v:.9g}" for v in (ti, *pi, *qi)))
+    for ti, pi, quat_i in zip(np.asarray(t, dtype=float), p, quat):
+        lines.append(" ".join(f"{v:.9g}" for v in (ti, *pi, *quat_i)))
     return "\n".join(lines) + "\n"
 
 

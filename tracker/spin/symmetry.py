@@ -96,8 +96,8 @@ def spin_between(T_world_a: np.ndarray, T_world_b: np.ndarray, axis: np.ndarray)
         pose b's spin.
     """
     R_a_b = np.swapaxes(T_world_a[:, :3, :3], -1, -2) @ T_world_b[:, :3, :3]
-    q = Rotation.from_matrix(R_a_b).as_quat()  # (x, y, z, w)
-    twist = 2.0 * np.arctan2(q[:, :3] @ np.asarray(axis, dtype=float), q[:, 3])
+    quat = Rotation.from_matrix(R_a_b).as_quat()  # (x, y, z, w)
+    twist = 2.0 * np.arctan2(quat[:, :3] @ np.asarray(axis, dtype=float), quat[:, 3])
     return (twist + np.pi) % (2.0 * np.pi) - np.pi
 
 
