@@ -1,6 +1,7 @@
 """Tracking accuracy (issue 5): E_t (eq. 21) of ``pushtrack track`` against ground truth, per set.
 
-    python bench/track_accuracy.py SET... [--particles 200] [--motion physics] [--dropout 40 70] [--jobs 2]
+    python bench/track_accuracy.py SET... [--particles 200] [--motion physics] [--dropout 40 70] [--jobs N]
+        [--scheduler ADDRESS]
 
 For each set (a directory of trials with video) prints the mean E_t over all frames and trials, the worst
 frame, and how many trials were never lost (E_t < 2 cm at every frame). For a rotationally symmetric
@@ -15,15 +16,24 @@ from __future__ import annotations
 
 import argparse
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from pushtrack.commands._sweep_options import add_sweep_options, open_sweep
+
 LOST = 0.02  # metres
 
 
-def track_one(path: str, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
+def track_one(trial_data, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
+    """A piece: track one trial (its files, as data) and score the track."""
+    from predictors.sweep import unpacked
+
+    with unpacked(trial_data) as path:
+        return _track_one(path, particles, motion, seed, dropout)
+
+
+def _track_one(path, particles: int, motion: str, seed: int, dropout: tuple[int, int] | None) -> dict:
     from predictors.metrics import errors_and_ranges, metric_points
     from predictors.formats.trial import load_trial
     from tracker.settings import load_tracking_settings
@@ -64,11 +74,12 @@ def main() -> int:
     parser.add_argument("--motion", default="physics")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--dropout", type=int, nargs=2, default=None, metavar=("A", "B"))
-    parser.add_argument("--jobs", type=int, default=2)
+    add_sweep_options(parser)
     args = parser.parse_args()
     from predictors.errors import BadInput
     from predictors.formats.trial import trial_dirs
-    from pushtrack.progress import collect
+    from predictors.sweep import Piece, pack_directory
+    from pushtrack.progress import Progress
 
     try:
         sets = {s: [str(p) for p in trial_dirs(s)] for s in args.sets}
@@ -79,12 +90,13 @@ def main() -> int:
     print(f"motion={args.motion} particles={args.particles} seed={args.seed} dropout={dropout}")
     print(f"{'set':<28} {'trials':>6} {'mean E_t (mm)':>14} {'worst E_t (mm)':>15} {'never lost':>11}"
           + (f" {'E_t at ' + str(dropout[1]) + ' (mm)':>16}" if dropout else ""))
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    with open_sweep(args) as sweep:
         for s, paths in sets.items():
             try:
-                results = collect(pool.map(track_one, paths, [args.particles] * len(paths),
-                                           [args.motion] * len(paths), [args.seed] * len(paths),
-                                           [dropout] * len(paths)), len(paths), f"track {Path(s).name}")
+                pieces = [Piece(f"track {p}", track_one, (pack_directory(p), args.particles, args.motion, args.seed,
+                                                          dropout)) for p in paths]
+                with Progress(len(paths), f"track {Path(s).name}") as bar:
+                    results = sweep.run(pieces, on_done=lambda i, piece, r: bar.advance(note=Path(paths[i]).name))
             except BadInput as exc:  # a trial that will not load: say which, as the CLI does
                 print(f"track_accuracy: {exc}", file=sys.stderr)
                 return 2

@@ -1,4 +1,4 @@
-# pushtrack experiment fig9 / transfer (tracker/fig9.py). Command-line options override these.
+# pushtrack experiment fig9 / transfer (pushtrack/experiments/fig9.py). Command-line options override these.
 objects: [box]            # fig9: one run of K-fold cross-validation per object
 trials: 40                # real-world trials per object (and as many virtual-world ones, same push plans)
 folds: 10                 # section IV-B: 10-fold cross-validation
@@ -10,3 +10,4 @@ transfer_train: [box, cylinder]
 transfer_test: [polyflap, tallbox]
 transfer_train_trials: 30 # real trials per training object
 transfer_test_trials: 15  # real trials per test object
+scene: null               # a scene YAML for the recorded trials (relative to the working directory); null: configs/scene.yaml

@@ -1,8 +1,10 @@
 """The ``pushtrack`` command line: subcommands, exit statuses and one-line errors.
 
-Exit status: 0 done; 2 bad input (one line on stderr naming the file and the problem, no traceback);
-1 an internal failure. Bad input that the library reports by a setting's name (``BadInput("mass", ...)``)
-is reported by the command's flag for it (``--mass``) when the command has one of that name.
+Exit status: 0 done; 2 bad input (one line on stderr naming the file and the problem, no traceback, also
+when a piece of a sweep met it on a cluster's worker); 1 an internal failure (a piece of a sweep that failed
+is named, with the worker's traceback). Bad input that the library reports by a setting's name
+(``BadInput("mass", ...)``) is reported by the command's flag for it (``--mass``) when the command has one of
+that name.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from predictors.errors import BadInput
+    from predictors.sweep import PieceFailed
 
     args = build_parser().parse_args(argv)
     try:
@@ -45,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         where = args._flags.get(exc.where, exc.where)
         print(f"pushtrack {args.command}: error: {where}: {exc.problem}", file=sys.stderr)
         return 2
+    except PieceFailed as exc:
+        print(f"{exc.remote_traceback.rstrip()}\npushtrack {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"pushtrack {args.command}: interrupted", file=sys.stderr)
         return 130

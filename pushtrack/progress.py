@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterable
-from typing import TextIO, TypeVar
-
-T = TypeVar("T")
+from typing import TextIO
 
 
 class Progress:
@@ -59,19 +56,3 @@ class Progress:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def collect(items: Iterable[T], total: int, label: str) -> list[T]:
-    """Gather ``items`` (e.g. a process pool's ``map``) into a list, advancing a :class:`Progress` per item.
-
-    Args:
-        items: the work's results, yielded as each is done.
-        total: how many there will be.
-        label: what is being done.
-    """
-    out = []
-    with Progress(total, label) as progress:
-        for item in items:
-            out.append(item)
-            progress.advance()
-    return out

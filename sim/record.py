@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from predictors.io import atomic_directory
+from predictors.sweep import DirectoryData, Piece, Sweep, pack_directory, write_directory
 from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry, write_trial_files
 from sim import katana
@@ -117,13 +117,57 @@ def check_output_dir(out: str | os.PathLike) -> Path:
     return out
 
 
+def record_trial(obj: ObjectSpec, world: WorldProfile, cfg: dict, *, seed: int, index: int,
+                 video: bool) -> DirectoryData:
+    """Simulate trial ``index`` of a set and return its files as data (one piece of :func:`record_set`).
+
+    Trial i draws from ``default_rng(SeedSequence(seed, spawn_key=(i,)))`` in a scene of its own, so it is
+    the same trial whichever process, machine or set records it.
+
+    Raises:
+        RuntimeError: every drawn push touched the object before it started.
+    """
+    with PushScene(world, obj, cfg) as scene:
+        finger = FingerGeometry(shape="sphere_rod", tip_radius=scene.finger.tip_radius,
+                                rod_radius=scene.finger.rod_radius, rod_length=scene.finger.rod_length)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+        for _ in range(int(cfg["push"]["max_draws"])):
+            plan = sample_push(rng, obj, cfg, scene.finger, base_xyz=np.asarray(cfg["arm"]["base_xyz"]))
+            recording = simulate_push(scene, plan, video=video)
+            if recording is not None:
+                break
+        else:
+            raise RuntimeError(f"trial {index}: every drawn push touched the object before starting")
+        meta = {
+            "dt": 1.0 / cfg["trial"]["rate_hz"], "steps": int(cfg["trial"]["steps"]),
+            "world": world.name, "seed": int(seed), "trial_index": index,
+            "object": {"name": obj.name, "mesh": "object.obj", "mass": obj.mass,
+                       "color": list(obj.color), "source": obj.source},
+            "finger": finger.to_meta(),
+            "arm": {"model": "katana_6m180", "base_xyz": list(cfg["arm"]["base_xyz"]),
+                    "joints": list(katana.JOINT_NAMES)},
+            "push": {**plan.to_meta(), "finger_tracking_error_max": recording.tracking_error},
+        }
+        if video:
+            meta["camera"] = scene.camera.to_meta()
+            meta["video"] = "video.mp4"
+    with tempfile.TemporaryDirectory(prefix="pushtrack-record-") as tmp:
+        folder = Path(tmp) / f"trial_{index:04d}"
+        folder.mkdir()
+        write_trial_files(folder, meta=meta, t=recording.t, T_world_finger=recording.T_world_finger,
+                          T_world_object=recording.T_world_object, mesh=obj.mesh, joints=recording.joints)
+        if video:
+            write_video(folder / "video.mp4", recording.frames, fps=cfg["trial"]["rate_hz"])
+        return pack_directory(folder)
+
+
 def record_set(out: str | os.PathLike, obj: ObjectSpec, world: WorldProfile, cfg: dict, *, trials: int,
                seed: int, video: bool = True, on_trial: Callable[[int, Path], None] | None = None,
-               first_index: int = 0) -> list[Path]:
+               first_index: int = 0, sweep: Sweep | None = None) -> list[Path]:
     """Simulate ``trials`` random pushes and write each as ``OUT/trial_NNNN`` atomically.
 
-    Trial i draws from ``default_rng(SeedSequence(seed, spawn_key=(i,)))``, so it is reproducible on its
-    own and identical across worlds up to the physics.
+    Each trial is a piece of a sweep (:func:`record_trial`), recorded wherever ``sweep`` runs its pieces
+    and written here as it arrives; trial i is the same trial however the set is recorded.
 
     Args:
         out: the set's directory.
@@ -133,48 +177,31 @@ def record_set(out: str | os.PathLike, obj: ObjectSpec, world: WorldProfile, cfg
         trials: how many.
         seed: the seed.
         video: render the camera and write video.mp4.
-        on_trial: called with (index, path) after each trial is written.
+        on_trial: called with (index, path) after each trial is written, in the order they finish.
         first_index: the index of the first trial (to extend a set).
+        sweep: where the trials are recorded (default: in this process, one after another).
 
     Returns:
-        The trial directories.
+        The trial directories, in index order.
     """
     if trials < 1:
         raise BadInput("trials", f"must be at least 1, got {trials}")
     out = check_output_dir(out)
-    written = []
-    with PushScene(world, obj, cfg) as scene:
-        finger = FingerGeometry(shape="sphere_rod", tip_radius=scene.finger.tip_radius,
-                                rod_radius=scene.finger.rod_radius, rod_length=scene.finger.rod_length)
-        for index in range(first_index, first_index + trials):
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-            for _ in range(int(cfg["push"]["max_draws"])):
-                plan = sample_push(rng, obj, cfg, scene.finger, base_xyz=np.asarray(cfg["arm"]["base_xyz"]))
-                recording = simulate_push(scene, plan, video=video)
-                if recording is not None:
-                    break
-            else:
-                raise RuntimeError(f"trial {index}: every drawn push touched the object before starting")
-            path = out / f"trial_{index:04d}"
-            meta = {
-                "dt": 1.0 / cfg["trial"]["rate_hz"], "steps": int(cfg["trial"]["steps"]),
-                "world": world.name, "seed": int(seed), "trial_index": index,
-                "object": {"name": obj.name, "mesh": "object.obj", "mass": obj.mass,
-                           "color": list(obj.color), "source": obj.source},
-                "finger": finger.to_meta(),
-                "arm": {"model": "katana_6m180", "base_xyz": list(cfg["arm"]["base_xyz"]),
-                        "joints": list(katana.JOINT_NAMES)},
-                "push": {**plan.to_meta(), "finger_tracking_error_max": recording.tracking_error},
-            }
-            if video:
-                meta["camera"] = scene.camera.to_meta()
-                meta["video"] = "video.mp4"
-            with atomic_directory(path) as tmp:
-                write_trial_files(tmp, meta=meta, t=recording.t, T_world_finger=recording.T_world_finger,
-                                  T_world_object=recording.T_world_object, mesh=obj.mesh, joints=recording.joints)
-                if video:
-                    write_video(tmp / "video.mp4", recording.frames, fps=cfg["trial"]["rate_hz"])
-            written.append(path)
-            if on_trial is not None:
-                on_trial(index, path)
-    return written
+    indices = range(first_index, first_index + trials)
+    pieces = [Piece(f"record {obj.name} ({world.name}) trial_{index:04d}", _record_piece,
+                    (obj, world, cfg, seed, index, video)) for index in indices]
+
+    def write(i: int, piece: Piece, data: DirectoryData) -> None:
+        path = write_directory(data, out / data.name)
+        if on_trial is not None:
+            on_trial(indices[i], path)
+
+    sweep = sweep if sweep is not None else Sweep(jobs=1)
+    sweep.run(pieces, on_done=write)
+    return [out / f"trial_{index:04d}" for index in indices]
+
+
+def _record_piece(obj: ObjectSpec, world: WorldProfile, cfg: dict, seed: int, index: int,
+                  video: bool) -> DirectoryData:
+    """:func:`record_trial` with positional arguments, as a sweep calls its pieces."""
+    return record_trial(obj, world, cfg, seed=seed, index=index, video=video)

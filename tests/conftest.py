@@ -64,6 +64,17 @@ def truncate_trial(src: Path, dst: Path, steps: int, *, keep_video: bool = False
 
 
 @pytest.fixture(scope="session")
+def short_video_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Four real-world box trials (seed 21) cut to their first 24 steps, video included: bootstrap's input."""
+    full = record_set(tmp_path_factory.mktemp("full"), load_object("box"), load_world("real"), load_scene_config(),
+                      trials=4, seed=21)
+    out = tmp_path_factory.mktemp("short_video_set")
+    for path in full:
+        truncate_trial(path, out / path.name, 24, keep_video=True)
+    return out
+
+
+@pytest.fixture(scope="session")
 def box_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A full 150-step real-world box trial without video (seed 1)."""
     out = tmp_path_factory.mktemp("box_set")

@@ -79,11 +79,3 @@ def test_progress_logs_tenths_when_not_a_terminal():
     lines = stream.getvalue().splitlines()
     # the first item done, then each tenth
     assert len(lines) == 11 and lines[-1].startswith("work [") and "20/20" in lines[-1]
-
-
-def test_collect_keeps_the_order_and_counts_each_item(capsys):
-    from pushtrack.progress import collect
-
-    assert collect((k * k for k in range(5)), 5, "squares") == [0, 1, 4, 9, 16]
-    lines = capsys.readouterr().err.splitlines()
-    assert lines[-1].startswith("squares [") and "5/5" in lines[-1]

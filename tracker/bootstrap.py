@@ -9,7 +9,9 @@ truth.
 
 Every piece of work is one file written atomically and skipped when it already exists, so a killed run
 resumes where it stopped, and each piece draws from its own seed (``SeedSequence(seed, spawn_key=...)``),
-so a resumed run gives the same files as an uninterrupted one. A trial's tracks share one seed across the
+so a resumed run gives the same files as an uninterrupted one. The pieces are a sweep
+(predictors.sweep): they run in this process, in local worker processes or on a Dask cluster, get the
+trials and models as data and return their tracks and predictions as data, which this process writes. A trial's tracks share one seed across the
 rounds (common random numbers), so the rounds compare their motion models on the same draws.
 
 Layout of OUT::
@@ -27,7 +29,9 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +43,7 @@ from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points, score_set, score_trial
 from predictors.formats.trial import Trial, load_trial, trial_dirs, write_trial_files
 from predictors.formats.tum import read_tum, write_tum
+from predictors.sweep import DirectoryData, Piece, Shared, Sweep, pack_directory, unpacked, write_directory
 
 FORMAT = "pushtrack-bootstrap/2"  # 2: common random numbers across rounds
 # the pieces of work, for per-piece seeds
@@ -54,14 +59,12 @@ class BootstrapOptions:
         holdout: how many of the set's last trials are held out.
         particles: particles of the tracking filter.
         seed: the run's seed.
-        jobs: worker processes for the tracks and predictions (results do not depend on it).
     """
 
     rounds: int
     holdout: int
     particles: int
     seed: int
-    jobs: int = 1
 
 
 def _rng(seed: int, *key: int) -> np.random.Generator:
@@ -80,6 +83,7 @@ class Bootstrap:
         out: the run's directory.
         options: what to do.
         on_progress: called with (done, total, note) as pieces of work finish.
+        sweep: where the pieces run (default: in this process); the files do not depend on it.
 
     Raises:
         BadInput: no trials, trials without video or ground truth, too few trials for the hold-out, or an OUT
@@ -87,17 +91,17 @@ class Bootstrap:
     """
 
     def __init__(self, set_path: str | os.PathLike, out: str | os.PathLike, options: BootstrapOptions, *,
-                 on_progress: Callable[[int, int, str], None] | None = None) -> None:
+                 on_progress: Callable[[int, int, str], None] | None = None, sweep: Sweep | None = None) -> None:
         self.out = Path(out)
         self.options = options
         self.on_progress = on_progress
+        self.sweep = sweep if sweep is not None else Sweep(jobs=1)
+        self._shared: dict[Path, Shared] = {}
         paths = trial_dirs(set_path)
         if options.rounds < 0:
             raise BadInput("rounds", f"must be at least 0, got {options.rounds}")
         if options.particles < 1:
             raise BadInput("particles", f"must be at least 1, got {options.particles}")
-        if options.jobs < 1:
-            raise BadInput("jobs", f"must be at least 1, got {options.jobs}")
         if not 1 <= options.holdout <= len(paths) - 2:
             raise BadInput("holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
                                       f" got {options.holdout}")
@@ -144,28 +148,38 @@ class Bootstrap:
 
     # -- pieces of work ---------------------------------------------------------------------------------
 
-    def _run(self, pieces: list[tuple[str, Callable[..., None], tuple]]) -> None:
-        """Do independent pieces of work (``(note, function, arguments)``), in worker processes with jobs > 1."""
-        if self.options.jobs <= 1 or len(pieces) <= 1:
-            for note, fn, args in pieces:
-                fn(*args)
-                self._advance(note)
-            return
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+    def _trial(self, trial: Trial) -> Shared:
+        """The trial's files (video included), sent to the cluster once for the whole run."""
+        if trial.path not in self._shared:
+            self._shared[trial.path] = self.sweep.share(pack_directory(trial.path))
+        return self._shared[trial.path]
 
-        with ProcessPoolExecutor(max_workers=self.options.jobs) as pool:
-            futures = {pool.submit(fn, *args): note for note, fn, args in pieces}
-            for future in as_completed(futures):
-                future.result()
-                self._advance(futures[future])
+    def _run(self, pieces: list[tuple[Piece, Path, Callable[[Path, Any], None]]]) -> None:
+        """Do the pieces of work whose output file does not exist yet, and write each output here.
 
-    def _learn(self, sources: list[Path], dest: Path, round_: int) -> None:
+        Args:
+            pieces: (the piece, its output, a function writing the piece's result to that output).
+        """
+        todo = []
+        for piece, dest, write in pieces:
+            if (dest / "meta.json" if write is _write_trial else dest).is_file():
+                self._advance(f"{piece.name} (done before)")
+            else:
+                todo.append((piece, dest, write))
+
+        def done(i: int, piece: Piece, result: Any) -> None:
+            _, dest, write = todo[i]
+            write(dest, result)
+            self._advance(piece.name)
+
+        self.sweep.run([piece for piece, _, _ in todo], on_done=done)
+
+    def _learn(self, trials: list[Shared], dest: Path, round_: int) -> None:
         if dest.is_file():
             return
-        from predictors.poe import load_poe_settings, train
-
-        trials = [load_trial(p) for p in sources]
-        train(trials, rng=_rng(self.options.seed, _LEARN, round_), settings=load_poe_settings()).save(dest)
+        [model] = self.sweep.run([Piece(f"round {round_}: learn", _learn, (trials, self.options.seed, round_))])
+        with atomic_path(dest) as tmp:
+            tmp.write_bytes(model)
 
     # -- scores -----------------------------------------------------------------------------------------
 
@@ -203,25 +217,25 @@ class Bootstrap:
         if round_ >= 1:
             model = folder / "model.npz"
             previous = self.out / f"round_{round_ - 1}" / "tracks"
-            self._learn([previous / t.name for t in self.train], model, round_)
+            self._learn(self.sweep.share_each([pack_directory(previous / t.name) for t in self.train]), model, round_)
             self._advance(f"round {round_}: learned from round {round_ - 1}'s tracks")
         seed, particles = self.options.seed, self.options.particles
-        model_arg = None if model is None else str(model)
-        pieces: list[tuple[str, Callable[..., None], tuple]] = [
-            (f"round {round_}: tracked {trial.name}", _track_as_trial,
-             (str(trial.path), seed, i, round_, particles, model_arg, str(folder / "tracks" / trial.name)))
-            for i, trial in enumerate(self.train)]
-        holdout = folder / "holdout"
+        model_arg = None if model is None else self.sweep.share(model.read_bytes())
+        tracks, holdout = folder / "tracks", folder / "holdout"
         holdout.mkdir(parents=True, exist_ok=True)
+        pieces = [(Piece(f"round {round_}: tracked {trial.name}", _track_as_trial,
+                         (self._trial(trial), seed, i, round_, particles, model_arg)),
+                   tracks / trial.name, _write_trial)
+                  for i, trial in enumerate(self.train)]
         names = ["physics"] if model is None else ["poe+physics", "poe"]
         for i, trial in enumerate(self.holdout, start=len(self.train)):
-            pieces.append((f"round {round_}: tracked held-out {trial.name}", _track_held_out,
-                           (str(trial.path), seed, i, round_, particles, model_arg,
-                            str(holdout / f"{trial.name}.track.txt"))))
+            pieces.append((Piece(f"round {round_}: tracked held-out {trial.name}", _track_held_out,
+                                 (self._trial(trial), seed, i, round_, particles, model_arg)),
+                           holdout / f"{trial.name}.track.txt", _tum_writer(trial, f"track, round {round_}")))
             for name in names:
-                pieces.append((f"round {round_}: {name} predicted {trial.name}", _predict,
-                               (str(trial.path), seed, i, round_, name, model_arg,
-                                str(holdout / f"{trial.name}.{name}.txt"))))
+                pieces.append((Piece(f"round {round_}: {name} predicted {trial.name}", _predict,
+                                     (self._trial(trial), seed, i, round_, name, model_arg)),
+                               holdout / f"{trial.name}.{name}.txt", _tum_writer(trial, f"{name}, round {round_}")))
         self._run(pieces)
         report = {"round": round_, "motion": "physics" if model is None else "poe+physics",
                   "prediction": self._prediction_scores(holdout, names[0]),
@@ -241,12 +255,13 @@ class Bootstrap:
             self._done += 1 + 2 * len(self.holdout)
             return done
         model = folder / "model.npz"
-        self._learn([t.path for t in self.train], model, 10_000)
+        self._learn([self._trial(t) for t in self.train], model, 10_000)
         self._advance("reference: learned from ground truth")
         (folder / "holdout").mkdir(parents=True, exist_ok=True)
-        self._run([(f"reference: {name} predicted {trial.name}", _predict,
-                    (str(trial.path), self.options.seed, i, 10_000, name, str(model),
-                     str(folder / "holdout" / f"{trial.name}.{name}.txt")))
+        model_arg = self.sweep.share(model.read_bytes())
+        self._run([(Piece(f"reference: {name} predicted {trial.name}", _predict,
+                          (self._trial(trial), self.options.seed, i, 10_000, name, model_arg)),
+                    folder / "holdout" / f"{trial.name}.{name}.txt", _tum_writer(trial, f"{name}, round 10000"))
                    for i, trial in enumerate(self.holdout, start=len(self.train)) for name in ("poe+physics", "poe")])
         report = {"trained_on": "ground truth of the training trials",
                   "prediction": self._prediction_scores(folder / "holdout", "poe+physics"),
@@ -282,7 +297,7 @@ class Bootstrap:
         return report
 
 
-# -- pieces of work, as module functions so that worker processes can run them ----------------------------
+# -- pieces of work, as module functions that a worker imports; they get data and return data ---------------
 
 
 def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, model: str | None) -> np.ndarray:
@@ -305,43 +320,73 @@ def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, mod
     return result.T_world_object
 
 
-def _track_as_trial(trial_path: str, seed: int, index: int, round_: int, particles: int, model: str | None,
-                    dest: str) -> None:
+@contextmanager
+def _unpacked(trial: DirectoryData, model: bytes | None) -> Iterator[tuple[Trial, str | None]]:
+    """The trial, loaded from its files written into a private directory, and the model's file there."""
+    with unpacked(trial) as path:
+        model_path = None
+        if model is not None:
+            model_path = str(path.parent / "model.npz")
+            Path(model_path).write_bytes(model)
+        yield load_trial(path), model_path
+
+
+def _track_as_trial(trial_data: DirectoryData, seed: int, index: int, round_: int, particles: int,
+                    model: bytes | None) -> DirectoryData:
     """A copy of a training trial whose object.txt is the track: training data that is not ground truth."""
-    dest_path = Path(dest)
-    if (dest_path / "meta.json").is_file():
-        return
-    trial = load_trial(trial_path)
-    T = _track(trial, seed, index, round_, particles, model)
-    meta = {k: v for k, v in trial.meta.items() if k not in ("format", "video", "camera")}
-    meta["object_source"] = {"kind": "track", "round": round_, "particles": particles,
-                             "motion": "physics" if model is None else "poe+physics"}
-    with atomic_directory(dest_path) as tmp:
-        write_trial_files(tmp, meta=meta, t=trial.t, T_world_finger=trial.T_world_finger, T_world_object=T,
-                          mesh=trial.mesh, joints=trial.joints)
+    with _unpacked(trial_data, model) as (trial, model_path):
+        T = _track(trial, seed, index, round_, particles, model_path)
+        meta = {k: v for k, v in trial.meta.items() if k not in ("format", "video", "camera")}
+        meta["object_source"] = {"kind": "track", "round": round_, "particles": particles,
+                                 "motion": "physics" if model is None else "poe+physics"}
+        with tempfile.TemporaryDirectory(prefix="pushtrack-track-") as tmp:
+            folder = Path(tmp) / trial.name
+            folder.mkdir()
+            write_trial_files(folder, meta=meta, t=trial.t, T_world_finger=trial.T_world_finger, T_world_object=T,
+                              mesh=trial.mesh, joints=trial.joints)
+            return pack_directory(folder)
 
 
-def _track_held_out(trial_path: str, seed: int, index: int, round_: int, particles: int, model: str | None,
-                    dest: str) -> None:
-    if Path(dest).is_file():
-        return
-    trial = load_trial(trial_path)
-    write_tum(dest, trial.t, _track(trial, seed, index, round_, particles, model),
-              header=f"pushtrack bootstrap: track, round {round_}")
+def _track_held_out(trial_data: DirectoryData, seed: int, index: int, round_: int, particles: int,
+                    model: bytes | None) -> np.ndarray:
+    """The held-out trial's track, array, shape (T+1, 4, 4)."""
+    with _unpacked(trial_data, model) as (trial, model_path):
+        return _track(trial, seed, index, round_, particles, model_path)
 
 
-def _predict(trial_path: str, seed: int, index: int, round_: int, name: str, model: str | None, dest: str) -> None:
-    if Path(dest).is_file():
-        return
+def _predict(trial_data: DirectoryData, seed: int, index: int, round_: int, name: str,
+             model: bytes | None) -> np.ndarray:
+    """The held-out trial's open-loop prediction, array, shape (T+1, 4, 4)."""
     from predictors.poe import PoEModel, PoEPredictor
     from predictors.rollout import PhysicsPredictor
 
-    trial = load_trial(trial_path)
-    predictor = PhysicsPredictor() if model is None else PoEPredictor(PoEModel.load(model),
-                                                                      with_physics=name.endswith("physics"))
-    kind = {"physics": 0, "poe": 1, "poe+physics": 2}[name]
-    prediction = predictor.predict(trial, rng=_rng(seed, _PREDICT, round_, index, kind))
-    write_tum(dest, trial.t, prediction.T_world_object, header=f"pushtrack bootstrap: {name}, round {round_}")
+    with _unpacked(trial_data, model) as (trial, model_path):
+        predictor = PhysicsPredictor() if model is None else PoEPredictor(PoEModel.load(model_path),
+                                                                          with_physics=name.endswith("physics"))
+        kind = {"physics": 0, "poe": 1, "poe+physics": 2}[name]
+        return predictor.predict(trial, rng=_rng(seed, _PREDICT, round_, index, kind)).T_world_object
+
+
+def _learn(trials: list[DirectoryData], seed: int, round_: int) -> bytes:
+    """The experts learned from the trials (tracks, or the ground truth), as the .npz file's bytes."""
+    from predictors.poe import load_poe_settings, train
+
+    with tempfile.TemporaryDirectory(prefix="pushtrack-learn-") as tmp, ExitStack() as stack:
+        loaded = [load_trial(stack.enter_context(unpacked(t))) for t in trials]
+        path = Path(tmp) / "model.npz"
+        train(loaded, rng=_rng(seed, _LEARN, round_), settings=load_poe_settings()).save(path)
+        return path.read_bytes()
+
+
+def _write_trial(dest: Path, data: DirectoryData) -> None:
+    write_directory(data, dest)
+
+
+def _tum_writer(trial: Trial, what: str) -> Callable[[Path, np.ndarray], None]:
+    def write(dest: Path, T: np.ndarray) -> None:
+        write_tum(dest, trial.t, T, header=f"pushtrack bootstrap: {what}")
+
+    return write
 
 
 def plot_bootstrap(report: dict[str, Any], path: Path) -> None:

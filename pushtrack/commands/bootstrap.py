@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from pushtrack.commands._sweep_options import add_sweep_options, open_sweep
+
 HELP = "closed-loop tracking with bootstrap learning"
 
 
@@ -16,17 +18,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " each round the held-out trials (the set's last K) measure open-loop prediction E_av and E_f with"
             " and without physics, and tracking E_t; the same experts trained on the training trials' ground"
             " truth are the reference. Writes each round's model and tracks, DIR/bootstrap.json and"
-            " DIR/bootstrap.png. Killed and run again with the same arguments, it resumes where it stopped."))
+            " DIR/bootstrap.png. Killed and run again with the same arguments, it resumes where it stopped, on"
+            " whichever cluster."))
     p.add_argument("set", metavar="SET", help="a set of trials with video (pushtrack record)")
     p.add_argument("--rounds", type=int, required=True, metavar="R", help="learning rounds after round 0")
     p.add_argument("--holdout", type=int, default=None, metavar="K",
                    help="hold out the set's last K trials (default: a fifth, at least 1)")
     p.add_argument("--particles", type=int, default=200, metavar="N", help="tracking particles (default: 200)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--jobs", type=int, default=1, metavar="J",
-                   help="worker processes for the tracks and predictions; the results do not depend on it"
-                        " (default: 1)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run's directory")
+    add_sweep_options(p)
     return p
 
 
@@ -44,15 +45,15 @@ def run(args: argparse.Namespace) -> int:
             bar = Progress(total, "bootstrap")
         bar.advance(done - bar.done, note=note)
 
-    run_ = Bootstrap(args.set, args.out, BootstrapOptions(rounds=args.rounds, holdout=holdout,
-                                                          particles=args.particles, seed=args.seed,
-                                                          jobs=args.jobs),
-                     on_progress=progress)
-    try:
-        report = run_.run()
-    finally:
-        if bar is not None:
-            bar.close()
+    with open_sweep(args) as sweep:
+        run_ = Bootstrap(args.set, args.out, BootstrapOptions(rounds=args.rounds, holdout=holdout,
+                                                              particles=args.particles, seed=args.seed),
+                         on_progress=progress, sweep=sweep)
+        try:
+            report = run_.run()
+        finally:
+            if bar is not None:
+                bar.close()
     def number(value: float | None) -> str:
         return "    n/a" if value is None else f"{value:>7.3f}"
 

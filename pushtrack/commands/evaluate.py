@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from pushtrack.commands._predictor_options import add_predictor_options
+from pushtrack.commands._sweep_options import add_sweep_options, open_sweep
 
 HELP = "E_av and E_f of a predictor over trials"
 
@@ -21,10 +22,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--json", default=None, metavar="R.json", help="also write the report as JSON")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--quiet", action="store_true", help="print only the summary, not every trial")
+    add_sweep_options(p)
     return p
 
 
-def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | None = None) -> dict:
+def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | None = None,
+                    sweep=None) -> dict:
     """Predict and score trials; the report of ``evaluate --json`` (docs/design.md, the command line).
 
     Args:
@@ -32,39 +35,41 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
         predictor: a :class:`predictors.predictor.Predictor`.
         seed: trial i is predicted with ``default_rng([seed, i])``.
         progress_label: draw a progress bar on stderr with this label (None: no bar).
+        sweep: where the trials are predicted, one piece each (a :class:`predictors.sweep.Sweep`; default:
+            in this process). The report does not depend on it, but for its timing fields.
 
     Returns:
         ``{"predictor", "n_trials", "n_scored", "n_unmoved", "E_av", "E_f", "seconds_per_trial"`` (wall clock),
         ``"cpu_seconds_per_trial", "per_trial"}``.
     """
-    import time
-
-    import numpy as np
-
-    from predictors.metrics import metric_points, score_set, score_trial
     from predictors.formats.trial import load_trial
+    from predictors.metrics import score_set
+    from predictors.sweep import Piece, Sweep, pack_directory
     from pushtrack.progress import Progress
 
     trials = [load_trial(p) for p in paths]  # validate everything before the long work
     for trial in trials:
         trial.ground_truth()
-    scores, per_trial, seconds, cpu = [], [], 0.0, 0.0
+    sweep = sweep if sweep is not None else Sweep(jobs=1)
+    shared = sweep.share(predictor)
+    pieces = [Piece(f"{predictor.name} predicted {trial.path}", _evaluate_one,
+                    (shared, pack_directory(trial.path, skip=("video.mp4",)), seed, i))
+              for i, trial in enumerate(trials)]
     bar = Progress(len(trials), progress_label) if progress_label else None
+
+    def advance(i: int, piece: Piece, result: tuple) -> None:
+        if bar:
+            bar.advance(note=trials[i].name)
+
     try:
-        for i, trial in enumerate(trials):
-            start, start_cpu = time.perf_counter(), time.process_time()
-            prediction = predictor.predict(trial, rng=np.random.default_rng([seed, i]))
-            seconds += time.perf_counter() - start
-            cpu += time.process_time() - start_cpu
-            score = score_trial(prediction.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
-            scores.append(score)
-            per_trial.append({"trial": str(trial.path), "E_av": score.E_av, "E_f": score.E_f,
-                              "steps_used": score.steps_used, "moved": score.moved})
-            if bar:
-                bar.advance(note=trial.name)
+        results = sweep.run(pieces, on_done=advance)
     finally:
         if bar:
             bar.close()
+    scores = [score for score, _, _ in results]
+    per_trial = [{"trial": str(trial.path), "E_av": score.E_av, "E_f": score.E_f,
+                  "steps_used": score.steps_used, "moved": score.moved} for trial, score in zip(trials, scores)]
+    seconds, cpu = sum(r[1] for r in results), sum(r[2] for r in results)
     total = score_set(scores)
     return {"predictor": predictor.name, "n_trials": total.n_trials, "n_scored": total.n_scored,
             "n_unmoved": total.n_unmoved, "E_av": total.E_av, "E_f": total.E_f,
@@ -73,6 +78,26 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
             "note": "steps with R_t < 1 mm are left out of E_av; trials that never move 1 mm are left out and"
                     " counted in n_unmoved",
             "per_trial": per_trial}
+
+
+def _evaluate_one(predictor, trial_data, seed: int, i: int) -> tuple:
+    """A piece: predict trial i with ``default_rng([seed, i])`` and score it; the score and the prediction's
+    wall and CPU seconds."""
+    import time
+
+    import numpy as np
+
+    from predictors.formats.trial import load_trial
+    from predictors.metrics import metric_points, score_trial
+    from predictors.sweep import unpacked
+
+    with unpacked(trial_data) as path:
+        trial = load_trial(path)
+        truth = trial.ground_truth()
+    start, start_cpu = time.perf_counter(), time.process_time()
+    prediction = predictor.predict(trial, rng=np.random.default_rng([seed, i]))
+    seconds, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    return score_trial(prediction.T_world_object, truth, metric_points(trial.mesh)), seconds, cpu
 
 
 def _fmt(x: float | None) -> str:
@@ -95,7 +120,9 @@ def run(args: argparse.Namespace) -> int:
     paths = [p for s in args.sets for p in trial_dirs(s)]
     if args.json is not None and Path(args.json).is_dir():
         raise BadInput(args.json, "is a directory; give a file name for the report")
-    report = evaluate_trials(paths, predictor, seed=args.seed, progress_label=f"evaluate {predictor.name}")
+    with open_sweep(args) as sweep:
+        report = evaluate_trials(paths, predictor, seed=args.seed, progress_label=f"evaluate {predictor.name}",
+                                 sweep=sweep)
     if not args.quiet:
         print(f"{'trial':<40} {'E_av':>7} {'E_f':>7}")
         for row in report["per_trial"]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from pushtrack.commands._sweep_options import add_sweep_options, open_sweep
+
 HELP = "the paper's Fig. 9 (and the novel-object transfer) with a table and a chart"
 
 
@@ -32,6 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--folds", type=int, default=None, metavar="K", help="fig9: cross-validation folds")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (folds, fits, DE)")
     p.add_argument("--out", required=True, metavar="DIR", help="where the report, the chart and the trials go")
+    add_sweep_options(p)
     return p
 
 
@@ -41,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     from predictors.io import atomic_write_json, atomic_write_text
     from predictors.errors import BadInput
-    from pushtrack.experiments import fig9
+    from pushtrack.experiments import fig9, transfer
     from pushtrack.progress import Progress
 
     cfg = fig9.load_fig9_config(args.config, objects=args.objects, trials=args.trials, folds=args.folds,
@@ -55,21 +58,21 @@ def run(args: argparse.Namespace) -> int:
 
         load_object(name)  # an unknown object is bad input before any long work
     if args.name == "fig9":
-        with Progress(cfg.trials * len(cfg.objects), "experiment fig9") as bar:
-            report = fig9.run_fig9(cfg, out, progress=bar)
+        with open_sweep(args) as sweep, Progress(fig9.count_pieces(cfg), "experiment fig9") as bar:
+            report = fig9.run_fig9(cfg, out, sweep=sweep, progress=bar)
         atomic_write_json(out / "fig9.json", report)
         table = fig9.fig9_markdown(report)
         atomic_write_text(out / "fig9.md", table)
         fig9.bar_chart(out / "fig9.png", {n: o["configs"] for n, o in report["objects"].items()}, fig9.CONFIGS,
                        "Fig. 9 on our worlds: predicting real trials (lower is better)")
     else:
-        with Progress(cfg.transfer_test_trials * len(cfg.transfer_test), "experiment transfer") as bar:
-            report = fig9.run_transfer(cfg, out, progress=bar)
+        with open_sweep(args) as sweep, Progress(transfer.count_pieces(cfg), "experiment transfer") as bar:
+            report = transfer.run_transfer(cfg, out, sweep=sweep, progress=bar)
         atomic_write_json(out / "transfer.json", report)
-        table = fig9.transfer_markdown(report)
+        table = transfer.transfer_markdown(report)
         atomic_write_text(out / "transfer.md", table)
         fig9.bar_chart(out / "transfer.png", {n: o["configs"] for n, o in report["objects"].items()},
-                       fig9.TRANSFER_ORDER, f"Novel objects, experts trained on {', '.join(cfg.transfer_train)}")
+                       transfer.TRANSFER_ORDER, f"Novel objects, experts trained on {', '.join(cfg.transfer_train)}")
     print(table, file=sys.stdout)
     print(f"wrote {out / (args.name + '.json')}, {out / (args.name + '.md')}, {out / (args.name + '.png')}")
     return 0

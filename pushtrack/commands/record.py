@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pushtrack.commands._sweep_options import add_sweep_options, open_sweep
 from pushtrack.progress import Progress
 
 HELP = "simulate random push trials into a set"
@@ -16,7 +17,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "Simulate random pushes of one object by the Katana's finger in a pybullet world and write each as a"
             " trial directory OUT/trial_NNNN (meta.json, finger.txt, object.txt, joints.txt, object.obj and,"
             " unless --no-video, video.mp4 from the fixed camera). Each trial is written atomically; the same"
-            " --seed gives the same files."))
+            " --seed gives the same files, however many --jobs or whichever --scheduler record them."))
     p.add_argument("out", metavar="OUT", help="the set's directory (created if needed)")
     p.add_argument("--object", required=True, metavar="NAME|MESH",
                    help="box, cylinder, polyflap, tallbox, an object YAML, or a watertight OBJ/STL mesh (needs --mass)")
@@ -28,6 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="index of the first trial, to extend a set (default: 0)")
     p.add_argument("--no-video", action="store_true", help="do not render the camera")
     p.add_argument("--scene", default=None, metavar="YAML", help="scene configuration (default: configs/scene.yaml)")
+    add_sweep_options(p)
     return p
 
 
@@ -44,8 +46,9 @@ def run(args: argparse.Namespace) -> int:
     world = load_world(args.world)
     cfg = load_scene_config(args.scene)
     check_output_dir(args.out)
-    with Progress(args.trials, f"record {obj.name} ({world.name})") as bar:
+    with open_sweep(args) as sweep, Progress(args.trials, f"record {obj.name} ({world.name})") as bar:
         paths = record_set(args.out, obj, world, cfg, trials=args.trials, seed=args.seed, video=not args.no_video,
-                           first_index=args.first_index, on_trial=lambda i, p: bar.advance(note=p.name))
+                           first_index=args.first_index, on_trial=lambda i, p: bar.advance(note=p.name),
+                           sweep=sweep)
     print(f"wrote {len(paths)} trials to {args.out}", file=sys.stdout)
     return 0

@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from predictors.io import config_path
 from predictors.errors import BadInput
-from predictors.io import read_yaml_mapping
+from predictors.io import config_path, read_yaml_mapping
+from predictors.sweep import DirectoryData, Piece, Shared, Sweep, pack_directory, unpacked
 
 CONFIGS = ("real+multi", "real+physics", "virtual+physics", "virtual+multi", "physics", "engine", "static")
 LEARNED = ("real+multi", "real+physics", "virtual+physics", "virtual+multi")
@@ -50,6 +50,12 @@ class Fig9Config:
     transfer_test: list[str] = field(default_factory=lambda: ["polyflap", "tallbox"])
     transfer_train_trials: int = 30
     transfer_test_trials: int = 15
+    scene: str | None = None  # a scene YAML (relative to the working directory); None: configs/scene.yaml
+
+    def echo(self) -> dict[str, Any]:
+        """The configuration as the report repeats it (without ``scene`` when it is the shipped one, as the
+        reports written before the key existed)."""
+        return {k: v for k, v in self.__dict__.items() if not (k == "scene" and v is None)}
 
 
 def load_fig9_config(path: str | os.PathLike | None = None, **overrides: Any) -> Fig9Config:
@@ -81,30 +87,80 @@ def load_fig9_config(path: str | os.PathLike | None = None, **overrides: Any) ->
         raise BadInput("--folds", f"must be at least 2, got {cfg.folds}")
     if cfg.folds > cfg.trials:
         raise BadInput("--folds", f"{cfg.folds} folds need at least {cfg.folds} trials, but --trials is {cfg.trials}")
+    if cfg.scene is not None and not (isinstance(cfg.scene, str) and cfg.scene):
+        raise BadInput(where, f"scene must be the path of a scene YAML, got {cfg.scene!r}")
     if not isinstance(cfg.poe, dict):
         raise BadInput(where, "poe must be a mapping of configs/predictors/poe.yaml keys")
     return cfg
 
 
-def record_trials(out: Path, object_name: str, world: str, *, trials: int, seed: int) -> list[Path]:
-    """Record ``trials`` trials without video (sim.record.record_set)."""
+def record_trials(out: Path, object_name: str, world: str, *, trials: int, seed: int, sweep: Sweep,
+                  scene: str | None = None, progress: Any = None) -> list[Path]:
+    """Record ``trials`` trials without video (sim.record.record_set), as pieces of ``sweep``, in ``scene``
+    (a scene YAML; None: the shipped one)."""
     from sim.objects import load_object
     from sim.record import record_set
     from sim.scene import load_scene_config
     from sim.worlds import load_world
 
-    return record_set(out, load_object(object_name), load_world(world), load_scene_config(), trials=trials,
-                      seed=seed, video=False)
+    def done(index: int, path: Path) -> None:
+        if progress is not None:
+            progress.advance(note=f"recorded {object_name} ({world}) {path.name}")
+
+    return record_set(out, load_object(object_name), load_world(world), load_scene_config(scene), trials=trials,
+                      seed=seed, video=False, sweep=sweep, on_trial=done)
 
 
-def score_prediction(predictor: Any, trial: Any, rng: np.random.Generator) -> tuple[dict, float]:
+def share_trials(sweep: Sweep, paths: list[Path]) -> list[Shared]:
+    """Each trial's files, sent to the cluster once (its video left out: no prediction reads it)."""
+    return sweep.share_each([pack_directory(p, skip=("video.mp4",)) for p in paths])
+
+
+def predict_and_score(predictor: Any, trial: DirectoryData, entropy: tuple[int, ...]) -> tuple[dict, float]:
+    """A piece: predict a trial open loop and score it (eq. 23, 24); the predictor's wall time.
+
+    Args:
+        predictor: the predictor (data: its configuration and model).
+        trial: the trial's files.
+        entropy: the piece's seed, ``default_rng(list(entropy))``.
+    """
+    from predictors.formats.trial import load_trial
     from predictors.metrics import metric_points, score_trial
 
+    with unpacked(trial) as path:
+        loaded = load_trial(path)
+        truth = loaded.ground_truth()
     start = time.perf_counter()
-    prediction = predictor.predict(trial, rng=rng)
+    prediction = predictor.predict(loaded, rng=np.random.default_rng(list(entropy)))
     seconds = time.perf_counter() - start
-    s = score_trial(prediction.T_world_object, trial.ground_truth(), metric_points(trial.mesh))
-    return {"trial": trial.name, "E_av": s.E_av, "E_f": s.E_f, "moved": s.moved}, seconds
+    s = score_trial(prediction.T_world_object, truth, metric_points(loaded.mesh))
+    return {"trial": loaded.name, "E_av": s.E_av, "E_f": s.E_f, "moved": s.moved}, seconds
+
+
+def training_samples(trial: DirectoryData, settings: Any) -> Any:
+    """A piece: the experts' training samples of one trial (predictors.poe.trial_training_data)."""
+    from predictors.formats.trial import load_trial
+    from predictors.poe import trial_training_data
+
+    with unpacked(trial) as path:
+        loaded = load_trial(path)
+        loaded.ground_truth()
+    return trial_training_data(loaded, settings)
+
+
+def train_experts(trials: list[DirectoryData], data: list[Any], settings: Any,
+                  entropy: tuple[int, ...]) -> tuple[Any, float]:
+    """A piece: the learned experts of one fold, and the training's wall time."""
+    from predictors.formats.trial import load_trial
+    from predictors.poe import train
+
+    loaded = []
+    for trial in trials:
+        with unpacked(trial) as path:
+            loaded.append(load_trial(path))
+    start = time.perf_counter()
+    model = train(loaded, rng=np.random.default_rng(list(entropy)), settings=settings, data=data)
+    return model, time.perf_counter() - start
 
 
 def summarise(rows: list[dict], seconds: float) -> dict:
@@ -131,46 +187,73 @@ def _predictors(cfg: Fig9Config, model_real: Any, model_virtual: Any) -> dict[st
             "engine": make_predictor("engine"), "static": make_predictor("static")}
 
 
-def run_fig9(cfg: Fig9Config, out: Path, *, progress: Any = None) -> dict:
+def count_pieces(cfg: Fig9Config) -> int:
+    """How many pieces of work :func:`run_fig9` does: per object, 2 N recordings, 2 N feature extractions,
+    2 K trainings and 7 N predictions."""
+    return len(cfg.objects) * (4 * cfg.trials + 2 * cfg.folds + len(CONFIGS) * cfg.trials)
+
+
+def run_fig9(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, progress: Any = None) -> dict:
     """Run Fig. 9 for every object of ``cfg`` and return the report (``fig9.json``'s content).
 
     Trials are recorded into ``out/sets/<object>/{real,virtual}``: trial i of both worlds has the same
-    push plan; the virtual fold trains on the same indices as the real one.
+    push plan; the virtual fold trains on the same indices as the real one. Every recording, feature
+    extraction, training and prediction is a piece of ``sweep`` (default: in this process); the trainings
+    draw from ``default_rng([seed, object, fold])`` and the predictions of trial i from
+    ``default_rng([seed, object, i])``, whichever worker runs them.
+
+    Args:
+        cfg: the experiment.
+        out: where the trials go.
+        sweep: where the pieces run.
+        progress: its ``advance(note=...)`` is called as each piece finishes (:func:`count_pieces` of them).
     """
     from predictors.metrics import kfold_indices
-    from predictors.poe import load_poe_settings, train, trial_training_data
-    from predictors.formats.trial import load_trial
+    from predictors.poe import load_poe_settings
+
+    sweep = sweep if sweep is not None else Sweep(jobs=1)
+
+    def advance(i: int, piece: Piece, result: Any) -> None:
+        if progress is not None:
+            progress.advance(note=piece.name)
 
     settings = load_poe_settings(**cfg.poe)
-    report: dict[str, Any] = {"experiment": "fig9", "config": cfg.__dict__, "objects": {}}
+    report: dict[str, Any] = {"experiment": "fig9", "config": cfg.echo(), "objects": {}}
     for obj_index, name in enumerate(cfg.objects):
         start = time.perf_counter()
         seed = cfg.record_seed + 100 * obj_index
-        sets = {world: record_trials(out / "sets" / name / world, name, world, trials=cfg.trials, seed=seed)
-                for world in ("real", "virtual")}
-        trials = {world: [load_trial(p) for p in paths] for world, paths in sets.items()}
-        data = {world: [trial_training_data(t, settings) for t in ts] for world, ts in trials.items()}
+        worlds = ("real", "virtual")
+        sets = {world: record_trials(out / "sets" / name / world, name, world, trials=cfg.trials, seed=seed,
+                                     sweep=sweep, scene=cfg.scene, progress=progress) for world in worlds}
+        trials = {world: share_trials(sweep, paths) for world, paths in sets.items()}
+        features = sweep.run([Piece(f"{name} ({world}) trial {i}: features", training_samples,
+                                    (trials[world][i], settings)) for world in worlds for i in range(cfg.trials)],
+                             on_done=advance)
+        data = {world: sweep.share_each(features[k * cfg.trials:(k + 1) * cfg.trials])
+                for k, world in enumerate(worlds)}
         recorded = time.perf_counter() - start
         folds = kfold_indices(cfg.trials, cfg.folds, rng=np.random.default_rng([cfg.seed, obj_index]))
+        trained = sweep.run([Piece(f"{name} fold {fold + 1}/{cfg.folds}: trained on {world}", train_experts,
+                                   ([trials[world][i] for i in train_idx], [data[world][i] for i in train_idx],
+                                    settings, (cfg.seed, obj_index, fold)))
+                             for fold, (train_idx, _) in enumerate(folds) for world in worlds], on_done=advance)
+        train_seconds = sum(s for _, s in trained)
+        pieces, where = [], []
+        for fold, (_, test_idx) in enumerate(folds):
+            models = dict(zip(worlds, (model for model, _ in trained[2 * fold: 2 * fold + 2])))
+            predictors = {key: sweep.share(p) for key, p in _predictors(cfg, models["real"], models["virtual"]).items()}
+            for i in test_idx:
+                for key in CONFIGS:
+                    pieces.append(Piece(f"{name} fold {fold + 1}/{cfg.folds}: {key} predicted trial {int(i)}",
+                                        predict_and_score, (predictors[key], trials["real"][i],
+                                                            (cfg.seed, obj_index, int(i)))))
+                    where.append((fold, key))
         rows: dict[str, list[dict]] = {key: [] for key in CONFIGS}
         seconds = dict.fromkeys(CONFIGS, 0.0)
-        train_seconds = 0.0
-        for fold, (train_idx, test_idx) in enumerate(folds):
-            t0 = time.perf_counter()
-            models = {world: train([trials[world][i] for i in train_idx],
-                                   rng=np.random.default_rng([cfg.seed, obj_index, fold]), settings=settings,
-                                   data=[data[world][i] for i in train_idx]) for world in ("real", "virtual")}
-            train_seconds += time.perf_counter() - t0
-            predictors = _predictors(cfg, models["real"], models["virtual"])
-            for i in test_idx:
-                trial = trials["real"][i]
-                for key in CONFIGS:
-                    row, s = score_prediction(predictors[key], trial, np.random.default_rng([cfg.seed, obj_index, int(i)]))
-                    row["fold"] = fold
-                    rows[key].append(row)
-                    seconds[key] += s
-                if progress is not None:
-                    progress.advance(note=f"{name} fold {fold + 1}/{cfg.folds}")
+        for (fold, key), (row, s) in zip(where, sweep.run(pieces, on_done=advance)):
+            row["fold"] = fold
+            rows[key].append(row)
+            seconds[key] += s
         report["objects"][name] = {
             "n_trials": cfg.trials, "folds": cfg.folds, "record_seed": seed,
             "seconds": {"record_and_features": recorded, "training": train_seconds,

@@ -7,44 +7,70 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from predictors.sweep import Piece, Sweep
+from pushtrack.experiments.fig9 import (Fig9Config, format_value, predict_and_score, record_trials, share_trials,
+                                        summarise, train_experts, training_samples)
 
-from pushtrack.experiments.fig9 import Fig9Config, format_value, record_trials, score_prediction, summarise
+PREDICTORS = ("learned-only", "with-physics", "physics", "static")
 
 
-def run_transfer(cfg: Fig9Config, out: Path, *, progress: Any = None) -> dict:
-    """Train on real trials of ``transfer_train`` objects, predict real trials of ``transfer_test`` objects."""
-    from predictors.poe import PoEPredictor, load_poe_settings, train
+def count_pieces(cfg: Fig9Config) -> int:
+    """How many pieces of work :func:`run_transfer` does: each training trial recorded and its features
+    extracted, one training, each test trial recorded and predicted four ways."""
+    n_train = cfg.transfer_train_trials * len(cfg.transfer_train)
+    n_test = cfg.transfer_test_trials * len(cfg.transfer_test)
+    return 2 * n_train + 1 + n_test * (1 + len(PREDICTORS))
+
+
+def run_transfer(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, progress: Any = None) -> dict:
+    """Train on real trials of ``transfer_train`` objects, predict real trials of ``transfer_test`` objects.
+
+    Every recording, feature extraction, the training and every prediction is a piece of ``sweep``
+    (default: in this process).
+    """
+    from predictors.poe import PoEPredictor, load_poe_settings
     from pushtrack.registry import make_predictor
-    from predictors.formats.trial import load_trial
+
+    sweep = sweep if sweep is not None else Sweep(jobs=1)
+
+    def advance(i: int, piece: Piece, result: Any) -> None:
+        if progress is not None:
+            progress.advance(note=piece.name)
 
     settings = load_poe_settings(**cfg.poe)
     start = time.perf_counter()
-    train_trials = []
+    train_paths = []
     for i, name in enumerate(cfg.transfer_train):
-        paths = record_trials(out / "sets" / "train" / name, name, "real", trials=cfg.transfer_train_trials,
-                              seed=cfg.record_seed + 500 + 10 * i)
-        train_trials += [load_trial(p) for p in paths]
-    model = train(train_trials, rng=np.random.default_rng([cfg.seed, 77]), settings=settings)
+        train_paths += record_trials(out / "sets" / "train" / name, name, "real", trials=cfg.transfer_train_trials,
+                                     seed=cfg.record_seed + 500 + 10 * i, sweep=sweep, scene=cfg.scene,
+                                     progress=progress)
+    train_trials = share_trials(sweep, train_paths)
+    data = sweep.share_each(sweep.run([Piece(f"train trial {p.parent.name}/{p.name}: features", training_samples,
+                                             (t, settings)) for p, t in zip(train_paths, train_trials)],
+                                      on_done=advance))
+    [(model, _)] = sweep.run([Piece("transfer: trained", train_experts, (train_trials, data, settings, (cfg.seed, 77)))],
+                             on_done=advance)
     train_seconds = time.perf_counter() - start
     predictors = {"learned-only": PoEPredictor(model), "with-physics": PoEPredictor(model, with_physics=True),
                   "physics": make_predictor("physics", n_particles=cfg.physics_particles),
                   "static": make_predictor("static")}
-    report: dict[str, Any] = {"experiment": "transfer", "config": cfg.__dict__, "train_objects": cfg.transfer_train,
-                              "n_train_trials": len(train_trials), "train_seconds": train_seconds, "objects": {}}
+    shared = {key: sweep.share(p) for key, p in predictors.items()}
+    report: dict[str, Any] = {"experiment": "transfer", "config": cfg.echo(), "train_objects": cfg.transfer_train,
+                              "n_train_trials": len(train_paths), "train_seconds": train_seconds, "objects": {}}
     for j, name in enumerate(cfg.transfer_test):
         paths = record_trials(out / "sets" / "test" / name, name, "real", trials=cfg.transfer_test_trials,
-                              seed=cfg.record_seed + 700 + 10 * j)
+                              seed=cfg.record_seed + 700 + 10 * j, sweep=sweep, scene=cfg.scene,
+                              progress=progress)
+        trials = share_trials(sweep, paths)
+        keys = [key for _ in paths for key in predictors]
+        pieces = [Piece(f"{name}: {key} predicted {path.name}", predict_and_score,
+                        (shared[key], trial, (cfg.seed, 78, j, i)))
+                  for i, (path, trial) in enumerate(zip(paths, trials)) for key in predictors]
         rows: dict[str, list[dict]] = {key: [] for key in predictors}
         seconds = dict.fromkeys(predictors, 0.0)
-        for i, path in enumerate(paths):
-            trial = load_trial(path)
-            for key, predictor in predictors.items():
-                row, s = score_prediction(predictor, trial, np.random.default_rng([cfg.seed, 78, j, i]))
-                rows[key].append(row)
-                seconds[key] += s
-            if progress is not None:
-                progress.advance(note=name)
+        for key, (row, s) in zip(keys, sweep.run(pieces, on_done=advance)):
+            rows[key].append(row)
+            seconds[key] += s
         report["objects"][name] = {"n_trials": len(paths),
                                    "configs": {k: summarise(rows[k], seconds[k]) for k in predictors}}
     report["claims"] = {name: {"c_with_physics_below_learned_only": bool(
