@@ -84,12 +84,14 @@ class DirectoryData:
     files: dict[str, bytes]
 
 
-def pack_directory(path: str | os.PathLike, *, skip: Sequence[str] = ()) -> DirectoryData:
+def pack_directory(path: str | os.PathLike, *, hollow: Sequence[str] = ()) -> DirectoryData:
     """A directory's regular files as data (sub-directories and hidden files left out).
 
     Args:
         path: the directory (a trial).
-        skip: file names to leave out (``video.mp4`` when a piece needs no video).
+        hollow: files whose content stays behind: they travel empty, so that a reader that checks they
+            exist (the trial reader, for the video meta.json names) still finds them, and a piece that reads
+            one fails (``video.mp4`` when the piece reads no video).
 
     Raises:
         BadInput: no such directory.
@@ -97,8 +99,8 @@ def pack_directory(path: str | os.PathLike, *, skip: Sequence[str] = ()) -> Dire
     path = Path(path)
     if not path.is_dir():
         raise BadInput(path, "no such directory")
-    files = {p.name: p.read_bytes() for p in sorted(path.iterdir())
-             if p.is_file() and not p.name.startswith(".") and p.name not in skip}
+    files = {p.name: b"" if p.name in hollow else p.read_bytes() for p in sorted(path.iterdir())
+             if p.is_file() and not p.name.startswith(".")}
     return DirectoryData(name=path.name, files=files)
 
 

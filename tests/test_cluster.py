@@ -104,8 +104,8 @@ def cluster(tmp_path_factory: pytest.TempPathFactory):
 
 
 def _outputs(folder: Path) -> dict[str, object]:
-    """Every file under ``folder``: bytes, but JSON without its timing fields and fig9.md without its
-    s/trial column (wall clock differs from run to run)."""
+    """Every file under ``folder``: bytes, but JSON without its timing fields and the markdown tables without
+    their last column, s/trial (wall clock differs from run to run)."""
 
     def strip(x: object) -> object:
         if isinstance(x, dict):
@@ -121,7 +121,7 @@ def _outputs(folder: Path) -> dict[str, object]:
         key = str(path.relative_to(folder))
         if path.suffix == ".json":
             out[key] = strip(json.loads(path.read_text()))
-        elif path.name == "fig9.md":
+        elif path.suffix == ".md":
             out[key] = [line.rsplit("|", 2)[0] if line.startswith("| ") else line
                         for line in path.read_text().splitlines()]
         else:
@@ -178,13 +178,13 @@ def test_a_directory_travels_as_data(tmp_path):
     (tmp_path / "trial_0007").mkdir()
     (tmp_path / "trial_0007" / "meta.json").write_text("{}")
     (tmp_path / "trial_0007" / "video.mp4").write_bytes(b"\x00\x01")
-    data = pack_directory(tmp_path / "trial_0007", skip=("video.mp4",))
-    assert data.name == "trial_0007" and data.files == {"meta.json": b"{}"}
+    data = pack_directory(tmp_path / "trial_0007", hollow=("video.mp4",))
+    assert data.name == "trial_0007" and data.files == {"meta.json": b"{}", "video.mp4": b""}
     with unpacked(data) as path:
         assert path.name == "trial_0007" and (path / "meta.json").read_text() == "{}"
     assert not path.exists()
     write_directory(data, tmp_path / "copy")
-    assert sorted(p.name for p in (tmp_path / "copy").iterdir()) == ["meta.json"]
+    assert sorted(p.name for p in (tmp_path / "copy").iterdir()) == ["meta.json", "video.mp4"]
 
 
 def test_sweep_options_are_checked(monkeypatch):
@@ -230,6 +230,36 @@ def test_fig9_on_the_cluster_writes_what_one_process_writes(cluster, tmp_path):
     # 2 x 2 trainings, 7 x 3 predictions: counted as they finished on the cluster
 
 
+def test_transfer_on_the_cluster_writes_what_one_process_writes(cluster, tmp_path):
+    _small_fig9(tmp_path)
+    (tmp_path / "transfer.yaml").write_text(yaml.safe_dump({
+        "transfer_train": ["box"], "transfer_test": ["tallbox"], "transfer_train_trials": 3,
+        "transfer_test_trials": 2, "physics_particles": 16, "scene": "scene30.yaml",
+        "poe": {"n_particles": 16, "population": 8, "generations": 4, "fit_samples": 50}}))
+    for name, where in {"here": ["--jobs", "1"], "cluster": ["--scheduler", cluster.address]}.items():
+        result = run_cli("experiment", "transfer", "--config", "transfer.yaml", "--out", name, *where, cwd=tmp_path)
+        assert result.returncode == 0, result.stderr
+    here, there = _outputs(tmp_path / "here"), _outputs(tmp_path / "cluster")
+    assert {"transfer.json", "transfer.md", "transfer.png"} <= here.keys()
+    assert here == there
+    report = json.loads((tmp_path / "here" / "transfer.json").read_text())
+    assert report["n_train_trials"] == 3 and report["objects"]["tallbox"]["n_trials"] == 2
+
+
+def test_evaluate_on_the_cluster_reports_what_one_process_reports(cluster, tmp_path):
+    """The committed sample set (copied where the workers cannot see it) has video, which evaluate's pieces
+    leave behind: no predictor reads it."""
+    sample = shutil.copytree(Path(__file__).resolve().parents[1] / "recordings" / "sample", tmp_path / "sample")
+    reports = {}
+    for name, where in {"here": ["--jobs", "1"], "cluster": ["--scheduler", cluster.address]}.items():
+        result = run_cli("evaluate", str(sample), "--predictor", "engine", "--json", str(tmp_path / f"{name}.json"),
+                         *where)
+        assert result.returncode == 0, result.stderr
+        reports[name] = _outputs(tmp_path)[f"{name}.json"]
+    assert {"trial_0000", "trial_0001", "trial_0002"} <= {Path(r["trial"]).name for r in reports["here"]["per_trial"]}
+    assert reports["here"]["n_trials"] == 3 and reports["here"] == reports["cluster"]
+
+
 BOOTSTRAP = ["--rounds", "1", "--holdout", "1", "--particles", "20", "--seed", "5"]
 
 
@@ -265,4 +295,8 @@ def test_a_worker_killed_in_the_middle_of_a_run(cluster, short_video_set, bootst
     stdout, stderr = run.communicate(timeout=600)
     assert run.returncode == 0, stderr
     assert cluster.workers["b"].poll() is not None
+    from distributed import Client
+
+    with Client(cluster.address, timeout="30s") as client:  # the scheduler saw it go: one worker did the rest
+        assert [w["name"] for w in client.scheduler_info()["workers"].values()] == ["a"]
     assert _outputs(out) == _outputs(bootstrap_here)

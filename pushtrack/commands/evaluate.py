@@ -53,7 +53,7 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
     sweep = sweep if sweep is not None else Sweep(jobs=1)
     shared = sweep.share(predictor)
     pieces = [Piece(f"{predictor.name} predicted {trial.path}", _evaluate_one,
-                    (shared, pack_directory(trial.path, skip=("video.mp4",)), seed, i))
+                    (shared, pack_directory(trial.path, hollow=_video(trial)), seed, i))
               for i, trial in enumerate(trials)]
     bar = Progress(len(trials), progress_label) if progress_label else None
 
@@ -78,6 +78,11 @@ def evaluate_trials(paths: list, predictor, *, seed: int, progress_label: str | 
             "note": "steps with R_t < 1 mm are left out of E_av; trials that never move 1 mm are left out and"
                     " counted in n_unmoved",
             "per_trial": per_trial}
+
+
+def _video(trial) -> tuple[str, ...]:
+    """The trial's video, which no predictor reads: it travels empty."""
+    return () if trial.video is None else (trial.video.name,)
 
 
 def _evaluate_one(predictor, trial_data, seed: int, i: int) -> tuple:

@@ -112,8 +112,8 @@ def record_trials(out: Path, object_name: str, world: str, *, trials: int, seed:
 
 
 def share_trials(sweep: Sweep, paths: list[Path]) -> list[Shared]:
-    """Each trial's files, sent to the cluster once (its video left out: no prediction reads it)."""
-    return sweep.share_each([pack_directory(p, skip=("video.mp4",)) for p in paths])
+    """Each trial's files (recorded without video), sent to the cluster once."""
+    return sweep.share_each([pack_directory(p) for p in paths])
 
 
 def predict_and_score(predictor: Any, trial: DirectoryData, entropy: tuple[int, ...]) -> tuple[dict, float]:

@@ -1,0 +1,124 @@
+"""Sweeps on Dask (issue 22): the default ``experiment fig9`` (box) with ``--jobs 1`` against ``--jobs 2``.
+
+    python bench/sweep.py [--jobs 2] [--trials N --folds K] [--out DIR]
+
+Runs ``/usr/bin/time pushtrack experiment fig9 --objects box --jobs 1`` and then ``--jobs J`` (default 2) in
+this one run, prints their wall, user and system seconds and peak memory side by side, the speed-up
+(wall of --jobs 1 over wall of --jobs J) and whether the two wrote the same files (JSON without timing
+fields, fig9.md without its s/trial column, everything else byte for byte). Then the per-piece overhead,
+two ways: the CPU seconds the cluster run spent beyond the one-process run, per piece of the sweep (it
+holds starting the workers, their imports, moving data and Dask's bookkeeping), and the round trip of an
+empty piece on an embedded cluster of J workers against a call in this process. Without ``--trials`` and
+``--folds`` the experiment is configs/fig9.yaml's (40 trials, 10 folds). Timings need a quiet machine: the
+figures are only as good as the machine is idle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def timed(argv: list[str], log: Path) -> dict[str, float]:
+    """Run ``argv`` under /usr/bin/time; its wall, user and system seconds and peak memory (MB)."""
+    report = log.with_suffix(".time")
+    with log.open("w") as out:
+        subprocess.run(["/usr/bin/time", "-o", str(report), "-f", "%e %U %S %M", *argv], stdout=out,
+                       stderr=subprocess.STDOUT, check=True)
+    wall, user, system, rss = report.read_text().split()[-4:]
+    return {"wall": float(wall), "user": float(user), "sys": float(system), "rss_mb": float(rss) / 1024}
+
+
+def outputs(folder: Path) -> dict[str, object]:
+    """A run's files, without what depends on the clock."""
+
+    def strip(x: object) -> object:
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if "seconds" not in k}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+
+    out: dict[str, object] = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        key = str(path.relative_to(folder))
+        if path.suffix == ".json":
+            out[key] = strip(json.loads(path.read_text()))
+        elif path.name == "fig9.md":
+            out[key] = [line.rsplit("|", 2)[0] if line.startswith("| ") else line
+                        for line in path.read_text().splitlines()]
+        else:
+            out[key] = path.read_bytes()
+    return out
+
+
+def empty_piece_seconds(jobs: int, n: int = 400) -> tuple[float, float, float]:
+    """Seconds per empty piece on an embedded cluster of ``jobs`` workers and in this process, and the
+    seconds the cluster took to start."""
+    from predictors.sweep import Piece, Sweep
+
+    pieces = [Piece(f"abs {i}", abs, (i,)) for i in range(n)]
+    start = time.perf_counter()
+    Sweep(jobs=1).run(pieces)
+    here = (time.perf_counter() - start) / n
+    with Sweep(jobs=jobs) as sweep:
+        start = time.perf_counter()
+        sweep.run(pieces[:2])  # starts the cluster
+        started = time.perf_counter() - start
+        start = time.perf_counter()
+        sweep.run(pieces)
+        there = (time.perf_counter() - start) / n
+    return there, here, started
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes of the second run (default: 2)")
+    parser.add_argument("--trials", type=int, default=None, help="fewer trials, to try the script (default: 40)")
+    parser.add_argument("--folds", type=int, default=None, help="fewer folds, to try the script (default: 10)")
+    parser.add_argument("--out", default=None, help="where the runs go (default: a temporary directory, removed)")
+    args = parser.parse_args()
+    from pushtrack.experiments.fig9 import count_pieces, load_fig9_config
+
+    cfg = load_fig9_config(objects=["box"], trials=args.trials, folds=args.folds)
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    out.mkdir(parents=True, exist_ok=True)
+    pushtrack = [sys.executable, "-m", "pushtrack.cli", "experiment", "fig9", "--objects", "box"]
+    pushtrack += [f"--{k}={v}" for k, v in (("trials", args.trials), ("folds", args.folds)) if v is not None]
+    runs = {}
+    try:
+        for jobs in (1, args.jobs):
+            shutil.rmtree(out / f"jobs{jobs}", ignore_errors=True)
+            print(f"running --jobs {jobs} ...", file=sys.stderr, flush=True)
+            runs[jobs] = timed(pushtrack + ["--jobs", str(jobs), "--out", str(out / f"jobs{jobs}")],
+                               out / f"jobs{jobs}.log")
+        same = outputs(out / "jobs1") == outputs(out / f"jobs{args.jobs}")
+        there, here, started = empty_piece_seconds(args.jobs)
+    finally:
+        if not args.out:
+            shutil.rmtree(out, ignore_errors=True)
+    n = count_pieces(cfg)
+    print(f"experiment fig9, box: {cfg.trials} trials, {cfg.folds} folds, {n} pieces")
+    print(f"{'':<10} {'wall [s]':>9} {'user [s]':>9} {'sys [s]':>8} {'peak RSS [MB]':>14}")
+    for jobs, r in runs.items():
+        print(f"--jobs {jobs:<3} {r['wall']:>9.1f} {r['user']:>9.1f} {r['sys']:>8.1f} {r['rss_mb']:>14.0f}")
+    one, many = runs[1], runs[args.jobs]
+    print(f"speed-up {one['wall'] / many['wall']:.2f}x (wall, --jobs 1 / --jobs {args.jobs});"
+          f" files identical: {'yes' if same else 'NO'}")
+    print("(peak RSS is the client process's: /usr/bin/time does not count the workers)")
+    extra = (many["user"] + many["sys"]) - (one["user"] + one["sys"])
+    print(f"per-piece overhead: {1000 * extra / n:.0f} ms of CPU per piece beyond --jobs 1 ({extra:.1f} s in all;"
+          f" the workers' CPU is counted only as far as /usr/bin/time sees children that the client waited for)")
+    print(f"an empty piece: {1000 * there:.1f} ms on a {args.jobs}-worker local cluster, {1e6 * here:.1f} us in"
+          f" this process; the cluster started in {started:.1f} s")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
