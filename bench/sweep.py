@@ -16,7 +16,6 @@ figures are only as good as the machine is idle.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import subprocess
 import sys
@@ -33,29 +32,6 @@ def timed(argv: list[str], log: Path) -> dict[str, float]:
                        stderr=subprocess.STDOUT, check=True)
     wall, user, system, rss = report.read_text().split()[-4:]
     return {"wall": float(wall), "user": float(user), "sys": float(system), "rss_mb": float(rss) / 1024}
-
-
-def outputs(folder: Path) -> dict[str, object]:
-    """A run's files, without what depends on the clock."""
-
-    def strip(x: object) -> object:
-        if isinstance(x, dict):
-            return {k: strip(v) for k, v in x.items() if "seconds" not in k}
-        if isinstance(x, list):
-            return [strip(v) for v in x]
-        return x
-
-    out: dict[str, object] = {}
-    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
-        key = str(path.relative_to(folder))
-        if path.suffix == ".json":
-            out[key] = strip(json.loads(path.read_text()))
-        elif path.name == "fig9.md":
-            out[key] = [line.rsplit("|", 2)[0] if line.startswith("| ") else line
-                        for line in path.read_text().splitlines()]
-        else:
-            out[key] = path.read_bytes()
-    return out
 
 
 def empty_piece_seconds(jobs: int, n: int = 400) -> tuple[float, float, float]:
@@ -84,6 +60,7 @@ def main() -> int:
     parser.add_argument("--folds", type=int, default=None, help="fewer folds, to try the script (default: 10)")
     parser.add_argument("--out", default=None, help="where the runs go (default: a temporary directory, removed)")
     args = parser.parse_args()
+    from predictors.sweep import comparable_outputs
     from pushtrack.experiments.fig9 import count_pieces, load_fig9_config
 
     cfg = load_fig9_config(objects=["box"], trials=args.trials, folds=args.folds)
@@ -98,7 +75,7 @@ def main() -> int:
             print(f"running --jobs {jobs} ...", file=sys.stderr, flush=True)
             runs[jobs] = timed(pushtrack + ["--jobs", str(jobs), "--out", str(out / f"jobs{jobs}")],
                                out / f"jobs{jobs}.log")
-        same = outputs(out / "jobs1") == outputs(out / f"jobs{args.jobs}")
+        same = comparable_outputs(out / "jobs1") == comparable_outputs(out / f"jobs{args.jobs}")
         there, here, started = empty_piece_seconds(args.jobs)
     finally:
         if not args.out:
@@ -113,8 +90,10 @@ def main() -> int:
           f" files identical: {'yes' if same else 'NO'}")
     print("(peak RSS is the client process's: /usr/bin/time does not count the workers)")
     extra = (many["user"] + many["sys"]) - (one["user"] + one["sys"])
-    print(f"per-piece overhead: {1000 * extra / n:.0f} ms of CPU per piece beyond --jobs 1 ({extra:.1f} s in all;"
-          f" the workers' CPU is counted only as far as /usr/bin/time sees children that the client waited for)")
+    # the embedded cluster's workers are the client's child processes, reaped when it closes the cluster, so
+    # /usr/bin/time's user and system seconds include theirs
+    print(f"per-piece overhead: {1000 * extra / n:.0f} ms of CPU per piece beyond --jobs 1 ({extra:.1f} s in all,"
+          f" the workers' start included)")
     print(f"an empty piece: {1000 * there:.1f} ms on a {args.jobs}-worker local cluster, {1e6 * here:.1f} us in"
           f" this process; the cluster started in {started:.1f} s")
     return 0 if same else 1

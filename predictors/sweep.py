@@ -132,6 +132,34 @@ def write_directory(data: DirectoryData, path: str | os.PathLike) -> Path:
     return path
 
 
+def comparable_outputs(folder: str | os.PathLike) -> dict[str, Any]:
+    """A run's files as what must not depend on where its pieces ran: relative path → the file's bytes, but
+    JSON without its timing fields (keys containing "seconds") and markdown tables without their last
+    column (s/trial). ``--jobs 1``, ``--jobs N`` and a cluster must give equal ones."""
+
+    def strip(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if "seconds" not in k}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+
+    import json
+
+    folder = Path(folder)
+    out: dict[str, Any] = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        key = str(path.relative_to(folder))
+        if path.suffix == ".json":
+            out[key] = strip(json.loads(path.read_text()))
+        elif path.suffix == ".md":
+            out[key] = [line.rsplit("|", 2)[0] if line.startswith("| ") else line
+                        for line in path.read_text().splitlines()]
+        else:
+            out[key] = path.read_bytes()
+    return out
+
+
 def default_jobs() -> int:
     """The number of cores this process may use."""
     try:
@@ -225,7 +253,7 @@ class Sweep:
             # pins BLAS to one thread per worker (distributed's pre-spawn-environ). The workers' own logs
             # stay quiet: a piece's error reaches the command, which reports it once.
             self._cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                         dashboard_address=None, silence_logs=logging.CRITICAL)
+                                         dashboard_address=":0", silence_logs=logging.CRITICAL)
             self._client = Client(self._cluster)
         return self._client
 

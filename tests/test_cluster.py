@@ -17,7 +17,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +25,8 @@ import yaml
 
 from predictors.errors import BadInput
 from predictors.io import config_path, read_json
-from predictors.sweep import Piece, PieceFailed, Sweep, pack_directory, unpacked, write_directory
+from predictors.sweep import (Piece, PieceFailed, Sweep, comparable_outputs, pack_directory, unpacked,
+                              write_directory)
 from tests._viewer_data import free_port
 from tests.conftest import run_cli
 
@@ -103,32 +103,6 @@ def cluster(tmp_path_factory: pytest.TempPathFactory):
         shutil.rmtree(workdir, ignore_errors=True)
 
 
-def _outputs(folder: Path) -> dict[str, object]:
-    """Every file under ``folder``: bytes, but JSON without its timing fields and the markdown tables without
-    their last column, s/trial (wall clock differs from run to run)."""
-
-    def strip(x: object) -> object:
-        if isinstance(x, dict):
-            return {k: strip(v) for k, v in x.items() if "seconds" not in k}
-        if isinstance(x, list):
-            return [strip(v) for v in x]
-        return x
-
-    out: dict[str, object] = {}
-    for path in sorted(folder.rglob("*")):
-        if not path.is_file():
-            continue
-        key = str(path.relative_to(folder))
-        if path.suffix == ".json":
-            out[key] = strip(json.loads(path.read_text()))
-        elif path.suffix == ".md":
-            out[key] = [line.rsplit("|", 2)[0] if line.startswith("| ") else line
-                        for line in path.read_text().splitlines()]
-        else:
-            out[key] = path.read_bytes()
-    return out
-
-
 # -- the cluster is what it should be ---------------------------------------------------------------------
 
 
@@ -156,7 +130,8 @@ def test_errors_cross_the_cluster(cluster):
         with pytest.raises(BadInput, match="nonexistent.json: no such file"):
             sweep.run([Piece("read a report", read_json, ("/nonexistent.json",))])
         finished = []
-        with pytest.raises(PieceFailed, match=r"piece 'square root of -1' failed: ValueError: math domain error") as info:
+        failure = r"piece 'square root of -1' failed: ValueError: math domain error"
+        with pytest.raises(PieceFailed, match=failure) as info:
             sweep.run([Piece("square root of 4", math.sqrt, (4.0,)), Piece("square root of -1", math.sqrt, (-1.0,))],
                       on_done=lambda i, piece, result: finished.append(result))
     assert "ValueError" in info.value.remote_traceback
@@ -223,7 +198,7 @@ def test_fig9_on_the_cluster_writes_what_one_process_writes(cluster, tmp_path):
     for name, where in runs.items():
         result = run_cli("experiment", "fig9", "--config", str(config), "--out", name, *where, cwd=tmp_path)
         assert result.returncode == 0, result.stderr
-    here, there = _outputs(tmp_path / "here"), _outputs(tmp_path / "cluster")
+    here, there = comparable_outputs(tmp_path / "here"), comparable_outputs(tmp_path / "cluster")
     assert len([k for k in here if k.endswith("meta.json")]) == 6  # 3 real and 3 virtual trials
     assert here.keys() == there.keys() and here == there
     assert "experiment fig9 [" in result.stderr and " 37/37 " in result.stderr  # 2 x 3 recorded, 2 x 3 features,
@@ -239,7 +214,7 @@ def test_transfer_on_the_cluster_writes_what_one_process_writes(cluster, tmp_pat
     for name, where in {"here": ["--jobs", "1"], "cluster": ["--scheduler", cluster.address]}.items():
         result = run_cli("experiment", "transfer", "--config", "transfer.yaml", "--out", name, *where, cwd=tmp_path)
         assert result.returncode == 0, result.stderr
-    here, there = _outputs(tmp_path / "here"), _outputs(tmp_path / "cluster")
+    here, there = comparable_outputs(tmp_path / "here"), comparable_outputs(tmp_path / "cluster")
     assert {"transfer.json", "transfer.md", "transfer.png"} <= here.keys()
     assert here == there
     report = json.loads((tmp_path / "here" / "transfer.json").read_text())
@@ -255,7 +230,7 @@ def test_evaluate_on_the_cluster_reports_what_one_process_reports(cluster, tmp_p
         result = run_cli("evaluate", str(sample), "--predictor", "engine", "--json", str(tmp_path / f"{name}.json"),
                          *where)
         assert result.returncode == 0, result.stderr
-        reports[name] = _outputs(tmp_path)[f"{name}.json"]
+        reports[name] = comparable_outputs(tmp_path)[f"{name}.json"]
     assert {"trial_0000", "trial_0001", "trial_0002"} <= {Path(r["trial"]).name for r in reports["here"]["per_trial"]}
     assert reports["here"]["n_trials"] == 3 and reports["here"] == reports["cluster"]
 
@@ -275,7 +250,7 @@ def test_bootstrap_on_the_cluster_writes_what_one_process_writes(cluster, short_
     out = tmp_path / "cluster"
     result = run_cli("bootstrap", str(short_video_set), *BOOTSTRAP, "--scheduler", cluster.address, "--out", str(out))
     assert result.returncode == 0, result.stderr
-    here, there = _outputs(bootstrap_here), _outputs(out)
+    here, there = comparable_outputs(bootstrap_here), comparable_outputs(out)
     assert "round_1/model.npz" in here and "round_0/tracks/trial_0000/object.txt" in here
     assert here.keys() == there.keys() and here == there
 
@@ -299,4 +274,4 @@ def test_a_worker_killed_in_the_middle_of_a_run(cluster, short_video_set, bootst
 
     with Client(cluster.address, timeout="30s") as client:  # the scheduler saw it go: one worker did the rest
         assert [w["name"] for w in client.scheduler_info()["workers"].values()] == ["a"]
-    assert _outputs(out) == _outputs(bootstrap_here)
+    assert comparable_outputs(out) == comparable_outputs(bootstrap_here)

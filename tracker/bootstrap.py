@@ -9,10 +9,11 @@ truth.
 
 Every piece of work is one file written atomically and skipped when it already exists, so a killed run
 resumes where it stopped, and each piece draws from its own seed (``SeedSequence(seed, spawn_key=...)``),
-so a resumed run gives the same files as an uninterrupted one. The pieces are a sweep
-(predictors.sweep): they run in this process, in local worker processes or on a Dask cluster, get the
-trials and models as data and return their tracks and predictions as data, which this process writes. A trial's tracks share one seed across the
-rounds (common random numbers), so the rounds compare their motion models on the same draws.
+so a resumed run gives the same files as an uninterrupted one. A trial's tracks share one seed across the
+rounds (common random numbers), so the rounds compare their motion models on the same draws. The pieces
+are a sweep (predictors.sweep): they run in this process, in local worker processes or on a Dask cluster,
+get the trials and models as data and return their tracks and predictions as data, which this process
+writes (and a resumed run skips, whichever cluster wrote them).
 
 Layout of OUT::
 
@@ -38,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from predictors.io import atomic_directory, atomic_path, atomic_write_json
+from predictors.io import atomic_path, atomic_write_json
 from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points, score_set, score_trial
 from predictors.formats.trial import Trial, load_trial, trial_dirs, write_trial_files
@@ -217,7 +218,9 @@ class Bootstrap:
         if round_ >= 1:
             model = folder / "model.npz"
             previous = self.out / f"round_{round_ - 1}" / "tracks"
-            self._learn(self.sweep.share_each([pack_directory(previous / t.name) for t in self.train]), model, round_)
+            if not model.is_file():  # (a resumed run need not send the tracks again)
+                self._learn(self.sweep.share_each([pack_directory(previous / t.name) for t in self.train]), model,
+                            round_)
             self._advance(f"round {round_}: learned from round {round_ - 1}'s tracks")
         seed, particles = self.options.seed, self.options.particles
         model_arg = None if model is None else self.sweep.share(model.read_bytes())

@@ -48,7 +48,8 @@ def run_transfer(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, prog
     data = sweep.share_each(sweep.run([Piece(f"train trial {p.parent.name}/{p.name}: features", training_samples,
                                              (t, settings)) for p, t in zip(train_paths, train_trials)],
                                       on_done=advance))
-    [(model, _)] = sweep.run([Piece("transfer: trained", train_experts, (train_trials, data, settings, (cfg.seed, 77)))],
+    [(model, _)] = sweep.run([Piece("transfer: trained", train_experts,
+                                    (train_trials, data, settings, (cfg.seed, 77)))],
                              on_done=advance)
     train_seconds = time.perf_counter() - start
     predictors = {"learned-only": PoEPredictor(model), "with-physics": PoEPredictor(model, with_physics=True),
