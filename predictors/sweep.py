@@ -196,14 +196,15 @@ class Sweep:
             the environment variable ``PUSHTRACK_SCHEDULER``, when set and ``jobs`` is not given.
 
     Raises:
-        BadInput: ``jobs`` below 1, or both ``jobs`` and ``scheduler`` given.
+        BadInput: ``jobs`` below 1, or both ``jobs`` and ``scheduler`` given (named by these settings; the
+            command line reports them by its flags).
     """
 
     def __init__(self, *, jobs: int | None = None, scheduler: str | None = None) -> None:
         if jobs is not None and jobs < 1:
-            raise BadInput("--jobs", f"must be at least 1, got {jobs}")
+            raise BadInput("jobs", f"must be at least 1, got {jobs}")
         if jobs is not None and scheduler:
-            raise BadInput("--scheduler", "give either --jobs (a local cluster) or --scheduler (an existing one)")
+            raise BadInput("scheduler", "give either jobs (a local cluster) or a scheduler (an existing one)")
         if scheduler is None and jobs is None:
             scheduler = os.environ.get(SCHEDULER_ENV) or None
         self.scheduler = scheduler
@@ -247,7 +248,7 @@ class Sweep:
             try:
                 self._client = Client(self.scheduler, timeout="10s")
             except (OSError, TimeoutError) as exc:
-                raise BadInput(f"--scheduler {self.scheduler}", f"no Dask scheduler answers there: {exc}") from None
+                raise BadInput("scheduler", f"no Dask scheduler answers at {self.scheduler}: {exc}") from None
         else:
             # one thread per worker: the pieces are numpy and pybullet code that holds the GIL; the nanny
             # pins BLAS to one thread per worker (distributed's pre-spawn-environ). The workers' own logs

@@ -162,11 +162,13 @@ def test_a_directory_travels_as_data(tmp_path):
     assert sorted(p.name for p in (tmp_path / "copy").iterdir()) == ["meta.json", "video.mp4"]
 
 
-def test_sweep_options_are_checked(monkeypatch):
-    with pytest.raises(BadInput, match="--jobs: must be at least 1"):
+def test_sweep_options_are_checked(monkeypatch, tmp_path):
+    with pytest.raises(BadInput, match="jobs: must be at least 1"):
         Sweep(jobs=0)
-    with pytest.raises(BadInput, match="--scheduler: give either --jobs"):
+    with pytest.raises(BadInput, match="scheduler: give either jobs"):
         Sweep(jobs=2, scheduler="tcp://127.0.0.1:1")
+    result = run_cli("record", str(tmp_path / "set"), "--object", "box", "--trials", "2", "--jobs", "0")
+    assert result.returncode == 2 and result.stderr == "pushtrack record: error: --jobs: must be at least 1, got 0\n"
     monkeypatch.setenv("PUSHTRACK_SCHEDULER", "tcp://127.0.0.1:8786")
     assert Sweep().scheduler == "tcp://127.0.0.1:8786" and Sweep(jobs=3).scheduler is None
 
@@ -175,7 +177,8 @@ def test_no_scheduler_there_is_bad_input(tmp_path):
     result = run_cli("record", str(tmp_path / "set"), "--object", "box", "--trials", "2", "--no-video",
                      "--scheduler", f"tcp://127.0.0.1:{free_port()}")
     assert result.returncode == 2, result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1 and "no Dask scheduler answers there" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "pushtrack record: error: --scheduler: no Dask scheduler answers at tcp://127.0.0.1:" in result.stderr
 
 
 # -- the same files, however the sweep runs ---------------------------------------------------------------
