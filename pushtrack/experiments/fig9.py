@@ -144,7 +144,7 @@ def training_samples(trial: DirectoryData, settings: Any) -> Any:
 
     with unpacked(trial) as path:
         loaded = load_trial(path)
-        loaded.ground_truth()
+        loaded.ground_truth()  # read now: the directory goes at the end of the block
     return trial_training_data(loaded, settings)
 
 
@@ -155,7 +155,7 @@ def train_experts(trials: list[DirectoryData], data: list[Any], settings: Any,
     from predictors.poe import train
 
     loaded = []
-    for trial in trials:
+    for trial in trials:  # train reads only their meta.json: the samples come as data
         with unpacked(trial) as path:
             loaded.append(load_trial(path))
     start = time.perf_counter()
