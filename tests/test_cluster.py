@@ -88,8 +88,12 @@ def cluster(tmp_path_factory: pytest.TempPathFactory):
                 hook = workdir / f"refuse_{name}.py"
                 hook.write_text(AUDIT_HOOK.format(root=str(client_root)))
                 argv += ["--preload", str(hook)]
+            # the pieces' temporary directories in the worker's own, removed below even when a kill skipped
+            # the piece's clean-up
+            (workdir / name / "tmp").mkdir(parents=True)
             processes[name] = subprocess.Popen(argv, cwd=workdir, stdout=logs[name], stderr=subprocess.STDOUT,
-                                               start_new_session=True)
+                                               start_new_session=True,
+                                               env={**os.environ, "TMPDIR": str(workdir / name / "tmp")})
         from distributed import Client
 
         with Client(address, timeout="60s") as client:
