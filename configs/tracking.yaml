@@ -106,6 +106,8 @@ spin:                         # a rotationally symmetric object's spin about its
   moment_grid: 1201           # grid points of that search (refined linearly between two)
 
 physics:                      # replaces these keys of configs/predictors/physics.yaml for the filter's expert
+  solver: de                  # the per-step search: differential evolution (the deterministic solver needs
+                              # finger_model: particles)
   C_f: 4.4                    # table friction, mu times gravity: it sets the push height above which an upright
                               # object tilts rather than slides; set it from pushes of your table that topple
   finger_model: surface       # the finger's contact on the object's surface, not over the expert's particles:

@@ -51,19 +51,27 @@ def test_spinning_a_cylinder_about_its_axis_moves_no_surface_into_the_finger():
     from predictors.physics.energy import finger_depth, penetration_energy
 
     cylinder = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=48)
+    config = load_physics_config()
+    expert = PhysicsExpert(cylinder, FINGER, config=config, n_particles=128)
+    # the finger faces a particle on the side (at its azimuth and height), its tip 0.2 mm from the side:
+    # beyond the facets' sag
+    p = expert.p_object_particles
+    side = np.flatnonzero((np.hypot(p[:, 0], p[:, 1]) > 0.034) & (np.abs(p[:, 2]) < 0.03))
+    assert len(side)
+    x, y, z = p[side[0]]
+    azimuth = np.arctan2(y, x)
     T_world_object = finger_at(0.0, 0.0, 0.05)
-    T_world_finger = finger_at(0.035 + 0.015 + 0.0002, 0.0, 0.03)  # 0.2 mm from the side: beyond the facets' sag
+    reach = 0.035 + 0.015 + 0.0002
+    T_world_finger = finger_at(reach * np.cos(azimuth), reach * np.sin(azimuth), 0.05 + z)
     spins = np.radians(np.linspace(-5, 5, 21))
     q = np.zeros((len(spins), 6))
     q[:, 5] = spins
-    T_spun = PhysicsExpert(cylinder, FINGER, rng=np.random.default_rng(0), n_particles=8).apply_motion(
-        T_world_object, q)
+    # spun about the axis: the motions are about the particles' centroid, here one particle on the axis
+    T_spun = PhysicsExpert(cylinder, FINGER, p_object_particles=np.zeros((1, 3))).apply_motion(T_world_object, q)
     surface = finger_contact_energy(FingerContact(cylinder, FINGER), T_world_object, T_spun, None, T_world_finger,
                                     C_r=1000.0, C_ff=0.0, contact_distance=0.005)
     np.testing.assert_array_equal(surface, 0.0)
     # over 128 particles (the prediction's E_r, with its 3 mm finger margin) the same spins change E_r
-    config = load_physics_config()
-    expert = PhysicsExpert(cylinder, FINGER, config=config, rng=np.random.default_rng(0), n_particles=128)
     p_world = expert.particles(T_spun)
     particles = (penetration_energy(finger_depth(p_world, T_world_finger, FINGER, margin=config.finger_margin)[0],
                                     C_r=config.C_r)

@@ -67,7 +67,8 @@ def _at(x: float, y: float = 0.0, z: float = 0.05) -> np.ndarray:
 def _pushed_cylinder(slide: float = 0.002):
     """An upright cylinder pushed along +x, 1 mm per step, by a fingertip on its side that also moves
     ``slide`` along y per step: the estimates at t−2, t−1, t and the finger at t−1, t."""
-    config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005})
+    config = load_physics_config(overrides={"finger_model": "surface", "C_ff": 2.0, "finger_contact": 0.005,
+                                            "solver": "de"})  # as configs/tracking.yaml
     # points symmetric about the axis: 16 drawn, 8 turned copies of each, so that the test sees the
     # conditioner and not the draw (a random draw's table contacts prefer one spin; see tracker/spin/symmetry.py)
     seeds = PhysicsExpert(CYLINDER, FINGER, config=config, rng=np.random.default_rng(0), n_particles=16)

@@ -27,6 +27,16 @@ finger_contact: 0.002    # m: particles this close to the (inflated) finger slid
 finger_model: particles  # E_r and friction with the finger over the particles (eq. 17); "surface": one contact
                          # measured on a dense surface sample (predictors/finger_contact.py; the tracker's choice)
 acceleration: rms        # eq. 14 per particle, sqrt(mean |a_i|^2), so spin changes cost too; "sum": the paper's |sum a_i|
+particle_placement: even # deterministic (predictors/physics/particles.py): Lloyd-relaxed Halton points inside, farthest-
+                         # point sampling on the surface; "random": uniform draws from the run's generator
+solver: local            # eq. 12's minimiser: "local", deterministic (predictors/physics/solver.py); "de", the paper's
+                         # differential evolution below (random: the most likely trajectory then depends on --seed)
+local:                   # damped Newton from zero motion, the previous motion and the finger's step, on the energy
+  smoothing_start: 0.001   # smoothed by a width (m) shrinking geometrically from this
+  smoothing_end: 1.0e-8    # to this (the exact energy is then within ~1e-7 of the smoothed one)
+  smoothing_stages: 6
+  iterations: 20           # Newton steps per stage at most
+  tie: 1.0e-8              # energies closer than this keep the earlier candidate (zero motion, then the previous motion)
 de:                      # differential evolution (eq. 12), our own vectorised current-to-best/1/bin
   population: 24
   generations: 20

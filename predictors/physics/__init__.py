@@ -5,7 +5,7 @@ The public surface: :class:`PhysicsExpert` and its constants (:class:`PhysicsCon
 :mod:`predictors.physics.particles`, the finger's surface contact in :mod:`predictors.physics.finger_contact`.
 """
 
-from predictors.physics.config import DEConfig, PhysicsConfig, SamplingConfig, load_physics_config
+from predictors.physics.config import DEConfig, LocalConfig, PhysicsConfig, SamplingConfig, load_physics_config
 from predictors.physics.expert import PhysicsExpert
 
-__all__ = ["DEConfig", "PhysicsConfig", "PhysicsExpert", "SamplingConfig", "load_physics_config"]
+__all__ = ["DEConfig", "LocalConfig", "PhysicsConfig", "PhysicsExpert", "SamplingConfig", "load_physics_config"]

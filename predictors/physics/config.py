@@ -26,6 +26,28 @@ class DEConfig:
 
 
 @dataclass(frozen=True)
+class LocalConfig:
+    """The deterministic solver (predictors/physics/solver.py): damped Newton steps on the energy smoothed
+    by a width that shrinks geometrically from ``smoothing_start`` to ``smoothing_end`` (metres) over
+    ``smoothing_stages`` stages, at most ``iterations`` steps each; ``tie``: an energy difference this small
+    keeps the earlier candidate (zero motion first)."""
+
+    smoothing_start: float = 1e-3
+    smoothing_end: float = 1e-8
+    smoothing_stages: int = 6
+    iterations: int = 20
+    tie: float = 1e-8
+
+    def smoothing(self) -> tuple[float, ...]:
+        """The smoothing widths, metres, largest first."""
+        n = self.smoothing_stages
+        if n == 1:
+            return (self.smoothing_end,)
+        ratio = self.smoothing_end / self.smoothing_start
+        return tuple(self.smoothing_start * ratio ** (i / (n - 1)) for i in range(n))
+
+
+@dataclass(frozen=True)
 class SamplingConfig:
     """Importance resampling of motions around the minimum (``--samples K``)."""
 
@@ -54,6 +76,9 @@ class PhysicsConfig:
     finger_contact: float = 0.002
     acceleration: str = "rms"
     finger_model: str = "particles"
+    particle_placement: str = "even"
+    solver: str = "local"
+    local: LocalConfig = field(default_factory=LocalConfig)
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -70,7 +95,7 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
 
     Args:
         path: a YAML file; configs/predictors/physics.yaml when None.
-        overrides: keys that replace the file's (``de`` and ``sampling`` merge key by key), e.g. the
+        overrides: keys that replace the file's (``de``, ``local`` and ``sampling`` merge key by key), e.g. the
             tracker's ``physics:`` section.
         overrides_from: the file the overrides came from, for error messages.
 
@@ -82,11 +107,12 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
     if overrides:
         where = Path(overrides_from) if overrides_from is not None else where
         for key, value in overrides.items():
-            if key in ("de", "sampling") and isinstance(value, dict) and isinstance(raw.get(key), dict):
+            if key in ("de", "local", "sampling") and isinstance(value, dict) and isinstance(raw.get(key), dict):
                 raw[key] = {**raw[key], **value}
             else:
                 raw[key] = value
     de = dataclass_from_mapping(DEConfig, raw.pop("de", None), where, prefix="de.")
+    local = dataclass_from_mapping(LocalConfig, raw.pop("local", None), where, prefix="local.")
     sampling = dataclass_from_mapping(SamplingConfig, raw.pop("sampling", None), where, prefix="sampling.")
     config = dataclass_from_mapping(PhysicsConfig, raw, where)
     if config.kT <= 0:
@@ -98,4 +124,12 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
                               f"got {config.finger_model!r}")
     if not 0.0 <= config.surface_fraction <= 1.0:
         raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
-    return config.replace(de=de, sampling=sampling)
+    if config.particle_placement not in ("even", "random"):
+        raise BadInput(where, f"particle_placement must be 'even' (deterministic) or 'random', "
+                              f"got {config.particle_placement!r}")
+    if config.solver not in ("local", "de"):
+        raise BadInput(where, f"solver must be 'local' (deterministic) or 'de' (differential evolution), "
+                              f"got {config.solver!r}")
+    if not 0.0 < local.smoothing_end <= local.smoothing_start:
+        raise BadInput(where, "local.smoothing_end must be positive and at most local.smoothing_start")
+    return config.replace(de=de, local=local, sampling=sampling)

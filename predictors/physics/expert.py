@@ -23,7 +23,7 @@ from predictors.physics.config import PhysicsConfig, load_physics_config
 from predictors.physics.energy import (acceleration_energy, finger_depth, finger_friction_energy,
                                        finger_penetration, friction_energy, gravity_energy, penetration_energy)
 from predictors.physics.finger_contact import FingerContact, finger_contact_energy
-from predictors.physics.particles import sample_surface, sample_volume
+from predictors.physics.particles import object_particles
 from predictors.se3 import apply_motion_about_centre, motion_about_centre, motion_from_poses, rotation_from_rotvec
 
 
@@ -37,7 +37,7 @@ class PhysicsExpert:
         mesh: the object's watertight mesh in its own frame.
         finger: the finger's geometry.
         config: the constants; configs/predictors/physics.yaml when None.
-        rng: draws the particles (once).
+        rng: draws the particles with ``particle_placement: random`` (the default placement draws nothing).
         n_particles: overrides ``config.n_particles``.
         p_object_particles: array, shape (N, 3): use these particles (object frame) instead of drawing them.
 
@@ -47,7 +47,7 @@ class PhysicsExpert:
     """
 
     def __init__(self, mesh: trimesh.Trimesh, finger: FingerGeometry, *, config: PhysicsConfig | None = None,
-                 rng: np.random.Generator, n_particles: int | None = None,
+                 rng: np.random.Generator | None = None, n_particles: int | None = None,
                  p_object_particles: np.ndarray | None = None) -> None:
         self.config = config if config is not None else load_physics_config()
         self.finger = finger
@@ -58,19 +58,14 @@ class PhysicsExpert:
             n = int(n_particles if n_particles is not None else self.config.n_particles)
             if n < 1:
                 raise BadInput("n_particles", f"must be at least 1, got {n}")
-            n_surface = int(round(self.config.surface_fraction * n))
-            # Surface particles: with 256 particles inside a box the nearest lies ~5 mm inside each face, so
-            # the finger and the table would sink into the object by that much; a share on the surface fixes
-            # the contact geometry while the rest keeps the mass spread through the volume.
-            parts = [sample_volume(mesh, n - n_surface, rng=rng)] if n > n_surface else []
-            if n_surface:
-                parts.append(sample_surface(mesh, n_surface, rng=rng))
-            self.p_object_particles = np.concatenate(parts)
+            self.p_object_particles = object_particles(mesh, n, surface_fraction=self.config.surface_fraction,
+                                                       placement=self.config.particle_placement, rng=rng)
         self.p_object_centroid = self.p_object_particles.mean(axis=0)
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
         self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
         self.surface_contact = FingerContact(mesh, finger) if self.config.finger_model == "surface" else None
+        self._local = None  # the deterministic solver (predictors/physics/solver.py), made on first use
 
     @property
     def n_particles(self) -> int:
@@ -306,10 +301,11 @@ class PhysicsExpert:
                              translation=de.translation_window, rotation=de.rotation_window)
 
     def most_likely_motion(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
-                           T_world_finger_next: np.ndarray, *, rng: np.random.Generator,
+                           T_world_finger_next: np.ndarray, *, rng: np.random.Generator | None = None,
                            q_start: np.ndarray | None = None, T_world_finger: np.ndarray | None = None,
                            window_scale: float = 1.0) -> np.ndarray:
-        """Minimise E(q) by differential evolution (eq. 12; predictors/de.py).
+        """Minimise E(q) (eq. 12): with ``solver: local`` by the deterministic solver of
+        predictors/physics/solver.py, with ``solver: de`` by differential evolution (predictors/de.py).
 
         The search box is centred on ``q_start`` (default: the previous motion, which warm-starts the
         population); zero motion and ``q_start`` are always in the first population, and the answer is
@@ -319,7 +315,7 @@ class PhysicsExpert:
             T_world_object: array, shape (4, 4).
             T_world_object_prev: array, shape (4, 4).
             T_world_finger_next: array, shape (4, 4).
-            rng: the random generator.
+            rng: the random generator of the DE (required with ``solver: de``).
             q_start: array, shape (6,), where to centre the search.
             T_world_finger: array, shape (4, 4), the finger now (widens the window by its step).
             window_scale: widens the search box by this factor.
@@ -327,6 +323,15 @@ class PhysicsExpert:
         Returns:
             array, shape (6,).
         """
+        if self.config.solver == "local":  # deterministic: rng unused (predictors/physics/solver.py)
+            if self._local is None:
+                from predictors.physics.solver import LocalSolver
+
+                self._local = LocalSolver(self)
+            return self._local.minimise(T_world_object, T_world_object_prev, T_world_finger_next, q_start=q_start,
+                                        T_world_finger=T_world_finger, window_scale=window_scale)[0]
+        if rng is None:
+            raise ValueError("solver: de needs a random generator")
         q, _ = self._minimise(np.asarray(T_world_object, float), np.asarray(T_world_object_prev, float),
                               np.asarray(T_world_finger_next, float), rng=rng, q_start=q_start,
                               T_world_finger=T_world_finger, window_scale=window_scale)
