@@ -4,6 +4,9 @@ Usage:  python bench/predict.py [--trials 5] [--object box] [--seed 11] [--parti
 
 Records the trials first (real world, no video), then times each predictor on each trial. Prints wall-clock
 and CPU seconds (the CPU time is what one core spends; the machine may be shared), and physics / engine.
+Before the timed runs each predictor predicts the first trial once, untimed: what a process pays once (the
+physics expert's compiled kernels load from numba's cache, or compile on the very first run; pybullet
+starts) is printed on its own line, not mixed into the per-trial figures.
 """
 
 from __future__ import annotations
@@ -37,6 +40,11 @@ def main() -> None:
         predictors = {"physics": make_predictor("physics", n_particles=args.particles),
                       "engine": make_predictor("engine")}
         times: dict[str, list[tuple[float, float]]] = {name: [] for name in predictors}
+        once: dict[str, tuple[float, float]] = {}
+        for name, predictor in predictors.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            predictor.predict(trials[0], rng=np.random.default_rng([args.seed, 0]))
+            once[name] = (time.perf_counter() - wall, time.process_time() - cpu)
         for i, trial in enumerate(trials):
             for name, predictor in predictors.items():
                 wall, cpu = time.perf_counter(), time.process_time()
@@ -48,11 +56,13 @@ def main() -> None:
           f" {'ratio (cpu)':>12}")
     for i, trial in enumerate(trials):
         (pw, pc), (ew, ec) = times["physics"][i], times["engine"][i]
-        print(f"{trial.name:<12} {pw:>12.3f} {pc:>12.3f} {ew:>12.3f} {ec:>12.3f} {pc / ec:>12.1f}")
+        print(f"{trial.name:<12} {pw:>12.3f} {pc:>12.3f} {ew:>12.3f} {ec:>12.3f} {pc / ec:>12.2f}")
     pw, pc = np.mean(times["physics"], axis=0)
     ew, ec = np.mean(times["engine"], axis=0)
-    print(f"{'mean':<12} {pw:>12.3f} {pc:>12.3f} {ew:>12.3f} {ec:>12.3f} {pc / ec:>12.1f}")
-    print(f"seconds per 150-step prediction (CPU): physics {pc:.3f}, engine {ec:.3f}, physics/engine {pc / ec:.1f}x")
+    print(f"{'mean':<12} {pw:>12.3f} {pc:>12.3f} {ew:>12.3f} {ec:>12.3f} {pc / ec:>12.2f}")
+    print(f"seconds per 150-step prediction (CPU): physics {pc:.3f}, engine {ec:.3f}, physics/engine {pc / ec:.2f}x")
+    print("first prediction in the process, untimed above (wall / CPU s): "
+          + ", ".join(f"{name} {w:.3f} / {c:.3f}" for name, (w, c) in once.items()))
 
 
 if __name__ == "__main__":
