@@ -5,9 +5,9 @@ terms as :mod:`predictors.physics.energy` and :meth:`PhysicsExpert.energy`, one 
 (The search is in this module too, not in its own: numba's on-disk cache tracks the file a compiled
 function is in, not the files of the functions it calls.)
 
-The deterministic solver (:mod:`predictors.physics.solver`) evaluates some hundreds of candidates per step,
+The deterministic solver (:mod:`predictors.physics.solver`) evaluates about a hundred candidates per step,
 one at a time; with numpy's per-call overhead (about 25 array operations per energy call) that overhead
-would be the whole cost, so the loop over candidates and particles is compiled instead. Only
+would be the whole cost, so the loop over particles and the search itself are compiled. Only
 ``finger_model: particles`` is here (the surface contact of predictors/physics/finger_contact.py queries a
 k-d tree).
 
@@ -553,10 +553,12 @@ def minimise(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray, 
              finger_step: np.ndarray, k: np.ndarray, x_out: np.ndarray) -> tuple[float, int]:
     """Minimise the energy from one start, within the box [lo, hi].
 
-    For each smoothing width in turn (largest first), damped Newton steps on the smoothed energy (its
-    gradient and Gauss-Newton Hessian from :func:`predictors.physics.kernels.evaluate`), each step halved
-    until the energy decreases, the damping raised when no halving helps; the stage ends when the step is
-    below a tenth of the width. Steps are clipped to the box.
+    For each smoothing width in turn (largest first), damped Newton (Levenberg-Marquardt) steps on the
+    smoothed energy (its gradient and Gauss-Newton Hessian from :func:`evaluate`): a coordinate at a bound
+    of the box that its gradient pushes against is held there, the step is cut at the box's width and at
+    the first new contact (:func:`first_contact`), then halved until the energy decreases (up to 6 times);
+    when none helps the damping grows 16-fold, and after 3 such failures in a row the stage ends. A stage
+    also ends when the model promises less than 1e-10 or the step moves no particle by a tenth of the width.
 
     Args:
         x0: array, shape (6,), the start.

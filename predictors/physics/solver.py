@@ -3,21 +3,26 @@
 Each step minimises the same energy as the differential evolution (E_a + E_g + E_f + E_r, eq. 13-17, over
 the same particles, in the same search box about the previous motion) by damped Newton steps from three
 starts: zero motion, the previous motion (a warm start), and following the finger's translation. Each
-start is refined on the energy smoothed by a width that shrinks from 1 mm to 1 µm (hinges and lengths,
+start is refined on the energy smoothed by a width that shrinks from 1 mm to 10 nm (hinges and lengths,
 predictors/physics/kernels.py), every step stopped at the first new contact; the answer is the lowest exact
 energy found, the starts included. Nothing is drawn at random: the answer is a function of the step's poses.
 
-A step that no particle can touch the finger in is solved in the box without the finger's step (the finger
+A step in which no particle can touch the finger is solved in the box without the finger's step (the finger
 cannot push), and the same problem twice (an object at rest, the finger far) is answered from the last
 solve: exactly the answer a new solve would give.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from predictors.errors import BadInput
 from predictors.physics import kernels
+
+if TYPE_CHECKING:
+    from predictors.physics.expert import PhysicsExpert
 
 
 class LocalSolver:
@@ -31,7 +36,7 @@ class LocalSolver:
         solves: searches run; reused: steps answered from the last solve.
     """
 
-    def __init__(self, expert) -> None:
+    def __init__(self, expert: PhysicsExpert) -> None:
         config = expert.config
         if config.finger_model != "particles" or expert.surface_contact is not None:
             raise BadInput("physics configuration", "solver: local needs finger_model: particles "
