@@ -25,7 +25,6 @@ class StepResult:
         T_world_object: array, shape (4, 4), the weighted mean pose.
         ess: the effective sample size after weighting (before resampling).
         informative: whether the frame carried information.
-        best_log_likelihood: the largest log-likelihood among the particles (0 when uninformative).
         spread: metres, the weighted RMS distance of the particles' positions from the mean.
         resampled: whether the particles were resampled.
         T_world_object_best: array, shape (4, 4), the particle with the largest log-likelihood (the mean
@@ -35,7 +34,6 @@ class StepResult:
     T_world_object: np.ndarray
     ess: float
     informative: bool
-    best_log_likelihood: float
     spread: float
     resampled: bool
     T_world_object_best: np.ndarray | None = None
@@ -140,7 +138,7 @@ class ParticleFilter:
             idx = systematic_resample(w, self.rng)
             self.particles = Particles(T_next[idx], p.T_world_object[idx], np.full(len(p), -np.log(len(p))))
         T_best = T_next[int(np.nanargmax(np.where(np.isfinite(ll), ll, -np.inf)))] if informative else estimate
-        return StepResult(estimate, ess, informative, best, spread, resampled, T_best)
+        return StepResult(estimate, ess, informative, spread, resampled, T_best)
 
     def _propose(self, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
                  log_likelihood: Callable[[np.ndarray], np.ndarray] | None, spread: float | None
