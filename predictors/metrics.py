@@ -3,6 +3,11 @@
 N = 1000 points are drawn once, with a fixed seed, uniformly inside the object's volume and attached to
 it. Steps whose range R_t is below 1 mm are left out of the average (E_t / R_t is meaningless there);
 a trial whose object never moves 1 mm is left out of E_av and E_f and counted separately.
+
+A trial whose ground truth is known at its first and last step only (a real log, docs/import.md) has no
+E_av: eq. 23 averages over every step, and an interpolated trajectory would score the interpolation. Such a
+trial scores E_f (eq. 24) and the final errors of the object frame's origin and of its yaw
+(:func:`score_endpoints`); so does every other trial, for comparison with the planar-pushing literature.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import numpy as np
 import trimesh
 
 from predictors.physics.particles import sample_volume
+from predictors.se3 import turn_about_vertical
 
 N_POINTS = 1000
 POINTS_SEED = 20240521
@@ -50,16 +56,35 @@ class TrialScore:
     """One trial's normalised errors.
 
     Attributes:
-        E_av: mean of E_t / R_t over the steps t = 1..T with R_t ≥ 1 mm (eq. 23's inner sum), or None.
+        E_av: mean of E_t / R_t over the steps t = 1..T with R_t ≥ 1 mm (eq. 23's inner sum), or None (also
+            when the ground truth is known at the endpoints only).
         E_f: E_T / R_T (eq. 24's summand), or None when R_T < 1 mm.
         steps_used: how many steps entered E_av.
-        moved: whether the object ever moved 1 mm (R_t ≥ 1 mm at some step).
+        moved: whether the object ever moved 1 mm (R_t ≥ 1 mm at some known step).
+        final_position_error: metres between the predicted and the true object frame's origin at step T.
+        final_yaw_error: radians, the absolute difference of their turns about the vertical at step T.
+        endpoint_only: the ground truth was known at the first and last step only (no E_av).
     """
 
     E_av: float | None
     E_f: float | None
     steps_used: int
     moved: bool
+    final_position_error: float | None = None
+    final_yaw_error: float | None = None
+    endpoint_only: bool = False
+
+
+def final_errors(T_pred: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
+    """Position error of the object frame's origin (m) and absolute yaw error (rad, in [0, π]) of one pose.
+
+    Args:
+        T_pred: array, shape (4, 4).
+        T_true: array, shape (4, 4).
+    """
+    position = float(np.linalg.norm(T_pred[:3, 3] - T_true[:3, 3]))
+    turn = turn_about_vertical(T_pred[:3, :3]) - turn_about_vertical(T_true[:3, :3])
+    return position, float(abs(np.angle(np.exp(1j * turn))))
 
 
 def score_trial(T_pred: np.ndarray, T_true: np.ndarray, p_object: np.ndarray, *,
@@ -77,31 +102,62 @@ def score_trial(T_pred: np.ndarray, T_true: np.ndarray, p_object: np.ndarray, *,
     if T_pred.shape != T_true.shape:
         raise ValueError(f"prediction has shape {T_pred.shape}, ground truth {T_true.shape}")
     E, R = errors_and_ranges(T_pred, T_true, p_object)
+    final = final_errors(T_pred[-1], T_true[-1])
     used = R[1:] >= min_range
     if not used.any():
-        return TrialScore(None, None, 0, False)
+        return TrialScore(None, None, 0, False, *final)
     E_av = float(np.mean(E[1:][used] / R[1:][used]))
     E_f = float(E[-1] / R[-1]) if R[-1] >= min_range else None
-    return TrialScore(E_av, E_f, int(used.sum()), True)
+    return TrialScore(E_av, E_f, int(used.sum()), True, *final)
+
+
+def score_endpoints(T_pred_final: np.ndarray, T_true_initial: np.ndarray, T_true_final: np.ndarray,
+                    p_object: np.ndarray, *, min_range: float = MIN_RANGE) -> TrialScore:
+    """Eq. 24 and the final errors of a trial whose ground truth is known at steps 0 and T only.
+
+    E_av (eq. 23) needs every step and is not scored (None); ``moved`` is R_T ≥ ``min_range``.
+
+    Args:
+        T_pred_final: array, shape (4, 4), the prediction at step T.
+        T_true_initial: array, shape (4, 4).
+        T_true_final: array, shape (4, 4).
+        p_object: array, shape (N, 3).
+    """
+    E, R = errors_and_ranges(np.stack([T_true_initial, T_pred_final]), np.stack([T_true_initial, T_true_final]),
+                             p_object)
+    moved = bool(R[-1] >= min_range)
+    E_f = float(E[-1] / R[-1]) if moved else None
+    return TrialScore(None, E_f, 0, moved, *final_errors(T_pred_final, T_true_final), endpoint_only=True)
 
 
 @dataclass
 class SetScore:
-    """Eq. 23 and 24 over a set: the means over the trials that moved."""
+    """Eq. 23 and 24 over a set: the means over the trials that moved (E_av over those with every step
+    known); the final errors' means over every trial."""
 
     E_av: float | None
     E_f: float | None
     n_trials: int
     n_scored: int
     n_unmoved: int
+    final_position_error: float | None = None
+    final_yaw_error: float | None = None
+    n_endpoint_only: int = 0
+
+
+def _mean(values: list) -> float | None:
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
 
 
 def score_set(scores: list[TrialScore]) -> SetScore:
     """Average trial scores (eq. 23, 24); trials whose object never moved 1 mm are counted, not averaged."""
-    av = [s.E_av for s in scores if s.E_av is not None]
-    f = [s.E_f for s in scores if s.E_f is not None]
-    return SetScore(E_av=float(np.mean(av)) if av else None, E_f=float(np.mean(f)) if f else None,
-                    n_trials=len(scores), n_scored=len(av), n_unmoved=sum(not s.moved for s in scores))
+    return SetScore(E_av=_mean([s.E_av for s in scores]), E_f=_mean([s.E_f for s in scores]),
+                    n_trials=len(scores), n_scored=sum(s.moved for s in scores),
+                    n_unmoved=sum(not s.moved for s in scores),
+                    final_position_error=_mean([s.final_position_error for s in scores]),
+                    final_yaw_error=_mean([s.final_yaw_error for s in scores]),
+                    n_endpoint_only=sum(s.endpoint_only for s in scores))
 
 
 def kfold_indices(n: int, k: int, *, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:

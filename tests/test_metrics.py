@@ -68,3 +68,39 @@ def test_kfold_partitions(rng):
         assert len(test) in (2, 3)
     with pytest.raises(ValueError, match="need 2 <= k <= n"):
         kfold_indices(3, 5, rng=rng)
+
+
+def test_endpoint_scoring_is_eq_24_at_the_last_step_and_has_no_e_av():
+    from predictors.metrics import score_endpoints
+
+    p = metric_points(BOX)
+    truth, pred = straight_line(11, 0.002), straight_line(11, 0.001)
+    full = score_trial(pred, truth, p)
+    ends = score_endpoints(pred[-1], truth[0], truth[-1], p)
+    assert ends.E_av is None and ends.endpoint_only and ends.moved and ends.steps_used == 0
+    assert ends.E_f == pytest.approx(full.E_f) == pytest.approx(0.5)
+    assert ends.final_position_error == pytest.approx(full.final_position_error) == pytest.approx(0.01)
+    unmoved = score_endpoints(truth[0], truth[0], straight_line(2, 0.0005)[-1], p)  # 0.5 mm: not scored
+    assert unmoved.E_f is None and not unmoved.moved and unmoved.final_position_error == pytest.approx(0.0005)
+
+
+def test_final_yaw_error_wraps():
+    from predictors.metrics import final_errors
+
+    def yawed(deg: float) -> np.ndarray:
+        a = np.radians(deg)
+        return transform_from_rotation_translation(np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0],
+                                                             [0, 0, 1]]), np.zeros(3))
+
+    assert np.degrees(final_errors(yawed(179.0), yawed(-179.0))[1]) == pytest.approx(2.0)
+    assert np.degrees(final_errors(yawed(10.0), yawed(-20.0))[1]) == pytest.approx(30.0)
+
+
+def test_set_means_of_final_errors_and_endpoint_trials():
+    from predictors.metrics import TrialScore
+
+    s = score_set([TrialScore(0.5, 0.4, 10, True, 0.002, 0.1), TrialScore(None, 0.2, 0, True, 0.004, 0.3, True),
+                   TrialScore(None, None, 0, False, 0.0003, 0.0, True)])
+    assert s.E_av == pytest.approx(0.5) and s.E_f == pytest.approx(0.3)
+    assert (s.n_trials, s.n_scored, s.n_unmoved, s.n_endpoint_only) == (3, 2, 1, 2)
+    assert s.final_position_error == pytest.approx(0.0021) and s.final_yaw_error == pytest.approx(0.4 / 3)

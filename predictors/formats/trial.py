@@ -2,7 +2,10 @@
 
 A trial is a directory with meta.json, object.obj, finger.txt, object.txt and optionally joints.txt and
 video.mp4. A predictor may read the meta, the mesh, the finger and only the *initial* object pose;
-:meth:`Trial.ground_truth` reads the rest of object.txt and is for evaluation only.
+:meth:`Trial.ground_truth` reads the rest of object.txt and is for evaluation only. A real log may know the
+object's pose at a few steps only (Zhou et al.'s logs: the start and the end): meta.json's
+``ground_truth_steps`` lists them, object.txt holds those lines alone, and :meth:`Trial.known_ground_truth`
+reads them (docs/import.md).
 """
 
 from __future__ import annotations
@@ -140,19 +143,52 @@ class Trial:
     def has_ground_truth(self) -> bool:
         return (self.path / "object.txt").exists()
 
+    @property
+    def ground_truth_steps(self) -> np.ndarray:
+        """The steps whose object pose object.txt holds: every step, unless meta.json's ``ground_truth_steps``
+        lists fewer (a real log that knows the pose at the start and the end only), array, shape (K,)."""
+        known = self.meta.get("ground_truth_steps")
+        return np.arange(self.steps + 1) if known is None else np.asarray(known, dtype=int)
+
+    @property
+    def ground_truth_complete(self) -> bool:
+        """Whether object.txt holds the pose at every step."""
+        return len(self.ground_truth_steps) == self.steps + 1
+
+    def known_ground_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object poses object.txt holds, at the steps it holds them, for evaluation only.
+
+        Returns:
+            steps: array, shape (K,), increasing, steps[0] = 0. T_world_object: array, shape (K, 4, 4).
+        """
+        if self._ground_truth is None:
+            path = self.path / "object.txt"
+            t, T = read_tum(path)
+            steps = self.ground_truth_steps
+            if len(T) != len(steps):
+                what = "steps + 1" if self.ground_truth_complete else "meta.json's ground_truth_steps"
+                raise BadInput(path, f"expected {len(steps)} poses ({what}), got {len(T)}")
+            if not self.ground_truth_complete and not np.allclose(t, steps * self.dt, rtol=0, atol=1e-6):
+                raise BadInput(path, "time stamps are not those of meta.json's ground_truth_steps (step x dt)")
+            self._ground_truth = T
+        return self.ground_truth_steps, self._ground_truth
+
     def ground_truth(self) -> np.ndarray:
         """The whole recorded object trajectory, for evaluation only.
 
         Returns:
             array, shape (T+1, 4, 4).
+
+        Raises:
+            BadInput: object.txt does not hold every step (see :meth:`known_ground_truth`).
         """
-        if self._ground_truth is None:
-            path = self.path / "object.txt"
-            _, T = read_tum(path)
-            if len(T) != self.steps + 1:
-                raise BadInput(path, f"expected {self.steps + 1} poses (steps + 1), got {len(T)}")
-            self._ground_truth = T
-        return self._ground_truth
+        if not self.ground_truth_complete:
+            known = self.ground_truth_steps
+            raise BadInput(self.path / "object.txt",
+                           f"holds the object's pose at {len(known)} of {self.steps + 1} steps only (meta.json"
+                           f" ground_truth_steps: {', '.join(map(str, known[:4]))}{', ...' if len(known) > 4 else ''});"
+                           " this needs every step")
+        return self.known_ground_truth()[1]
 
 
 def _read_meta(path: Path) -> dict[str, Any]:
@@ -171,6 +207,14 @@ def _read_meta(path: Path) -> dict[str, Any]:
         raise BadInput(path, f"steps must be a positive integer, got {steps!r}")
     if not isinstance(meta["object"], dict) or "mesh" not in meta["object"]:
         raise BadInput(path, "object must be an object with a 'mesh' file name")
+    known = meta.get("ground_truth_steps")
+    if known is not None:
+        if (not isinstance(known, list) or not known or not all(isinstance(k, int) and not isinstance(k, bool)
+                                                                for k in known)):
+            raise BadInput(path, f"ground_truth_steps must be a list of step numbers, got {known!r}")
+        if known[0] != 0 or any(b <= a for a, b in zip(known, known[1:])) or known[-1] > steps:
+            raise BadInput(path, f"ground_truth_steps must start at 0 and increase up to steps ({steps}),"
+                                 f" got {known!r}")
     return meta
 
 
@@ -303,7 +347,8 @@ def trial_dirs(set_path: str | os.PathLike) -> list[Path]:
 
 def write_trial_files(directory: str | os.PathLike, *, meta: dict[str, Any], t: np.ndarray,
                       T_world_finger: np.ndarray, T_world_object: np.ndarray | None,
-                      mesh: trimesh.Trimesh, joints: np.ndarray | None = None) -> None:
+                      mesh: trimesh.Trimesh, joints: np.ndarray | None = None,
+                      t_object: np.ndarray | None = None) -> None:
     """Write a trial's files into ``directory`` (which the caller renames into place when complete).
 
     Args:
@@ -311,9 +356,11 @@ def write_trial_files(directory: str | os.PathLike, *, meta: dict[str, Any], t: 
         meta: meta.json; ``format`` is filled in.
         t: array, shape (T+1,).
         T_world_finger: array, shape (T+1, 4, 4).
-        T_world_object: array, shape (T+1, 4, 4), or None when there is no ground truth.
+        T_world_object: array, shape (T+1, 4, 4), or (K, 4, 4) at the times ``t_object`` of the steps
+            meta's ``ground_truth_steps`` lists; None when there is no ground truth.
         mesh: the object's mesh in its own frame.
         joints: array, shape (T+1, J), or None.
+        t_object: array, shape (K,), the times of ``T_world_object``; None: ``t``.
     """
     directory = Path(directory)
     meta = {"format": FORMAT, **meta}
@@ -321,7 +368,8 @@ def write_trial_files(directory: str | os.PathLike, *, meta: dict[str, Any], t: 
     mesh.export(directory / meta["object"]["mesh"])
     atomic_write_text(directory / "finger.txt", format_tum(t, T_world_finger, header="t x y z qx qy qz qw"))
     if T_world_object is not None:
-        atomic_write_text(directory / "object.txt", format_tum(t, T_world_object, header="t x y z qx qy qz qw"))
+        atomic_write_text(directory / "object.txt", format_tum(t if t_object is None else t_object, T_world_object,
+                                                               header="t x y z qx qy qz qw"))
     if joints is not None:
         rows = np.column_stack([t, joints])
         body = "\n".join(" ".join(f"{v:.9g}" for v in row) for row in rows)

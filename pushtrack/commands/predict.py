@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
     predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
                                temperature=args.temperature, n_particles=args.particles,
-                               config_path=args.physics_config)
+                               config_path=args.physics_config, engine_config=args.engine_config)
     trial = load_trial(args.trial)
     out = Path(args.out)
     if out.is_dir():

@@ -164,8 +164,9 @@ def errors_of_samples(T_world_samples: np.ndarray, T_world_truth: np.ndarray, p_
 
 
 def _ground_truth(trial: Trial) -> np.ndarray | None:
-    """The whole object.txt (the viewer is an evaluation tool), or None when it holds only the initial pose."""
-    if not trial.has_ground_truth:
+    """The whole object.txt (the viewer is an evaluation tool), or None when it holds only the initial pose
+    or, as an imported real log may, the pose at a few steps only (meta.json ground_truth_steps)."""
+    if not trial.has_ground_truth or not trial.ground_truth_complete:
         return None
     _, T = read_tum(trial.path / "object.txt")
     return None if len(T) == 1 else trial.ground_truth()
