@@ -32,14 +32,23 @@ MITPUSH_THICKNESS = 0.0127
 MITPUSH_PROBE_RADIUS = 0.004745
 #: Stainless steel (the dataset's objects), kg/m^3: only to give meta.json a mass estimate.
 STEEL_DENSITY = 8000.0
-#: Hexagon circumradius, metres (0.121 across corners, 0.105 across flats).
+#: The shapes' outlines (object frame, metres), from the dataset's own get_shape.m.
+#: Rectangles: extents (x, y), centred.
+RECTANGLES = {"rect1": (0.09, 0.09), "rect2": (0.08991, 0.11258), "rect3": (0.13501, 0.08994)}
+#: Right triangles: legs (x, y); the right-angle corner is at (TRIANGLE_CORNER, TRIANGLE_CORNER) and the
+#: legs run towards -x and -y from it, so the frame's origin is not the centroid.
+TRIANGLES = {"tri1": (0.12590, 0.12587), "tri2": (0.15100, 0.12587), "tri3": (0.1765, 0.12561)}
+TRIANGLE_CORNER = 0.045
+#: Ellipses: semi-axes (x, y), centred.
+ELLIPSES = {"ellip1": (0.0525, 0.0525), "ellip2": (0.0525, 0.065445), "ellip3": (0.0525, 0.0785)}
+#: Corners of the polygon that stands for an ellipse: it lies within a(1 - cos(pi/128)) = 0.016 mm of
+#: the ellipse (a = 0.0525 m), well under Bullet's 0.1 mm collision margin and the logs' 0.5 mm noise.
+ELLIPSE_CORNERS = 128
+#: Hexagon circumradius, metres (0.121 across corners, 0.105 across flats); a corner on +x.
 HEX_CIRCUMRADIUS = 0.0605
-
-#: Built-in shapes: planar extents (x, y) in metres for the rectangles; the hexagon is separate.
-RECTANGLES = {"rect1": (0.09, 0.09), "rect2": (0.09, 0.1125), "rect3": (0.135, 0.09)}
 #: Shapes of the MIT push dataset whose outline we do not have: they need ``--mesh``.
-MESH_ONLY_SHAPES = ("ellip1", "ellip2", "ellip3", "tri1", "tri2", "tri3", "butter")
-SHAPES = (*RECTANGLES, "hex")
+MESH_ONLY_SHAPES = ("butter",)
+SHAPES = (*RECTANGLES, *TRIANGLES, *ELLIPSES, "hex")
 
 LOG_KEYS = ("object_pose", "tip_pose")
 
@@ -74,27 +83,83 @@ def prism_from_outline(xy: np.ndarray, thickness: float) -> trimesh.Trimesh:
     return mesh
 
 
-def shape_mesh(name: str) -> trimesh.Trimesh:
-    """The built-in mesh of one of the MIT push dataset's shapes, in the frame its poses are logged in.
+def _unknown_shape(name: str) -> BadInput:
+    if name in MESH_ONLY_SHAPES:
+        return BadInput("--shape", f"{name!r} has no built-in mesh; give its outline with --mesh M.obj")
+    return BadInput("--shape", f"unknown shape {name!r}; built in: {', '.join(SHAPES)} "
+                               f"(others with --mesh: {', '.join(MESH_ONLY_SHAPES)})")
 
-    The frame is the shape's centre at mid-thickness. The hexagon has a corner on +x (so its flats face
-    ±y, ±60° from it): with this orientation the sample push's probe rests on a flat face, 0.0524 m +
-    the probe radius from the centre, while it pushes.
+
+def shape_outline(name: str) -> np.ndarray:
+    """The footprint of one of the MIT push dataset's shapes: its corners counter-clockwise, in the frame
+    its poses are logged in.
+
+    Returns:
+        array, shape (N, 2), metres.
 
     Raises:
         BadInput: an unknown shape, or one whose outline needs ``--mesh``.
     """
     if name in RECTANGLES:
         a, b = RECTANGLES[name]
-        return trimesh.creation.box(extents=(a, b, MITPUSH_THICKNESS))
+        return np.array([[a / 2, -b / 2], [a / 2, b / 2], [-a / 2, b / 2], [-a / 2, -b / 2]])
+    if name in TRIANGLES:
+        lx, ly = TRIANGLES[name]
+        d = TRIANGLE_CORNER
+        return np.array([[d, d], [d - lx, d], [d, d - ly]])
+    if name in ELLIPSES:
+        a, b = ELLIPSES[name]
+        angle = 2 * np.pi * np.arange(ELLIPSE_CORNERS) / ELLIPSE_CORNERS
+        return np.column_stack([a * np.cos(angle), b * np.sin(angle)])
     if name == "hex":
-        angles = np.arange(6) * np.pi / 3
-        return prism_from_outline(HEX_CIRCUMRADIUS * np.column_stack([np.cos(angles), np.sin(angles)]),
-                                  MITPUSH_THICKNESS)
-    if name in MESH_ONLY_SHAPES:
-        raise BadInput("--shape", f"{name!r} has no built-in mesh; give its outline with --mesh M.obj")
-    raise BadInput("--shape", f"unknown shape {name!r}; built in: {', '.join(SHAPES)} "
-                              f"(others with --mesh: {', '.join(MESH_ONLY_SHAPES)})")
+        angle = np.arange(6) * np.pi / 3
+        return HEX_CIRCUMRADIUS * np.column_stack([np.cos(angle), np.sin(angle)])
+    raise _unknown_shape(name)
+
+
+def shape_mesh(name: str) -> trimesh.Trimesh:
+    """The built-in mesh of one of the MIT push dataset's shapes, in the frame its poses are logged in.
+
+    The frame is the shape's origin (:func:`shape_outline`) at mid-thickness. The hexagon has a corner on
+    +x (so its flats face ±y, ±60° from it): with this orientation the sample push's probe rests on a flat
+    face, 0.0524 m + the probe radius from the centre, while it pushes.
+
+    Raises:
+        BadInput: an unknown shape, or one whose outline needs ``--mesh``.
+    """
+    if name in RECTANGLES:
+        return trimesh.creation.box(extents=(*RECTANGLES[name], MITPUSH_THICKNESS))
+    return prism_from_outline(shape_outline(name), MITPUSH_THICKNESS)
+
+
+def outline_distance(xy: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance from points to a closed outline (negative inside) and the outward unit normal there.
+
+    Args:
+        xy: array, shape (N, 2), the outline's corners in order (a simple polygon).
+        p: array, shape (M, 2), points in the same frame.
+
+    Returns:
+        distance: array, shape (M,). normal: array, shape (M, 2), pointing from the outline's nearest
+        point outwards (away from the inside), whether the point is inside or out.
+    """
+    xy, p = np.asarray(xy, dtype=float), np.atleast_2d(np.asarray(p, dtype=float))
+    a, ab = xy, np.roll(xy, -1, axis=0) - xy
+    s = np.clip(np.einsum("mnk,nk->mn", p[:, None] - a, ab) / np.einsum("nk,nk->n", ab, ab), 0.0, 1.0)
+    closest = a + s[..., None] * ab  # (M, N, 2)
+    gap = np.linalg.norm(p[:, None] - closest, axis=-1)
+    nearest = gap.argmin(axis=1)
+    c = closest[np.arange(len(p)), nearest]
+    # even-odd rule along +x: which side of the outline a point is on
+    y0, y1 = a[:, 1], np.roll(a[:, 1], -1)
+    crosses = (y0 > p[:, 1:2]) != (y1 > p[:, 1:2])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = a[:, 0] + (p[:, 1:2] - y0) * ab[:, 0] / (y1 - y0)
+    inside = (crosses & (x_cross > p[:, 0:1])).sum(axis=1) % 2 == 1
+    distance = gap[np.arange(len(p)), nearest]
+    away = p - c
+    normal = np.where(inside[:, None], -away, away) / np.maximum(distance, 1e-15)[:, None]
+    return np.where(inside, -distance, distance), normal
 
 
 def _clean_rows(value: Any, where: str | os.PathLike, key: str) -> np.ndarray:

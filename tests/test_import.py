@@ -109,7 +109,7 @@ def test_rate_sets_the_length(tmp_path):
 
 
 @pytest.mark.parametrize("name, volume", [
-    ("rect1", 0.09 * 0.09 * 0.0127), ("rect2", 0.09 * 0.1125 * 0.0127), ("rect3", 0.135 * 0.09 * 0.0127),
+    ("rect1", 0.09 * 0.09 * 0.0127), ("rect2", 0.08991 * 0.11258 * 0.0127), ("rect3", 0.13501 * 0.08994 * 0.0127),
     ("hex", 1.5 * np.sqrt(3) * 0.0605 ** 2 * 0.0127)])
 def test_builtin_shapes_are_watertight_prisms(name, volume):
     mesh = shape_mesh(name)
@@ -195,8 +195,8 @@ def test_logs_that_do_not_overlap(tmp_path, capsys):
 def test_unknown_and_mesh_only_shapes(tmp_path, capsys):
     assert_bad(capsys, tmp_path, tmp_path / "t", "--shape: unknown shape 'octagon'",
                "mitpush", SAMPLE, "--shape", "octagon", "--out", tmp_path / "t")
-    assert_bad(capsys, tmp_path, tmp_path / "t", "'ellip2' has no built-in mesh; give its outline with --mesh",
-               "mitpush", SAMPLE, "--shape", "ellip2", "--out", tmp_path / "t")
+    assert_bad(capsys, tmp_path, tmp_path / "t", "'butter' has no built-in mesh; give its outline with --mesh",
+               "mitpush", SAMPLE, "--shape", "butter", "--out", tmp_path / "t")
 
 
 def test_failed_import_keeps_the_old_trial(hex_trial, tmp_path, capsys):

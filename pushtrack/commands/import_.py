@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-HELP = "import a real push log (MIT push dataset, Omnipush) as a trial"
+HELP = "import a real push log (MIT push dataset, Omnipush, Zhou et al.'s evaluation logs) as trials"
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -35,18 +35,57 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                                      " object_pose, tip_pose and optionally ft_wrench).")
     mit.add_argument("file", metavar="FILE", help="the push log, .json or .h5")
     group = mit.add_mutually_exclusive_group(required=True)
-    group.add_argument("--shape", metavar="NAME", help="rect1, rect2, rect3 or hex (built-in 12.7 mm thick meshes)")
-    group.add_argument("--mesh", metavar="M.obj", help="the object's watertight mesh (ellip1-3, tri1-3, butter)")
+    group.add_argument("--shape", metavar="NAME",
+                       help="rect1-3, tri1-3, ellip1-3 or hex (built-in 12.7 mm thick meshes, docs/import.md)")
+    group.add_argument("--mesh", metavar="M.obj", help="the object's watertight mesh (e.g. butter)")
     _common(mit)
     omni = sub.add_parser("omnipush", help="a push of Omnipush (Bauza et al. 2019), .h5",
                           description="Import one push of Omnipush (an .h5 file with object_pose and tip_pose).")
     omni.add_argument("file", metavar="FILE", help="the push log, .h5")
     omni.add_argument("--mesh", required=True, metavar="M.obj", help="the object's watertight mesh")
     _common(omni)
+    zhou = sub.add_parser(
+        "zhou", help="Zhou et al.'s evaluation log of the MIT push dataset (.mat): one trial per push",
+        description="Import every push of record_all of one of Zhou et al.'s (IJRR 2018) evaluation logs as a"
+                    " set of trials OUT/push_0000 ...: the shape's built-in footprint extruded 12.7 mm, the probe a"
+                    " vertical cylinder of radius 4.75 mm on its straight path at the log's speed, sampled at --rate"
+                    " Hz until it arrives; the object's pose is known at the first and the last step only"
+                    " (meta.json ground_truth_steps), and the log's limit-surface prediction is kept in meta.json"
+                    " (baselines.limit_surface). Written atomically.")
+    zhou.add_argument("file", metavar="LOG.mat", help="the evaluation log")
+    zhou.add_argument("--out", required=True, metavar="SET", help="the set directory to write (replaced if it exists)")
+    zhou.add_argument("--rate", type=float, default=15.0, metavar="HZ", help="sample rate of the trials (default: 15)")
+    zhou.add_argument("--penetration", choices=("shift", "keep"), default="shift",
+                      help="a probe that starts inside the outline: shift its path out along the outline's normal"
+                           " until it just touches (default), or keep the logged path")
+    zhou.add_argument("--seed", type=int, default=0,
+                      help="taken by every pushtrack command; an import draws nothing random, so it changes nothing")
     return p
 
 
+def _run_zhou(args: argparse.Namespace) -> int:
+    import json
+
+    from predictors.formats.trial import load_trial
+    from predictors.zhou import import_zhou, read_zhou_log
+
+    log = read_zhou_log(args.file)
+    paths = import_zhou(log, args.out, rate=args.rate, penetration=args.penetration)
+    load_trial(paths[0]).known_ground_truth()  # read back through the one loader: what we wrote is a valid trial
+    sources = [json.loads((p / "meta.json").read_text()) for p in paths]
+    steps = [m["steps"] for m in sources]
+    gap = [m["source"]["initial_gap_m"] for m in sources]
+    inside = [-g for g in gap if g < 0]
+    what = "moved out until they touch" if args.penetration == "shift" else "kept as logged"
+    print(f"wrote {args.out}: {len(paths)} pushes of {log.shape} on {log.surface}, {min(steps)}-{max(steps)} steps"
+          f" at {args.rate:g} Hz; {len(inside)} probes started inside the outline"
+          f" ({1000 * sum(inside) / max(len(inside), 1):.2f} mm deep on average): {what}", file=sys.stdout)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.dataset == "zhou":
+        return _run_zhou(args)
     from predictors.datasets import MITPUSH_PROBE_RADIUS, import_push, mesh_for, read_planar_push
 
     push = read_planar_push(args.file)
