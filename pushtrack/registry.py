@@ -21,7 +21,7 @@ def _physics(*, model_path: str | os.PathLike | None, with_physics: bool, **opti
 def _engine(*, model_path: str | os.PathLike | None, with_physics: bool, **options: Any) -> Predictor:
     from sim.engine import EnginePredictor  # lazily: predictors never imports pybullet at module level
 
-    return EnginePredictor()
+    return EnginePredictor(imported_config=options.pop("engine_config", None))
 
 
 def _static(*, model_path: str | os.PathLike | None, with_physics: bool, **options: Any) -> Predictor:
@@ -61,7 +61,8 @@ def make_predictor(name: str, *, model_path: str | os.PathLike | None = None, wi
         name: ``physics``, ``engine``, ``static`` (and whatever else is registered in PREDICTORS).
         model_path: a saved model (.npz) for learned predictors.
         with_physics: join the physics expert to a learned product of experts (eq. 20).
-        options: predictor-specific options (physics: ``n_particles``, ``config_path``).
+        options: predictor-specific options (physics: ``n_particles``, ``config_path``; engine:
+            ``engine_config``, the imported world's constants).
 
     Raises:
         BadInput: an unknown name.

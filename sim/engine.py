@@ -4,9 +4,14 @@ This is the paper's "PhysX" role: a physics engine set up as well as a user coul
 object's parameters (configs/worlds/virtual.yaml: guessed friction, centre of mass at the geometric
 centre, masses weighed heavy, some bounce). The predictor reads only what docs/design.md allows a predictor: meta.json
 (object name and mass, finger, arm base), object.obj, finger.txt and the initial object pose.
+
+A trial whose finger is a cylindrical probe (an imported real push: no arm) is replayed in the "imported"
+world instead (sim/imported.py): the Katana's trials are predicted exactly as before.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -38,15 +43,23 @@ class EnginePredictor:
     Args:
         world: the world profile; ``virtual`` when None.
         scene_cfg: configs/scene.yaml as a dict; the shipped one when None.
+        imported_config: the imported world's constants (``--engine-config``); the shipped ones when None.
     """
 
     name = "engine"
 
-    def __init__(self, *, world: WorldProfile | None = None, scene_cfg: dict | None = None) -> None:
+    def __init__(self, *, world: WorldProfile | None = None, scene_cfg: dict | None = None,
+                 imported_config: str | os.PathLike | None = None) -> None:
+        from sim.imported import ImportedEnginePredictor, load_imported_world
+
         self.world = world or load_world("virtual")
         self.cfg = scene_cfg or load_scene_config()
+        imported, overridden = load_imported_world(imported_config)
+        self.imported = ImportedEnginePredictor(imported, overridden=overridden)
 
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+        if trial.finger.shape == "cylinder":  # a real push's probe: no arm to drive
+            return self.imported.predict(trial, rng=rng, samples=samples)
         if trial.finger.shape != "sphere_rod":
             raise BadInput(trial.path / "meta.json", "the engine baseline needs the Katana's sphere_rod finger")
         obj = object_for_trial(trial)
