@@ -1,0 +1,229 @@
+"""Real pushes: every push of Zhou et al.'s evaluation logs of the MIT push dataset, predictors side by side.
+
+Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
+                             [--engine-hz 240 1000] [--penetration shift|keep] [--jobs J] [--seed S] [--out DIR]
+                             [--save R.json]
+
+Imports each log with ``pushtrack import zhou`` (into DIR, or a temporary directory), predicts every push with
+every column, and prints markdown tables: per file and over all pushes, each column's mean final position
+error of the object frame's origin (mm) and mean absolute yaw error (deg); E_f (eq. 24) over the pushes that
+moved 1 mm; CPU seconds per push; how far each column turns the object against the truth. The logs know the pose at the start and the end of a push only, so there
+is no E_av. ``limit_surface`` is the log's own prediction (``final_pose_sim``, Zhou et al.'s quadratic limit
+surface fitted on other pushes of the same object and surface), ``static`` predicts no motion; a check
+table compares our scoring of both with the means the log itself states. A column is an entry of COLUMNS:
+a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
+
+Trial i of file f is predicted with ``default_rng([seed, f, i])``. With ``--jobs`` the pushes run in worker
+processes; CPU seconds are measured in the worker, per push.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+
+class LoggedLimitSurface:
+    """The log's own limit-surface prediction (meta.json ``baselines.limit_surface``) at the last step."""
+
+    name = "limit_surface"
+
+    def predict(self, trial, *, rng: np.random.Generator, samples: int = 0):
+        from predictors.predictor import Prediction
+        from predictors.se3 import transform_from_pq
+
+        baseline = trial.meta["baselines"]["limit_surface"]
+        pose = np.asarray(baseline["final_pose"], dtype=float)
+        T = np.repeat(trial.T_world_object_initial[None], trial.steps + 1, axis=0)
+        T[baseline["step"]] = transform_from_pq(pose[:3], pose[3:])  # known at that step only
+        return Prediction(T)
+
+
+def registered(name: str, **options) -> object:
+    """A predictor of pushtrack's registry (what ``--predictor NAME`` makes)."""
+    from pushtrack.registry import make_predictor
+
+    return make_predictor(name, **options)
+
+
+#: column name -> (label, a picklable function making its predictor). Add a column here.
+COLUMNS: dict[str, tuple[str, Callable[[], object]]] = {
+    "physics": ("physics", functools.partial(registered, "physics")),
+    "limit_surface": ("limit surface (log)", LoggedLimitSurface),
+    "engine": ("engine", functools.partial(registered, "engine")),
+    "static": ("no motion", functools.partial(registered, "static")),
+}
+
+_PREDICTORS: dict[str, object] = {}  # per worker process
+
+
+def _engine_at(hz: float, config_dir: Path) -> tuple[str, Callable[[], object]]:
+    path = config_dir / f"engine_{hz:g}hz.yaml"
+    path.write_text(f"physics_hz: {hz:g}\n")
+    return f"engine {hz:g} Hz", functools.partial(registered, "engine", engine_config=str(path))
+
+
+def predict_push(columns: dict[str, Callable[[], object]], path: str, seed: list[int]) -> dict[str, tuple]:
+    """Every column's prediction of one push: name -> (the final pose (4, 4), wall seconds, CPU seconds)."""
+    from predictors.formats.trial import load_trial
+
+    trial = load_trial(path)
+    out = {}
+    for name, make in columns.items():
+        if name not in _PREDICTORS:
+            _PREDICTORS[name] = make()
+        wall, cpu = time.perf_counter(), time.process_time()
+        T = _PREDICTORS[name].predict(trial, rng=np.random.default_rng(seed)).T_world_object
+        out[name] = (T[trial.ground_truth_steps[-1]], time.perf_counter() - wall, time.process_time() - cpu)
+    return out
+
+
+def _task(args: tuple) -> dict[str, tuple]:
+    return predict_push(*args)
+
+
+def _turn(T_from: np.ndarray, T_to: np.ndarray) -> float:
+    from predictors.se3 import turn_about_vertical
+
+    return float(np.angle(np.exp(1j * (turn_about_vertical(T_to[:3, :3]) - turn_about_vertical(T_from[:3, :3])))))
+
+
+def _xyyaw(T: np.ndarray) -> list[float]:
+    from predictors.se3 import turn_about_vertical
+
+    return [float(T[0, 3]), float(T[1, 3]), float(turn_about_vertical(T[:3, :3]))]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("files", nargs="+", metavar="LOG.mat", help="the evaluation logs")
+    parser.add_argument("--limit", type=int, default=None, metavar="N", help="the first N pushes of each file")
+    parser.add_argument("--columns", default="physics,limit_surface,engine,static",
+                        help=f"comma-separated, of {', '.join(COLUMNS)} (default: all)")
+    parser.add_argument("--engine-hz", type=float, nargs="+", default=[], metavar="HZ",
+                        help="also the engine at these physics rates (its default: 240 Hz)")
+    parser.add_argument("--penetration", choices=("shift", "keep"), default="shift",
+                        help="pushtrack import zhou --penetration (default: shift)")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=None, metavar="DIR", help="import into DIR/<log name>/ (default: a temporary directory)")
+    parser.add_argument("--save", default=None, metavar="R.json", help="also write every push's predictions and errors")
+    args = parser.parse_args()
+
+    from predictors.formats.trial import load_trial
+    from predictors.metrics import metric_points, score_endpoints
+    from predictors.zhou import import_zhou, read_zhou_log
+    from pushtrack.progress import collect
+
+    files = [Path(f) for f in args.files]
+    names = [c for c in args.columns.split(",") if c]
+    unknown = [c for c in names if c not in COLUMNS]
+    if unknown:
+        sys.exit(f"bench/zhou.py: unknown column(s) {', '.join(unknown)}; known: {', '.join(COLUMNS)}")
+    with tempfile.TemporaryDirectory(prefix="pushtrack-zhou-") as tmp:
+        root = Path(args.out) if args.out else Path(tmp)
+        columns = {name: COLUMNS[name] for name in names}
+        for hz in args.engine_hz:
+            columns[f"engine_{hz:g}"] = _engine_at(hz, Path(tmp))
+        logs, sets = [], []
+        for f in files:
+            log = read_zhou_log(f)
+            paths = import_zhou(log, root / f.stem, penetration=args.penetration)
+            logs.append(log)
+            sets.append(paths[: args.limit] if args.limit else paths)
+        makers = {name: make for name, (_, make) in columns.items()}
+        tasks = [(makers, str(p), [args.seed, fi, i]) for fi, paths in enumerate(sets) for i, p in enumerate(paths)]
+        if args.jobs > 1:
+            os.environ.setdefault("OMP_NUM_THREADS", "1")
+            with ProcessPoolExecutor(args.jobs) as pool:
+                results = collect(pool.map(_task, tasks, chunksize=2), len(tasks), "bench/zhou")
+        else:
+            results = collect(map(_task, tasks), len(tasks), "bench/zhou")
+        # per column and file: (position error, yaw error, E_f or None, CPU seconds, |turn|) of each push
+        scores: dict[str, list[list[tuple]]] = {name: [[] for _ in sets] for name in columns}
+        true_turn: list[list[float]] = [[] for _ in sets]
+        saved = []
+        points = [metric_points(load_trial(paths[0]).mesh) for paths in sets]  # one shape per file
+        for (_, path, (_, fi, i)), result in zip(tasks, results):
+            _, T_true = load_trial(path).known_ground_truth()
+            true_turn[fi].append(abs(_turn(T_true[0], T_true[-1])))
+            row = {"file": files[fi].name, "push": i, "truth": _xyyaw(T_true[-1])}
+            for name, (T_final, wall, cpu) in result.items():
+                s = score_endpoints(T_final, T_true[0], T_true[-1], points[fi])
+                scores[name][fi].append((s.final_position_error, s.final_yaw_error, s.E_f, cpu,
+                                         abs(_turn(T_true[0], T_final))))
+                row[name] = {"final_xyyaw": _xyyaw(T_final), "position_error_m": s.final_position_error,
+                             "yaw_error_rad": s.final_yaw_error, "E_f": s.E_f, "wall_s": wall, "cpu_s": cpu}
+            saved.append(row)
+        if args.save:
+            from predictors.io import atomic_write_json
+
+            atomic_write_json(args.save, {"penetration": args.penetration, "seed": args.seed, "pushes": saved})
+
+    deg = 180 / np.pi
+    labels = [columns[name][0] for name in columns]
+    n_total = sum(len(p) for p in sets)
+    print(f"Zhou et al.'s evaluation logs of the MIT push dataset: {n_total} pushes of {len(files)} files"
+          f"{f' (the first {args.limit} of each)' if args.limit else ''}; probe start: {args.penetration};"
+          f" seed {args.seed}, {args.jobs} job(s)\n")
+    print("Mean final position error (mm) / mean absolute yaw error (deg) of the object frame's origin:\n")
+    print("| file | pushes | " + " | ".join(labels) + " |")
+    print("| --- | ---: | " + " | ".join("---:" for _ in labels) + " |")
+
+    def cell(rows: list[tuple]) -> str:
+        a = np.array([r[:2] for r in rows], dtype=float)
+        return f"{1000 * a[:, 0].mean():.2f} / {deg * a[:, 1].mean():.2f}"
+
+    for fi, f in enumerate(files):
+        print(f"| {f.stem.replace('_quadratic_v10', '')} | {len(sets[fi])} | "
+              + " | ".join(cell(scores[name][fi]) for name in columns) + " |")
+    pooled = {name: [r for rows in scores[name] for r in rows] for name in columns}
+    print(f"| **all** | {n_total} | " + " | ".join(f"**{cell(pooled[name])}**" for name in columns) + " |")
+    print("| CPU s/push | | " + " | ".join(f"{np.mean([r[3] for r in pooled[name]]):.3f}" for name in columns) + " |")
+    print("\n'all' is the mean over every push (not of the files' means). E_f (eq. 24) over the pushes whose object"
+          " moved at least 1 mm (no E_av: the logs know the start and the end of a push only):\n")
+    print("| file | moved | " + " | ".join(labels) + " |")
+    print("| --- | ---: | " + " | ".join("---:" for _ in labels) + " |")
+    for fi, f in enumerate(files):
+        first = scores[names[0] if names else next(iter(columns))][fi]
+        moved = sum(r[2] is not None for r in first)
+        print(f"| {f.stem.replace('_quadratic_v10', '')} | {moved} | " + " | ".join(
+            f"{np.mean([r[2] for r in scores[name][fi] if r[2] is not None]):.3f}" for name in columns) + " |")
+    print("\nHow far each column turns the object: mean absolute turn over the push (deg), and its ratio to the"
+          " true one (below 1: it turns too little):\n")
+    print("| file | truth | " + " | ".join(labels) + " |")
+    print("| --- | ---: | " + " | ".join("---:" for _ in labels) + " |")
+    for fi, f in enumerate(files + [Path("**all**")]):
+        rows = {name: (scores[name][fi] if fi < len(files) else pooled[name]) for name in columns}
+        truth = np.mean(true_turn[fi]) if fi < len(files) else np.mean([t for ts in true_turn for t in ts])
+        print(f"| {f.stem.replace('_quadratic_v10', '')} | {deg * truth:.2f} | " + " | ".join(
+            f"{deg * np.mean([r[4] for r in rows[name]]):.2f} ({np.mean([r[4] for r in rows[name]]) / truth:.2f})"
+            for name in columns) + " |")
+    if "limit_surface" in columns or "static" in columns:
+        print("\nCheck: the log's own means (avg_diff_disp, avg_diff_angle; avg_disp_change_norm_gt,"
+              " avg_angle_change_gt) against ours, over all of record_all:\n")
+        print("| file | limit surface, log | limit surface, ours | no motion, log | no motion, ours |")
+        print("| --- | ---: | ---: | ---: | ---: |")
+        for fi, (f, log) in enumerate(zip(files, logs)):
+            s = log.summary
+            log_ls = (f"{1000 * s['avg_diff_disp']:.2f} / {deg * s['avg_diff_angle']:.2f}"
+                      if "avg_diff_disp" in s and "avg_diff_angle" in s else "-")
+            log_static = (f"{1000 * s['avg_disp_change_norm_gt']:.2f} / {deg * s['avg_angle_change_gt']:.2f}"
+                          if "avg_disp_change_norm_gt" in s and "avg_angle_change_gt" in s else "-")
+            whole = args.limit is None or args.limit >= len(log)
+            ours_ls = cell(scores["limit_surface"][fi]) if "limit_surface" in columns and whole else "-"
+            ours_static = cell(scores["static"][fi]) if "static" in columns and whole else "-"
+            print(f"| {f.stem.replace('_quadratic_v10', '')} | {log_ls} | {ours_ls} | {log_static} | {ours_static} |")
+
+
+if __name__ == "__main__":
+    main()
