@@ -1,8 +1,8 @@
 """Real pushes: every push of Zhou et al.'s evaluation logs of the MIT push dataset, predictors side by side.
 
 Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
-                             [--engine-hz 240 1000] [--penetration shift|keep] [--jobs J] [--seed S] [--out DIR]
-                             [--save R.json]
+                             [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."] [--penetration shift|keep]
+                             [--jobs J] [--seed S] [--out DIR] [--save R.json]
 
 Imports each log with ``pushtrack import zhou`` (into DIR, or a temporary directory), predicts every push with
 every column, and prints markdown tables: per file and over all pushes, each column's mean final position
@@ -10,7 +10,8 @@ error of the object frame's origin (mm) and mean absolute yaw error (deg); E_f (
 moved 1 mm; CPU seconds per push; how far each column turns the object against the truth. The logs know the pose at the start and the end of a push only, so there
 is no E_av. ``limit_surface`` is the log's own prediction (``final_pose_sim``, Zhou et al.'s quadratic limit
 surface fitted on other pushes of the same object and surface), ``static`` predicts no motion; a check
-table compares our scoring of both with the means the log itself states. A column is an entry of COLUMNS:
+table compares our scoring of both with the means the log itself states. ``--engine-hz`` / ``--engine-variant``
+add engine columns with other constants, each compared push by push with the engine. A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
 
 Trial i of file f is predicted with ``default_rng([seed, f, i])``. With ``--jobs`` the pushes run in worker
@@ -66,10 +67,14 @@ COLUMNS: dict[str, tuple[str, Callable[[], object]]] = {
 _PREDICTORS: dict[str, object] = {}  # per worker process
 
 
-def _engine_at(hz: float, config_dir: Path) -> tuple[str, Callable[[], object]]:
-    path = config_dir / f"engine_{hz:g}hz.yaml"
-    path.write_text(f"physics_hz: {hz:g}\n")
-    return f"engine {hz:g} Hz", functools.partial(registered, "engine", engine_config=str(path))
+def _engine_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Callable[[], object]]:
+    """An engine column whose --engine-config sets ``variant``'s "KEY=VALUE ..." (the imported world's keys)."""
+    pairs = [item.split("=", 1) for item in variant.split()]
+    if not pairs or any(len(pair) != 2 for pair in pairs):
+        sys.exit(f"bench/zhou.py: --engine-variant wants KEY=VALUE pairs, got {variant!r}")
+    path = config_dir / f"engine_variant_{index}.yaml"
+    path.write_text("".join(f"{key}: {value}\n" for key, value in pairs))
+    return f"engine {variant}", functools.partial(registered, "engine", engine_config=str(path))
 
 
 def predict_push(columns: dict[str, Callable[[], object]], path: str, seed: list[int]) -> dict[str, tuple]:
@@ -111,6 +116,9 @@ def main() -> None:
                         help=f"comma-separated, of {', '.join(COLUMNS)} (default: all)")
     parser.add_argument("--engine-hz", type=float, nargs="+", default=[], metavar="HZ",
                         help="also the engine at these physics rates (its default: 240 Hz)")
+    parser.add_argument("--engine-variant", action="append", default=[], metavar='"KEY=VALUE ..."',
+                        help="also the engine with these keys of configs/predictors/engine_imported.yaml changed"
+                             " (repeatable); each is compared push by push with the engine")
     parser.add_argument("--penetration", choices=("shift", "keep"), default="shift",
                         help="pushtrack import zhou --penetration (default: shift)")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
@@ -132,8 +140,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="pushtrack-zhou-") as tmp:
         root = Path(args.out) if args.out else Path(tmp)
         columns = {name: COLUMNS[name] for name in names}
-        for hz in args.engine_hz:
-            columns[f"engine_{hz:g}"] = _engine_at(hz, Path(tmp))
+        variants = [f"physics_hz={hz:g}" for hz in args.engine_hz] + args.engine_variant
+        for k, variant in enumerate(variants):
+            columns[f"engine {variant}"] = _engine_variant(variant, Path(tmp), k)
         logs, sets = [], []
         for f in files:
             log = read_zhou_log(f)
@@ -208,6 +217,21 @@ def main() -> None:
         print(f"| {f.stem.replace('_quadratic_v10', '')} | {deg * truth:.2f} | " + " | ".join(
             f"{deg * np.mean([r[4] for r in rows[name]]):.2f} ({np.mean([r[4] for r in rows[name]]) / truth:.2f})"
             for name in columns) + " |")
+    engine_variants = [name for name in columns if name.startswith("engine ")]
+    if "engine" in columns and engine_variants:
+        print("\nEngine variants against the engine, push by push: |difference of the final positions| (mm), mean and"
+              " largest; difference of the mean position / yaw error (variant - engine):\n")
+        print("| variant | file | mean | largest | mean position error | mean yaw error |")
+        print("| --- | --- | ---: | ---: | ---: | ---: |")
+        for name in engine_variants:
+            for fi, f in enumerate(files + [Path("**all**")]):
+                keep = [r for r in saved if fi == len(files) or r["file"] == f.name]
+                d = [1000 * np.hypot(*np.subtract(r[name]["final_xyyaw"][:2], r["engine"]["final_xyyaw"][:2]))
+                     for r in keep]
+                dp = 1000 * np.mean([r[name]["position_error_m"] - r["engine"]["position_error_m"] for r in keep])
+                dy = deg * np.mean([r[name]["yaw_error_rad"] - r["engine"]["yaw_error_rad"] for r in keep])
+                print(f"| {name[len('engine '):]} | {f.stem.replace('_quadratic_v10', '')} | {np.mean(d):.3f} |"
+                      f" {np.max(d):.3f} | {dp:+.3f} | {dy:+.3f} |")
     if "limit_surface" in columns or "static" in columns:
         print("\nCheck: the log's own means (avg_diff_disp, avg_diff_angle; avg_disp_change_norm_gt,"
               " avg_angle_change_gt) against ours, over all of record_all:\n")

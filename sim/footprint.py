@@ -226,15 +226,23 @@ def rectangle(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | Non
     return corners.mean(axis=0), half, yaw
 
 
-def support_pieces(footprint: Footprint) -> list[np.ndarray]:
+def stands_on_some_corners(footprint: Footprint, smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> bool:
+    """Whether :func:`support_pieces` stands the footprint on some of its corners only (then the object needs a
+    separate wall piece)."""
+    n = len(footprint.outline)
+    return footprint.convex and n > MAX_SUPPORT_CORNERS and smooth_corners < n
+
+
+def support_pieces(footprint: Footprint, smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> list[np.ndarray]:
     """The pieces the object stands on, each array, shape (K, 2), K ≤ 4: :func:`convex_pieces`, except that a
-    convex outline of more than MAX_SUPPORT_CORNERS corners stands on SMOOTH_SUPPORT_CORNERS of them, evenly
-    spread by arc length from its first corner (an ellipse sampled from +x: the ends of its axes)."""
+    convex outline of more than MAX_SUPPORT_CORNERS corners stands on ``smooth_corners`` of them (on all if it has
+    no more),
+    evenly spread by arc length from its first corner (an ellipse sampled from +x: the ends of its axes)."""
     xy = footprint.outline
-    if not footprint.convex or len(xy) <= MAX_SUPPORT_CORNERS:
+    if not stands_on_some_corners(footprint, smooth_corners):
         return convex_pieces(footprint)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
     perimeter = arc[-1] + float(np.linalg.norm(xy[0] - xy[-1]))
-    wanted = np.arange(SMOOTH_SUPPORT_CORNERS) * perimeter / SMOOTH_SUPPORT_CORNERS
+    wanted = np.arange(smooth_corners) * perimeter / smooth_corners
     keep = np.unique(np.abs(arc[None, :] - wanted[:, None]).argmin(axis=1))
     return ladder(xy[keep])

@@ -40,7 +40,8 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 from predictors.predictor import Prediction
 from predictors.se3 import invert_transform, pq_from_transform, transform_from_pq
 from sim._pybullet import pb
-from sim.footprint import MAX_SUPPORT_CORNERS, NotAPrism, footprint_of, support_pieces
+from sim.footprint import (SMOOTH_SUPPORT_CORNERS, NotAPrism, footprint_of, stands_on_some_corners,
+                           support_pieces)
 
 #: A probe whose axis leans more than this from the vertical is not modelled (the datasets never tilt it).
 MAX_PROBE_TILT = math.radians(1.0)
@@ -69,6 +70,7 @@ class ImportedWorld:
     probe_max_force: float = 1000.0
     constraint_erp: float = 1.0
     restitution: float = 0.0
+    smooth_support_corners: int = SMOOTH_SUPPORT_CORNERS
 
 
 def _positive(world: ImportedWorld, where: str | os.PathLike) -> ImportedWorld:
@@ -78,6 +80,8 @@ def _positive(world: ImportedWorld, where: str | os.PathLike) -> ImportedWorld:
             raise BadInput(where, f"{key} must be positive, got {getattr(world, key)}")
     if world.physics_hz < 60:
         raise BadInput(where, f"physics_hz must be at least 60, got {world.physics_hz}")
+    if world.smooth_support_corners < 3:
+        raise BadInput(where, f"smooth_support_corners must be at least 3, got {world.smooth_support_corners}")
     if world.constraint_erp > 1:
         raise BadInput(where, f"constraint_erp must be at most 1, got {world.constraint_erp}")
     return world
@@ -166,7 +170,8 @@ def _urdf_inertial(mesh: trimesh.Trimesh, mass: float) -> str:
             f' iyy="{inertia[1, 1]:.9g}" iyz="{inertia[1, 2]:.9g}" izz="{inertia[2, 2]:.9g}"/></inertial>')
 
 
-def object_urdf(mesh: trimesh.Trimesh, mass: float, directory: Path, *, where: str | os.PathLike) -> Path:
+def object_urdf(mesh: trimesh.Trimesh, mass: float, directory: Path, *, where: str | os.PathLike,
+                smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> Path:
     """A URDF of the object: one link whose frame is the mesh's, collision pieces of at most four corners.
 
     A vertical prism is cut by its footprint into the convex prisms it stands on (sim/footprint.py); a
@@ -186,8 +191,8 @@ def object_urdf(mesh: trimesh.Trimesh, mass: float, directory: Path, *, where: s
         mesh.export(directory / "piece_0.obj")
         collisions.append('<collision><geometry><mesh filename="piece_0.obj"/></geometry></collision>')
     else:
-        pieces = [(corners, footprint.z_min) for corners in support_pieces(footprint)]
-        if footprint.convex and len(footprint.outline) > MAX_SUPPORT_CORNERS:
+        pieces = [(corners, footprint.z_min) for corners in support_pieces(footprint, smooth_corners)]
+        if stands_on_some_corners(footprint, smooth_corners):
             # the walls: the whole outline, just clear of the ground, for the probe to touch
             pieces.append((footprint.outline, footprint.z_min + WALL_CLEARANCE))
         for i, (corners, bottom) in enumerate(pieces):
@@ -234,7 +239,8 @@ class ImportedEnginePredictor:
         T = np.empty((trial.steps + 1, 4, 4))
         T[0] = trial.T_world_object_initial
         with tempfile.TemporaryDirectory(prefix="pushtrack-imported-") as tmp:
-            urdf = object_urdf(trial.mesh, float(mass), Path(tmp), where=trial.path / trial.meta["object"]["mesh"])
+            urdf = object_urdf(trial.mesh, float(mass), Path(tmp), where=trial.path / trial.meta["object"]["mesh"],
+                               smooth_corners=w.smooth_support_corners)
             client = pb.connect(pb.DIRECT)
             try:
                 scene = _Scene(client, w, urdf, _ground_urdf(Path(tmp), w), trial, ground_friction, probe_friction,

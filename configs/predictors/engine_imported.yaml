@@ -17,3 +17,6 @@ probe_max_force: 1000.0    # N the constraint may use (a push of these logs need
 constraint_erp: 1.0        # the share of the probe's offset from its path the constraint removes each step
                            # (Bullet's erp; its default 0.2 left the probe 4 steps behind: 0.17 mm at 240 Hz)
 restitution: 0.0
+smooth_support_corners: 4  # a convex outline of more than 6 corners (the ellipses' 128) stands on this many,
+                           # evenly spread, under a separate wall piece of its whole outline (128: on all; on
+                           # that ring the result moved 2 mm a push with the step size)
