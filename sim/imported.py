@@ -4,8 +4,8 @@ An imported trial has no arm: its finger is a probe, a vertical cylinder whose a
 What each choice does was measured on the pushes of Zhou et al.'s logs (docs/import.md, "The engine on
 imported trials"):
 
-- the ground is a thick box whose top is z = 0 (on a plane, a box got two diagonal contacts), with the
-  object's pieces in separating-axis (SAT) contact: a piece's bottom face touches down at all its corners;
+- the ground is a thick box whose top is z = 0, in separating-axis (SAT) contact with the object's pieces:
+  a piece's bottom face touches down at all its corners at once;
 - the object is one link whose frame is the mesh's, of convex pieces of at most four corners
   (sim/footprint.py), with meta.json's mass at the mesh's centroid and the mesh's inertia;
 - the probe is a cylinder body held by a fixed constraint whose pivot is moved along finger.txt (linear
@@ -14,8 +14,8 @@ imported trials"):
 - collision margins: 0.1 mm on the ground and the probe; pybullet gives a URDF's convex mesh a margin of 1 mm
   outside it, so the probe is 1 mm thinner than the real one: its axis then meets the object grown by the
   real probe's radius exactly, corners included (contact begins within 0.02 mm of the true gap);
-- the solver runs its iterations to the end (Bullet stops at a residual of 1e-7: its result moved with the
-  step size);
+- the solver runs its 100 iterations to the end (Bullet's 50, stopped at a residual of 1e-7, moved the final
+  positions 0.04 mm a push);
 - friction: Bullet multiplies two bodies' coefficients, so the object carries 1 and the ground and the
   probe the trial's meta.json ``friction.ground`` / ``friction.probe``, else those of
   configs/predictors/engine_imported.yaml; keys of ``--engine-config`` replace both.

@@ -222,7 +222,7 @@ def test_footprint_of_prisms_and_not_prisms():
     fp = footprint_of(shape_mesh("hex"))
     assert len(fp.outline) == 6 and fp.convex and area(fp.outline) > 0
     assert (fp.z_min, fp.z_max) == pytest.approx((-Z, Z))
-    assert len(footprint_of(shape_mesh("rect2")).outline) == 4  # the box's collinear mid-edge points dropped
+    assert len(footprint_of(shape_mesh("rect2")).outline) == 4
     with pytest.raises(NotAPrism, match="two heights"):
         footprint_of(trimesh.creation.icosphere())
     annulus = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.01)

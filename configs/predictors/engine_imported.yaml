@@ -3,19 +3,22 @@
 # sets replace these, and replace the trial's own friction (meta.json friction.ground / friction.probe).
 physics_hz: 240            # physics steps a second; dt of the trial / round(dt * physics_hz) exactly
 solver_iterations: 100     # Bullet's default is 50 ...
-solver_residual_threshold: 1.0e-12  # ... stopped early at 1e-7: not converged, the result moved with the step
-                           # size (0.16 mm a push on tri1 between 240 and 1000 Hz; 0.06 mm with these two)
+solver_residual_threshold: 1.0e-12  # ... and it stops at a residual of 1e-7: with those two the final positions
+                           # moved 0.04 mm a push (at most 1.1 mm) on 280 real pushes (docs/import.md)
 gravity: 9.81
-ground_friction: 0.3       # object-surface, when the trial's meta.json has no friction.ground: a guess (quasi-
-                           # static pushing does not depend on it; docs/import.md measures how little)
+ground_friction: 0.3       # object-surface, when the trial's meta.json has no friction.ground: a guess (0.15 or
+                           # 0.45 moved the final positions 0.12 mm a push, the mean error 0.02 mm)
 probe_friction: 0.25       # probe-object, when the trial has no friction.probe (the MIT logs' nominal 0.25)
-collision_margin: 0.0001   # m, on every body: Bullet's default rounds corners and puts contact 0.4 mm off
-ground_thickness: 0.1      # m: a thick box, not a plane (a plane gave a box two diagonal contacts)
+collision_margin: 0.0001   # m, of the ground and the probe; the object's convex pieces keep pybullet's fixed 1 mm,
+                           # which a 1 mm thinner probe makes up for (sim/imported.py)
+ground_thickness: 0.1      # m: the ground is a thick box, not a plane
 ground_size: 1.0           # m, the ground box's side, centred under the object's start
-probe_mass: 1.0            # kg: held by a fixed constraint whose pivot follows finger.txt each physics step
+probe_mass: 1.0            # kg, held by a fixed constraint whose pivot follows finger.txt each physics step
+                           # (0.1 or 10 kg moved the final positions 0.03 / 0.015 mm a push)
 probe_max_force: 1000.0    # N the constraint may use (a push of these logs needs a few N)
 constraint_erp: 1.0        # the share of the probe's offset from its path the constraint removes each step
-                           # (Bullet's erp; its default 0.2 left the probe 4 steps behind: 0.17 mm at 240 Hz)
+                           # (Bullet's erp; its default 0.2 left the probe 4 steps behind: 0.17 mm at 240 Hz
+                           # and 10 mm/s; the final positions moved 0.05 mm a push)
 restitution: 0.0
 smooth_support_corners: 4  # a convex outline of more than 6 corners (the ellipses' 128) stands on this many,
                            # evenly spread, under a separate wall piece of its whole outline (128: on all; on
