@@ -7,11 +7,11 @@ and a 128-cornered ellipse 4 arbitrary ones (measured, docs/import.md). So a foo
 at most four corners each — a "ladder" of chords across a convex outline, after an ear-clipping
 triangulation merged into convex parts (Hertel–Mehlhorn) for a non-convex one — and every corner of the
 outline supports the object. A sampled smooth outline (more than six corners) would stand on a ring of
-dozens of redundant contacts whose loads Bullet's solver shares out differently at each step size (2 mm a
-push between 240 and 1000 Hz on ellip1); it stands on four of its corners instead, and a separate piece of
-its whole outline, just clear of the ground, is the wall the probe touches. Either way the object stands on
-a few corners of its outline, not on its whole bottom face as a real flat object does: it turns too little
-(docs/import.md measures it).
+dozens of redundant contacts whose loads Bullet's solver shares out differently at each step size (on the
+ellipses' 128 corners a file's mean error moved 0.6 mm between 240 and 1000 Hz); it stands on four of its
+corners instead, and a separate piece of its whole outline, just clear of the ground, is the wall the probe
+touches. Either way the object stands on a few corners of its outline, not on its whole bottom face as a
+real flat object does: it turns too little (docs/import.md measures it).
 """
 
 from __future__ import annotations

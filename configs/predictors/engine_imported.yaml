@@ -22,4 +22,4 @@ constraint_erp: 1.0        # the share of the probe's offset from its path the c
 restitution: 0.0
 smooth_support_corners: 4  # a convex outline of more than 6 corners (the ellipses' 128) stands on this many,
                            # evenly spread, under a separate wall piece of its whole outline (128: on all; on
-                           # that ring the result moved 2 mm a push with the step size)
+                           # that ring a file's mean error moved 0.6 mm between 240 and 1000 Hz, 27x slower)
