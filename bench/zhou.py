@@ -14,20 +14,19 @@ table compares our scoring of both with the means the log itself states. ``--eng
 add engine columns with other constants, each compared push by push with the engine. A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
 
-Trial i of file f is predicted with ``default_rng([seed, f, i])``. With ``--jobs`` the pushes run in worker
-processes; CPU seconds are measured in the worker, per push.
+Trial i of file f is predicted with ``default_rng([seed, f, i])``. Each push is a piece of a
+:class:`predictors.sweep.Sweep` (``--jobs N``: a local Dask cluster of N workers; default 1, in this process;
+``--scheduler ADDRESS``: an existing cluster); CPU seconds are measured where the push runs, per push.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
-import os
 import sys
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -77,11 +76,15 @@ def _engine_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Ca
     return f"engine {variant}", functools.partial(registered, "engine", engine_config=str(path))
 
 
-def predict_push(columns: dict[str, Callable[[], object]], path: str, seed: list[int]) -> dict[str, tuple]:
-    """Every column's prediction of one push: name -> (the final pose (4, 4), wall seconds, CPU seconds)."""
+def predict_push(columns: dict[str, Callable[[], object]], trial_data, seed: list[int]) -> dict[str, tuple]:
+    """A piece: every column's prediction of one push (its files as data, predictors.sweep.pack_directory):
+    name -> (the final pose (4, 4), wall seconds, CPU seconds)."""
     from predictors.formats.trial import load_trial
+    from predictors.sweep import unpacked
 
-    trial = load_trial(path)
+    with unpacked(trial_data) as path:
+        trial = load_trial(path)
+        trial.known_ground_truth()  # read now: the files go when the block ends
     out = {}
     for name, make in columns.items():
         if name not in _PREDICTORS:
@@ -90,10 +93,6 @@ def predict_push(columns: dict[str, Callable[[], object]], path: str, seed: list
         T = _PREDICTORS[name].predict(trial, rng=np.random.default_rng(seed)).T_world_object
         out[name] = (T[trial.ground_truth_steps[-1]], time.perf_counter() - wall, time.process_time() - cpu)
     return out
-
-
-def _task(args: tuple) -> dict[str, tuple]:
-    return predict_push(*args)
 
 
 def _turn(T_from: np.ndarray, T_to: np.ndarray) -> float:
@@ -121,7 +120,8 @@ def main() -> None:
                              " (repeatable); each is compared push by push with the engine")
     parser.add_argument("--penetration", choices=("shift", "keep"), default="shift",
                         help="pushtrack import zhou --penetration (default: shift)")
-    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default: 1)")
+    parser.add_argument("--jobs", type=int, default=1, help="workers of a local Dask cluster (default: 1, in this process)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask cluster instead")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, metavar="DIR", help="import into DIR/<log name>/ (default: a temporary directory)")
     parser.add_argument("--save", default=None, metavar="R.json", help="also write every push's predictions and errors")
@@ -130,7 +130,8 @@ def main() -> None:
     from predictors.formats.trial import load_trial
     from predictors.metrics import metric_points, score_endpoints
     from predictors.zhou import import_zhou, read_zhou_log
-    from pushtrack.progress import collect
+    from predictors.sweep import Piece, Sweep, pack_directory
+    from pushtrack.progress import Progress
 
     files = [Path(f) for f in args.files]
     names = [c for c in args.columns.split(",") if c]
@@ -150,19 +151,20 @@ def main() -> None:
             logs.append(log)
             sets.append(paths[: args.limit] if args.limit else paths)
         makers = {name: make for name, (_, make) in columns.items()}
-        tasks = [(makers, str(p), [args.seed, fi, i]) for fi, paths in enumerate(sets) for i, p in enumerate(paths)]
-        if args.jobs > 1:
-            os.environ.setdefault("OMP_NUM_THREADS", "1")
-            with ProcessPoolExecutor(args.jobs) as pool:
-                results = collect(pool.map(_task, tasks, chunksize=2), len(tasks), "bench/zhou")
-        else:
-            results = collect(map(_task, tasks), len(tasks), "bench/zhou")
+        tasks = [(str(p), [args.seed, fi, i]) for fi, paths in enumerate(sets) for i, p in enumerate(paths)]
+        bar = Progress(len(tasks), "bench/zhou")
+        with Sweep(jobs=None if args.scheduler else args.jobs, scheduler=args.scheduler) as sweep:
+            shared = sweep.share(makers)
+            pieces = [Piece(f"bench/zhou {path}", predict_push, (shared, pack_directory(path), seed))
+                      for path, seed in tasks]
+            results = sweep.run(pieces, on_done=lambda i, piece, result: bar.advance())
+        bar.close()
         # per column and file: (position error, yaw error, E_f or None, CPU seconds, |turn|) of each push
         scores: dict[str, list[list[tuple]]] = {name: [[] for _ in sets] for name in columns}
         true_turn: list[list[float]] = [[] for _ in sets]
         saved = []
         points = [metric_points(load_trial(paths[0]).mesh) for paths in sets]  # one shape per file
-        for (_, path, (_, fi, i)), result in zip(tasks, results):
+        for (path, (_, fi, i)), result in zip(tasks, results):
             _, T_true = load_trial(path).known_ground_truth()
             true_turn[fi].append(abs(_turn(T_true[0], T_true[-1])))
             row = {"file": files[fi].name, "push": i, "truth": _xyyaw(T_true[-1])}

@@ -30,9 +30,9 @@ import numpy as np
 from predictors.datasets import (MITPUSH_THICKNESS, SHAPES, STEEL_DENSITY, outline_distance, shape_mesh,
                                  shape_outline)
 from predictors.errors import BadInput
-from predictors.formats.trial import FingerGeometry, pose_to_list, write_trial_files
+from predictors.formats.trial import FingerGeometry, write_trial_files
 from predictors.io import atomic_directory
-from predictors.se3 import transform_from_rotation_translation
+from predictors.se3 import pq_from_transform, transform_from_rotation_translation
 
 #: The probe's radius under which ``final_pose_sim`` re-simulates to 0.06 mm (the MIT dataset's 4.745 mm
 #: rounded as the logs' model used it).
@@ -264,7 +264,7 @@ def import_zhou(log: ZhouLog, out: str | os.PathLike, *, rate: float = 15.0, pen
                     "baselines": {"limit_surface": {
                         "model": f"Zhou et al. 2018, {log.ls_type} limit surface (the log's final_pose_sim)",
                         "step": steps, "final_pose_xyyaw": log.final_pose_sim[i].tolist(),
-                        "final_pose": pose_to_list(T_sim)}},
+                        "final_pose": [float(v) for v in np.concatenate(pq_from_transform(T_sim))]}},
                     "source": {"dataset": "zhou", "file": log.path.name, "push": i, "surface": log.surface,
                                "shape": log.shape, "probe_speed_m_s": log.speed, "push_length_m": length,
                                "push_seconds": length / log.speed, "mu": log.mu, "mu_best": log.mu_best,

@@ -106,7 +106,8 @@ def test_engine_on_a_real_zhou_push_through_the_cli(tmp_path, capsys):
     _, truth = loaded.known_ground_truth()
     moved = np.linalg.norm(truth[1, :2, 3] - truth[0, :2, 3])
     assert np.linalg.norm(T[-1, :2, 3] - T[0, :2, 3]) > 0.5 * moved  # it pushes the object along
-    assert main(["evaluate", str(trial), "--predictor", "engine", "--json", str(tmp_path / "r.json")]) == 0
+    assert main(["evaluate", str(trial), "--predictor", "engine", "--json", str(tmp_path / "r.json"),
+                 "--jobs", "1"]) == 0
     r = json.loads((tmp_path / "r.json").read_text())
     assert r["E_av"] is None and r["E_f"] is not None and r["final_position_error_m"] < moved
 

@@ -231,7 +231,7 @@ def test_predict_and_evaluate_run_on_imported_trials(tmp_path, capsys, rate, ste
     assert len(T) == steps + 1 and t == pytest.approx(np.arange(steps + 1) / rate)
     np.testing.assert_allclose(T[0], load_trial(out).T_world_object_initial, atol=1e-8)
     assert main(["evaluate", str(out), "--predictor", "physics", "--particles", "64", "--json",
-                 str(tmp_path / "r.json")]) == 0
+                 str(tmp_path / "r.json"), "--jobs", "1"]) == 0
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["n_trials"] == 1 and report["n_scored"] == 1  # the hexagon moves 42 mm: it is scored
     assert np.isfinite(report["E_av"]) and np.isfinite(report["E_f"])

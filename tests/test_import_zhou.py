@@ -161,7 +161,8 @@ def test_outline_distance_signs_and_normals():
 def test_evaluate_scores_the_end_and_says_e_av_is_not_available(pushes, tmp_path, capsys):
     report = tmp_path / "r.json"
     trials = [pushes / "push_0000", pushes / "push_0001"]
-    assert main(["evaluate", *map(str, trials), "--predictor", "static", "--json", str(report)]) == 0
+    assert main(["evaluate", *map(str, trials), "--predictor", "static", "--json", str(report),
+                 "--jobs", "1"]) == 0
     out = capsys.readouterr().out
     assert "E_av not available for 2 of 2 trials" in out and "n/a" in out
     r = json.loads(report.read_text())
@@ -176,7 +177,7 @@ def test_evaluate_averages_e_av_over_the_trials_that_have_it(pushes, tmp_path):
     sample = Path(__file__).parents[1] / "recordings" / "sample" / "trial_0000"
     report = tmp_path / "r.json"
     assert main(["evaluate", str(sample), str(pushes / "push_0000"), "--predictor", "static", "--json",
-                 str(report), "--quiet"]) == 0
+                 str(report), "--quiet", "--jobs", "1"]) == 0
     r = json.loads(report.read_text())
     assert r["n_trials"] == 2 and r["n_endpoint_only"] == 1 and r["E_av"] == pytest.approx(1.0)
     assert [row["E_av_available"] for row in r["per_trial"]] == [True, False]
