@@ -1,4 +1,5 @@
-"""Real planar pushing logs (MIT push dataset, Omnipush) turned into trials (DESIGN.md §A trial).
+"""Real planar pushing logs (MIT push dataset, Omnipush) turned into trials (docs/design.md, the trial format;
+docs/import.md).
 
 Both datasets log a pusher and an object on a table as planar rows ``[t, x, y, yaw]`` (seconds since the
 epoch, metres, radians) at their own rates. A trial needs 3-D poses on one clock at one rate, so each log is
@@ -85,9 +86,9 @@ def prism_from_outline(xy: np.ndarray, thickness: float) -> trimesh.Trimesh:
 
 def _unknown_shape(name: str) -> BadInput:
     if name in MESH_ONLY_SHAPES:
-        return BadInput("--shape", f"{name!r} has no built-in mesh; give its outline with --mesh M.obj")
-    return BadInput("--shape", f"unknown shape {name!r}; built in: {', '.join(SHAPES)} "
-                               f"(others with --mesh: {', '.join(MESH_ONLY_SHAPES)})")
+        return BadInput("shape", f"{name!r} has no built-in mesh; give its outline as a mesh file instead")
+    return BadInput("shape", f"unknown shape {name!r}; built in: {', '.join(SHAPES)} "
+                             f"(others as a mesh: {', '.join(MESH_ONLY_SHAPES)})")
 
 
 def shape_outline(name: str) -> np.ndarray:
@@ -98,7 +99,7 @@ def shape_outline(name: str) -> np.ndarray:
         array, shape (N, 2), metres.
 
     Raises:
-        BadInput: an unknown shape, or one whose outline needs ``--mesh``.
+        BadInput: an unknown shape, or one whose outline needs a mesh file.
     """
     if name in RECTANGLES:
         a, b = RECTANGLES[name]
@@ -125,7 +126,7 @@ def shape_mesh(name: str) -> trimesh.Trimesh:
     face, 0.0524 m + the probe radius from the centre, while it pushes.
 
     Raises:
-        BadInput: an unknown shape, or one whose outline needs ``--mesh``.
+        BadInput: an unknown shape, or one whose outline needs a mesh file.
     """
     if name in RECTANGLES:
         return trimesh.creation.box(extents=(*RECTANGLES[name], MITPUSH_THICKNESS))
@@ -229,7 +230,7 @@ def common_times(push: PlanarPush, rate: float, *, where: str | os.PathLike) -> 
         BadInput: the logs do not overlap in time, or overlap for less than one step.
     """
     if not (np.isfinite(rate) and rate > 0):
-        raise BadInput("--rate", f"must be a positive number of Hz, got {rate}")
+        raise BadInput("rate", f"must be a positive number of Hz, got {rate}")
     start = max(push.object_pose[0, 0], push.tip_pose[0, 0])
     end = min(push.object_pose[-1, 0], push.tip_pose[-1, 0])
     if end <= start:
@@ -282,9 +283,9 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
         The trial directory.
     """
     if not (np.isfinite(probe_radius) and probe_radius > 0):
-        raise BadInput("--probe-radius", f"must be a positive number of metres, got {probe_radius}")
+        raise BadInput("probe_radius", f"must be a positive number of metres, got {probe_radius}")
     if mass is not None and not (np.isfinite(mass) and mass > 0):
-        raise BadInput("--mass", f"must be a positive number of kg, got {mass}")
+        raise BadInput("mass", f"must be a positive number of kg, got {mass}")
     where = Path(source)
     start, t = common_times(push, rate, where=where)
     z_min, z_max = float(mesh.bounds[0, 2]), float(mesh.bounds[1, 2])
@@ -322,9 +323,9 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
 
 
 def mesh_for(shape: str | None, mesh_path: str | os.PathLike | None) -> tuple[trimesh.Trimesh, str]:
-    """The object's mesh and name from ``--shape`` or ``--mesh`` (exactly one of them)."""
+    """The object's mesh and name from a built-in shape's name or a mesh file (exactly one of them)."""
     if (shape is None) == (mesh_path is None):
-        raise BadInput("--shape/--mesh", "give exactly one of them")
+        raise BadInput("shape", "give exactly one of a built-in shape and a mesh")
     if shape is not None:
         return shape_mesh(shape), shape
     return load_mesh(mesh_path), Path(mesh_path).stem

@@ -226,9 +226,9 @@ def import_zhou(log: ZhouLog, out: str | os.PathLike, *, rate: float = 15.0, pen
         The trial directories, in the order of ``record_all``.
     """
     if not (math.isfinite(rate) and rate > 0):
-        raise BadInput("--rate", f"must be a positive number of Hz, got {rate}")
+        raise BadInput("rate", f"must be a positive number of Hz, got {rate}")
     if penetration not in PENETRATION:
-        raise BadInput("--penetration", f"must be one of {', '.join(PENETRATION)}, got {penetration!r}")
+        raise BadInput("penetration", f"must be one of {', '.join(PENETRATION)}, got {penetration!r}")
     mesh = shape_mesh(log.shape)
     z = MITPUSH_THICKNESS / 2  # the mesh is centred on its mid-plane: this rests it on the table
     finger = FingerGeometry(shape="cylinder", radius=float(probe_radius), length=MITPUSH_THICKNESS)

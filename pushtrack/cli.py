@@ -31,10 +31,22 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         module = importlib.import_module(f"pushtrack.commands.{MODULES.get(name, name)}")
         command = module.add_parser(sub)
-        # each option's dest → its longest spelling (``mass`` → ``--mass``), to report the library's settings
-        flags = {a.dest: max(a.option_strings, key=len) for a in command._actions if a.option_strings}
-        command.set_defaults(_run=module.run, _flags=flags)
+        command.set_defaults(_run=module.run, _flags=_option_flags(command))
     return parser
+
+
+def _option_flags(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Each option's dest → its longest spelling (``mass`` → ``--mass``), to report the library's settings;
+    a command's own sub-commands (``import mitpush``) included."""
+    flags: dict[str, str] = {}
+    for action in parser._actions:
+        if action.option_strings:
+            flags.setdefault(action.dest, max(action.option_strings, key=len))
+        elif isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                for dest, flag in _option_flags(child).items():
+                    flags.setdefault(dest, flag)
+    return flags
 
 
 def main(argv: list[str] | None = None) -> int:

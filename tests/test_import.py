@@ -12,13 +12,14 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from predictors.errors import BadInput
 from predictors.geometry import inside_mesh
 from predictors.datasets import HEX_CIRCUMRADIUS, MITPUSH_THICKNESS, read_planar_push, shape_mesh
 from predictors.se3 import invert_transform, transform_points, turn_about_vertical
 from predictors.formats.trial import load_trial
 from pushtrack.cli import main
 
-# one real push of the MIT push dataset (a copy of ../shared/data/mit-push-plywood-hex-sample.json)
+# one real push of the MIT push dataset, the plywood hexagon (docs/import.md)
 SAMPLE = Path(__file__).parent / "data" / "mit-push-plywood-hex-sample.json"
 PROBE_RADIUS = 0.004745
 FLAT_DISTANCE = HEX_CIRCUMRADIUS * np.cos(np.pi / 6) + PROBE_RADIUS  # 0.0524 + 0.004745 = 0.0571
@@ -195,8 +196,27 @@ def test_logs_that_do_not_overlap(tmp_path, capsys):
 def test_unknown_and_mesh_only_shapes(tmp_path, capsys):
     assert_bad(capsys, tmp_path, tmp_path / "t", "--shape: unknown shape 'octagon'",
                "mitpush", SAMPLE, "--shape", "octagon", "--out", tmp_path / "t")
-    assert_bad(capsys, tmp_path, tmp_path / "t", "'butter' has no built-in mesh; give its outline with --mesh",
+    assert_bad(capsys, tmp_path, tmp_path / "t", "--shape: 'butter' has no built-in mesh; give its outline as a mesh",
                "mitpush", SAMPLE, "--shape", "butter", "--out", tmp_path / "t")
+
+
+@pytest.mark.parametrize("option, value, setting, match", [
+    ("--mass", "-1", "mass", "must be a positive number of kg"),
+    ("--probe-radius", "0", "probe_radius", "must be a positive number of metres"),
+    ("--rate", "0", "rate", "must be a positive number of Hz")])
+def test_the_library_names_settings_and_the_command_line_its_flags(tmp_path, capsys, option, value, setting, match):
+    from predictors.datasets import import_push, mesh_for
+
+    assert_bad(capsys, tmp_path, tmp_path / "t", f"{option}: {match}",
+               "mitpush", SAMPLE, "--shape", "hex", "--out", tmp_path / "t", option, value)
+    options = {"rate": 15.0, "probe_radius": PROBE_RADIUS, "mass": None, setting: float(value)}
+    with pytest.raises(BadInput, match=match) as caught:
+        import_push(read_planar_push(SAMPLE), shape_mesh("hex"), tmp_path / "t", dataset="mitpush",
+                    object_name="hex", source=SAMPLE, **options)
+    assert caught.value.where == setting
+    with pytest.raises(BadInput, match="exactly one of a built-in shape and a mesh") as caught:
+        mesh_for("hex", tmp_path / "m.obj")
+    assert caught.value.where == "shape"
 
 
 def test_failed_import_keeps_the_old_trial(hex_trial, tmp_path, capsys):
