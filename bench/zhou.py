@@ -1,7 +1,8 @@
 """Real pushes: every push of Zhou et al.'s evaluation logs of the MIT push dataset, predictors side by side.
 
 Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
-                             [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."] [--penetration shift|keep]
+                             [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."]
+                             [--physics-variant "KEY=VALUE ..."] [--penetration shift|keep]
                              [--jobs J] [--seed S] [--out DIR] [--save R.json]
 
 Imports each log with ``pushtrack import zhou`` (into DIR, or a temporary directory), predicts every push with
@@ -11,7 +12,9 @@ moved 1 mm; CPU seconds per push; how far each column turns the object against t
 is no E_av. ``limit_surface`` is the log's own prediction (``final_pose_sim``, Zhou et al.'s quadratic limit
 surface fitted on other pushes of the same object and surface), ``static`` predicts no motion; a check
 table compares our scoring of both with the means the log itself states. ``--engine-hz`` / ``--engine-variant``
-add engine columns with other constants, each compared push by push with the engine. A column is an entry of COLUMNS:
+add engine columns with other constants, each compared push by push with the engine;
+``--physics-variant`` physics columns with other constants (``"solver=de particle_placement=random"`` is the
+expert as it was before the deterministic solver: the same final poses as that commit's code, checked on 3 pushes). A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
 
 Trial i of file f is predicted with ``default_rng([seed, f, i])``. Each push is a piece of a
@@ -76,6 +79,24 @@ def _engine_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Ca
     return f"engine {variant}", functools.partial(registered, "engine", engine_config=str(path))
 
 
+def _physics_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Callable[[], object]]:
+    """A physics column whose configuration is the shipped physics.yaml with ``variant``'s "KEY=VALUE ..."
+    (top-level keys; YAML values) in place, e.g. "solver=de particle_placement=random"."""
+    import yaml
+
+    from predictors.io import config_path, read_yaml_mapping
+
+    pairs = [item.split("=", 1) for item in variant.split()]
+    if not pairs or any(len(pair) != 2 for pair in pairs):
+        sys.exit(f"bench/zhou.py: --physics-variant wants KEY=VALUE pairs, got {variant!r}")
+    shipped = config_path("predictors", "physics.yaml")
+    raw = dict(read_yaml_mapping(shipped, what="physics configuration"))
+    raw.update({key: yaml.safe_load(value) for key, value in pairs})
+    path = config_dir / f"physics_variant_{index}.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return f"physics {variant}", functools.partial(registered, "physics", config_path=str(path))
+
+
 def predict_push(columns: dict[str, Callable[[], object]], trial_data, seed: list[int]) -> dict[str, tuple]:
     """A piece: every column's prediction of one push (its files as data, predictors.sweep.pack_directory):
     name -> (the final pose (4, 4), wall seconds, CPU seconds)."""
@@ -118,6 +139,9 @@ def main() -> None:
     parser.add_argument("--engine-variant", action="append", default=[], metavar='"KEY=VALUE ..."',
                         help="also the engine with these keys of configs/predictors/engine_imported.yaml changed"
                              " (repeatable); each is compared push by push with the engine")
+    parser.add_argument("--physics-variant", action="append", default=[], metavar='"KEY=VALUE ..."',
+                        help="also physics with these keys of configs/predictors/physics.yaml changed (repeatable),"
+                             ' e.g. "solver=de particle_placement=random" (the expert before the local solver)')
     parser.add_argument("--penetration", choices=("shift", "keep"), default="shift",
                         help="pushtrack import zhou --penetration (default: shift)")
     parser.add_argument("--jobs", type=int, default=1, help="workers of a local Dask cluster (default: 1, in this process)")
@@ -144,6 +168,8 @@ def main() -> None:
         variants = [f"physics_hz={hz:g}" for hz in args.engine_hz] + args.engine_variant
         for k, variant in enumerate(variants):
             columns[f"engine {variant}"] = _engine_variant(variant, Path(tmp), k)
+        for k, variant in enumerate(args.physics_variant):
+            columns[f"physics {variant}"] = _physics_variant(variant, Path(tmp), k)
         logs, sets = [], []
         for f in files:
             log = read_zhou_log(f)

@@ -1,17 +1,20 @@
-"""A flat object's collision shape for Bullet: its footprint cut into convex pieces of at most four corners.
+"""A flat object's collision shape for Bullet: the corners it stands on, and the walls the probe touches.
 
-Bullet touches a flat object down at the corners of its contact manifold, and a manifold keeps at most four
-points. A convex mesh collides by GJK, one new point per step: a hexagon on the ground rested on three
-collinear points; with separating-axis (SAT) features a hexagon keeps 4 of its 6 corners, unevenly loaded,
-and a 128-cornered ellipse 4 arbitrary ones (measured, docs/import.md). So a footprint is cut into pieces of
-at most four corners each — a "ladder" of chords across a convex outline, after an ear-clipping
-triangulation merged into convex parts (Hertel–Mehlhorn) for a non-convex one — and every corner of the
-outline supports the object. A sampled smooth outline (more than six corners) would stand on a ring of
-dozens of redundant contacts whose loads Bullet's solver shares out differently at each step size (on the
-ellipses' 128 corners a file's mean error moved 0.6 mm between 240 and 1000 Hz); it stands on four of its
-corners instead, and a separate piece of its whole outline, just clear of the ground, is the wall the probe
-touches. Either way the object stands on a few corners of its outline, not on its whole bottom face as a
-real flat object does: it turns too little (docs/import.md measures it).
+A flat object stands on a plane at more than three points, so which point carries how much of its weight
+is not fixed by statics. Bullet's rigid contacts leave that share to its iterative solver: a rectangle at
+rest put 1.68 and 2.24 N on its diagonal pairs of corners, a hexagon 0.0-1.8 N on its corners, and how
+much of the weight a corner carries sets how much friction it resists turning with — so a push turned the
+object differently at each step size (a file's mean error moved 0.1-0.3 mm between 240 and 1000 Hz on the
+rectangles and ellipses, 0.01 mm on the statically determinate triangles; docs/import.md). So the object
+stands on one small sphere at each support corner, and the ground is compliant (sim/imported.py: a stiff
+spring and damper per contact), which makes the share determinate: every corner's spring compresses as the
+rigid object's pose says, equal loads at rest on a symmetric outline, at any step size. Every corner of an
+outline of at most six supports it (the MIT shapes' rectangles, triangles and hexagon; a non-convex outline
+on all its corners); a sampled smooth outline (the ellipses' 128 corners) on four of them, evenly spread by
+arc length, as a ring of 128 contacts is slow (27x) for no gain. The walls the probe touches are the
+outline's convex parts (one for a convex outline; Hertel–Mehlhorn over an ear-clipping triangulation for a
+non-convex one), just clear of the ground. Either way the object stands on a few corners of its outline,
+not on its whole bottom face as a real flat object does: it turns too little (docs/import.md measures it).
 """
 
 from __future__ import annotations
@@ -189,60 +192,21 @@ def _join(p: list[int], q: list[int]) -> list[int] | None:
     return None
 
 
-def ladder(corners: np.ndarray) -> list[np.ndarray]:
-    """A convex polygon (array, shape (N, 2), counter-clockwise) cut by chords into pieces of at most four
-    corners: chord k joins corner k and corner N-1-k, so every corner of the polygon is a piece's corner."""
-    n = len(corners)
-    if n <= 4:
-        return [corners]
-    pieces = []
-    k = 0
-    while True:
-        i, j = k, n - 1 - k  # this chord's ends; the next chord is (k+1, n-2-k)
-        if j - i <= 3:
-            pieces.append(corners[list(range(i, j + 1))])
-            return pieces
-        pieces.append(corners[[i, i + 1, j - 1, j]])
-        k += 1
-
-
-def convex_pieces(footprint: Footprint) -> list[np.ndarray]:
-    """The footprint cut into convex pieces of at most four corners, each array, shape (K, 2), K ≤ 4."""
+def wall_pieces(footprint: Footprint) -> list[np.ndarray]:
+    """The footprint as convex pieces (the whole outline when it is convex), each array, shape (K, 2)."""
     xy = footprint.outline
-    parts = [xy] if footprint.convex else [xy[part] for part in convex_parts(xy)]
-    return [piece for part in parts for piece in ladder(part)]
+    return [xy] if footprint.convex else [xy[part] for part in convex_parts(xy)]
 
 
-def rectangle(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """A four-cornered piece that is a rectangle as (centre (2,), half extents (2,), yaw), else None."""
-    if len(corners) != 4:
-        return None
-    edges = np.roll(corners, -1, axis=0) - corners
-    scale = float(np.linalg.norm(edges, axis=1).max())
-    if np.abs(np.einsum("ij,ij->i", edges, np.roll(edges, -1, axis=0))).max() > TOLERANCE * scale ** 2:
-        return None
-    yaw = float(np.arctan2(edges[0, 1], edges[0, 0]))
-    half = np.array([np.linalg.norm(edges[0]), np.linalg.norm(edges[1])]) / 2
-    return corners.mean(axis=0), half, yaw
-
-
-def stands_on_some_corners(footprint: Footprint, smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> bool:
-    """Whether :func:`support_pieces` stands the footprint on some of its corners only (then the object needs a
-    separate wall piece)."""
-    n = len(footprint.outline)
-    return footprint.convex and n > MAX_SUPPORT_CORNERS and smooth_corners < n
-
-
-def support_pieces(footprint: Footprint, smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> list[np.ndarray]:
-    """The pieces the object stands on, each array, shape (K, 2), K ≤ 4: :func:`convex_pieces`, except that a
-    convex outline of more than MAX_SUPPORT_CORNERS corners stands on ``smooth_corners`` of them (on all if it has
-    no more),
-    evenly spread by arc length from its first corner (an ellipse sampled from +x: the ends of its axes)."""
+def support_corners(footprint: Footprint, smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> np.ndarray:
+    """The corners the object stands on, array, shape (K, 2): all of them, except that a convex outline of more
+    than MAX_SUPPORT_CORNERS corners stands on ``smooth_corners`` of them (on all if it has no more), evenly
+    spread by arc length from its first corner (an ellipse sampled from +x: the ends of its axes)."""
     xy = footprint.outline
-    if not stands_on_some_corners(footprint, smooth_corners):
-        return convex_pieces(footprint)
+    n = len(xy)
+    if not (footprint.convex and n > MAX_SUPPORT_CORNERS and smooth_corners < n):
+        return xy
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
     perimeter = arc[-1] + float(np.linalg.norm(xy[0] - xy[-1]))
     wanted = np.arange(smooth_corners) * perimeter / smooth_corners
-    keep = np.unique(np.abs(arc[None, :] - wanted[:, None]).argmin(axis=1))
-    return ladder(xy[keep])
+    return xy[np.unique(np.abs(arc[None, :] - wanted[:, None]).argmin(axis=1))]

@@ -4,10 +4,13 @@ An imported trial has no arm: its finger is a probe, a vertical cylinder whose a
 What each choice does was measured on the pushes of Zhou et al.'s logs (docs/import.md, "The engine on
 imported trials"):
 
-- the ground is a thick box whose top is z = 0, in separating-axis (SAT) contact with the object's pieces:
-  a piece's bottom face touches down at all its corners at once;
-- the object is one link whose frame is the mesh's, of convex pieces of at most four corners
-  (sim/footprint.py), with meta.json's mass at the mesh's centroid and the mesh's inertia;
+- the ground is a thick box whose top is z = 0;
+- the object is one link whose frame is the mesh's, with meta.json's mass at the mesh's centroid and the
+  mesh's inertia; it stands on a small sphere at each support corner, and its walls, the outline's convex
+  parts, stay just clear of the ground (sim/footprint.py);
+- the ground is compliant: a spring of 1e5 N/m and a damper of 300 N s/m at each contact (about critical for
+  a quarter of a 1 kg object; it sinks 0.02 mm), so that how the weight is shared among the corners is
+  determinate — with rigid contacts Bullet's solver shared it out differently at each step size;
 - the probe is a cylinder body held by a fixed constraint whose pivot is moved along finger.txt (linear
   between its samples) before every physics step, correcting its whole offset each step (Bullet's default
   left it 4 steps behind its path); it does not collide with the ground;
@@ -40,13 +43,16 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 from predictors.predictor import Prediction
 from predictors.se3 import invert_transform, pq_from_transform, transform_from_pq
 from sim._pybullet import pb
-from sim.footprint import (SMOOTH_SUPPORT_CORNERS, NotAPrism, footprint_of, stands_on_some_corners,
-                           support_pieces)
+from sim.footprint import SMOOTH_SUPPORT_CORNERS, NotAPrism, footprint_of, support_corners, wall_pieces
 
 #: A probe whose axis leans more than this from the vertical is not modelled (the datasets never tilt it).
 MAX_PROBE_TILT = math.radians(1.0)
-#: How far a many-cornered outline's wall piece stays above the ground (so only the support pieces touch it).
-WALL_CLEARANCE = 5e-5
+#: How far the walls stay above the ground, so that only the support spheres touch it (the compliant ground
+#: lets a 1 kg object sink 0.02-0.03 mm and tilt a little under the probe).
+WALL_CLEARANCE = 2e-4
+#: The radius of the sphere the object stands on at each support corner (centred on the corner, so it
+#: reaches 0.2 mm beyond the outline: inside the walls' 1 mm mesh margin, never touched by the probe).
+SUPPORT_RADIUS = 2e-4
 #: The collision margin pybullet gives a URDF's convex mesh, outside the mesh (measured with getClosestPoints).
 URDF_MESH_MARGIN = 0.001
 #: The thinnest probe modelled (radius, m): the probe is made URDF_MESH_MARGIN thinner and keeps 0.5 mm.
@@ -71,6 +77,8 @@ class ImportedWorld:
     constraint_erp: float = 1.0
     restitution: float = 0.0
     smooth_support_corners: int = SMOOTH_SUPPORT_CORNERS
+    ground_contact_stiffness: float = 1.0e5
+    ground_contact_damping: float = 300.0
 
 
 def _positive(world: ImportedWorld, where: str | os.PathLike) -> ImportedWorld:
@@ -78,6 +86,9 @@ def _positive(world: ImportedWorld, where: str | os.PathLike) -> ImportedWorld:
                 "probe_max_force"):
         if not getattr(world, key) > 0:
             raise BadInput(where, f"{key} must be positive, got {getattr(world, key)}")
+    for key in ("ground_contact_stiffness", "ground_contact_damping"):
+        if not getattr(world, key) >= 0:
+            raise BadInput(where, f"{key} must be 0 (rigid) or positive, got {getattr(world, key)}")
     if world.physics_hz < 60:
         raise BadInput(where, f"physics_hz must be at least 60, got {world.physics_hz}")
     if world.smooth_support_corners < 3:
@@ -172,11 +183,11 @@ def _urdf_inertial(mesh: trimesh.Trimesh, mass: float) -> str:
 
 def object_urdf(mesh: trimesh.Trimesh, mass: float, directory: Path, *, where: str | os.PathLike,
                 smooth_corners: int = SMOOTH_SUPPORT_CORNERS) -> Path:
-    """A URDF of the object: one link whose frame is the mesh's, collision pieces of at most four corners.
+    """A URDF of the object: one link whose frame is the mesh's, standing on spheres at its support corners.
 
-    A vertical prism is cut by its footprint into the convex prisms it stands on (sim/footprint.py); a
-    sampled smooth outline also gets its whole outline as a wall piece, 0.05 mm clear of the ground. Any
-    other convex mesh is one convex piece.
+    A vertical prism stands on a sphere of SUPPORT_RADIUS at each of its support corners (sim/footprint.py),
+    bottom at the prism's; its walls, the outline's convex parts, stay WALL_CLEARANCE clear of the ground.
+    Any other convex mesh is one convex piece that touches the ground itself.
 
     Raises:
         BadInput: a mesh that is neither a vertical prism nor convex.
@@ -191,15 +202,15 @@ def object_urdf(mesh: trimesh.Trimesh, mass: float, directory: Path, *, where: s
         mesh.export(directory / "piece_0.obj")
         collisions.append('<collision><geometry><mesh filename="piece_0.obj"/></geometry></collision>')
     else:
-        pieces = [(corners, footprint.z_min) for corners in support_pieces(footprint, smooth_corners)]
-        if stands_on_some_corners(footprint, smooth_corners):
-            # the walls: the whole outline, just clear of the ground, for the probe to touch
-            pieces.append((footprint.outline, footprint.z_min + WALL_CLEARANCE))
-        for i, (corners, bottom) in enumerate(pieces):
+        for i, corners in enumerate(wall_pieces(footprint)):
             vertices = np.vstack([np.column_stack([corners, np.full(len(corners), z)])
-                                  for z in (bottom, footprint.z_max)])
+                                  for z in (footprint.z_min + WALL_CLEARANCE, footprint.z_max)])
             trimesh.convex.convex_hull(vertices).export(directory / f"piece_{i}.obj")
             collisions.append(f'<collision><geometry><mesh filename="piece_{i}.obj"/></geometry></collision>')
+        z = footprint.z_min + SUPPORT_RADIUS
+        for x, y in support_corners(footprint, smooth_corners):
+            collisions.append(f'<collision><origin xyz="{x:.9g} {y:.9g} {z:.9g}"/><geometry>'
+                              f'<sphere radius="{SUPPORT_RADIUS:.9g}"/></geometry></collision>')
     urdf = directory / "object.urdf"
     urdf.write_text(f'<?xml version="1.0"?>\n<robot name="object"><link name="object">{_urdf_inertial(mesh, mass)}'
                     + "".join(collisions) + "</link></robot>\n")
@@ -274,6 +285,9 @@ class _Scene:
                                   useFixedBase=True, flags=pb.URDF_INITIALIZE_SAT_FEATURES, physicsClientId=c)
         pb.changeDynamics(self.ground, -1, lateralFriction=ground_friction, restitution=w.restitution,
                           collisionMargin=w.collision_margin, physicsClientId=c)
+        if w.ground_contact_stiffness > 0:
+            pb.changeDynamics(self.ground, -1, contactStiffness=w.ground_contact_stiffness,
+                              contactDamping=w.ground_contact_damping, physicsClientId=c)
         self.body = pb.loadURDF(str(object_urdf_path), flags=pb.URDF_INITIALIZE_SAT_FEATURES | pb.URDF_USE_INERTIA_FROM_FILE,
                                 physicsClientId=c)
         info = pb.getDynamicsInfo(self.body, -1, physicsClientId=c)

@@ -15,8 +15,7 @@ from predictors.formats.trial import FingerGeometry, load_trial, write_trial_fil
 from predictors.formats.tum import read_tum
 from predictors.zhou import planar_pose
 from pushtrack.cli import main
-from sim.footprint import (Footprint, NotAPrism, convex_parts, convex_pieces, footprint_of, ladder,
-                           support_pieces)
+from sim.footprint import Footprint, NotAPrism, convex_parts, footprint_of, support_corners, wall_pieces
 from sim.imported import ImportedEnginePredictor, load_imported_world, trial_friction
 
 DATA = Path(__file__).parent / "data"
@@ -194,15 +193,6 @@ def area(xy: np.ndarray) -> float:
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
-def test_ladder_keeps_every_corner_and_the_area():
-    xy = shape_outline("ellip3")
-    pieces = ladder(xy)
-    assert all(len(p) <= 4 and area(p) > 0 for p in pieces)
-    assert sum(area(p) for p in pieces) == pytest.approx(area(xy), rel=1e-12)
-    corners = {tuple(c) for p in pieces for c in p}
-    assert corners == {tuple(c) for c in xy}
-
-
 @pytest.mark.parametrize("outline", [
     [(0, 0), (3, 0), (3, 1), (1, 1), (1, 3), (0, 3)],                       # L
     [(0, 0), (3, 0), (3, 3), (2, 3), (2, 1), (1, 1), (1, 3), (0, 3)]])      # U
@@ -212,11 +202,10 @@ def test_non_convex_outlines_become_convex_pieces(outline):
     assert not footprint.convex
     parts = convex_parts(xy)
     assert sum(area(xy[p]) for p in parts) == pytest.approx(area(xy), rel=1e-12)
-    pieces = convex_pieces(footprint)
+    pieces = wall_pieces(footprint)
     for piece in pieces:
-        assert len(piece) <= 4 and area(piece) > 0
-        assert Footprint(piece, 0.0, 0.01).convex
-    assert all(np.array_equal(a, b) for a, b in zip(support_pieces(footprint), pieces, strict=True))
+        assert area(piece) > 0 and Footprint(piece, 0.0, 0.01).convex
+    assert np.array_equal(support_corners(footprint), xy)  # it stands on every corner
 
 
 def test_footprint_of_prisms_and_not_prisms():
@@ -229,5 +218,8 @@ def test_footprint_of_prisms_and_not_prisms():
     annulus = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.01)
     with pytest.raises(NotAPrism, match="2 outlines"):
         footprint_of(annulus)
-    smooth = support_pieces(footprint_of(shape_mesh("ellip1")))
-    np.testing.assert_allclose(smooth[0], [[0.0525, 0], [0, 0.0525], [-0.0525, 0], [0, -0.0525]], atol=1e-12)
+    smooth = support_corners(footprint_of(shape_mesh("ellip1")))
+    np.testing.assert_allclose(smooth, [[0.0525, 0], [0, 0.0525], [-0.0525, 0], [0, -0.0525]], atol=1e-12)
+    hexagon = footprint_of(shape_mesh("hex"))
+    assert np.array_equal(support_corners(hexagon), hexagon.outline)
+    assert [len(p) for p in wall_pieces(hexagon)] == [6]

@@ -21,5 +21,10 @@ constraint_erp: 1.0        # the share of the probe's offset from its path the c
                            # and 10 mm/s; the final positions moved 0.05 mm a push)
 restitution: 0.0
 smooth_support_corners: 4  # a convex outline of more than 6 corners (the ellipses' 128) stands on this many,
-                           # evenly spread, under a separate wall piece of its whole outline (128: on all; on
-                           # that ring a file's mean error moved 0.6 mm between 240 and 1000 Hz, 27x slower)
+                           # evenly spread (128: on all, 27x slower)
+ground_contact_stiffness: 100000.0 # N/m at each contact of the ground (0: rigid). Compliant, so that the share of
+ground_contact_damping: 300.0    # the weight each corner carries is determinate: rigid, Bullet's solver shared it
+                           # out differently at each step size (a file's mean error moved 0.1-0.3 mm between 240
+                           # and 1000 Hz). 300 N s/m is about critical for a quarter of a 1 kg object on 1e5 N/m;
+                           # it sinks 0.02 mm. Stiffer is not resolved at 240 Hz (1e6 N/m at 240 Hz moved the
+                           # final positions 0.4 mm from 1e6 at 1000 Hz and from 1e5 at either rate; docs/import.md)
