@@ -159,6 +159,20 @@ def test_a_mesh_it_cannot_build(tmp_path, capsys):
     trial = synthetic_trial(tmp_path / "polyflap", mesh, p)
     expect_exit_2(capsys, trial, "builds a vertical prism (a footprint extruded along z) or a convex mesh;"
                                  " this mesh is neither")
+    ring = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=MITPUSH_THICKNESS)  # a prism with a hole
+    p[:, 2] = Z
+    trial = synthetic_trial(tmp_path / "ring", ring, p)
+    expect_exit_2(capsys, trial, "this mesh is neither (its bottom face has 2 outlines")
+
+
+def test_a_trial_without_a_mass_it_can_simulate(tmp_path, capsys):
+    t = np.arange(4) / 15
+    p = np.column_stack([0.2 + 0.01 * t, 0 * t, 0 * t + Z])
+    trial = synthetic_trial(tmp_path / "massless", shape_mesh("rect1"), p)
+    meta = json.loads((trial / "meta.json").read_text())
+    meta["object"]["mass"] = 0
+    (trial / "meta.json").write_text(json.dumps(meta))
+    expect_exit_2(capsys, trial, "object.mass must be a positive number to simulate it, got 0")
 
 
 def test_a_probe_it_cannot_model(tmp_path, capsys):

@@ -3,6 +3,8 @@ and what evaluate scores on them."""
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 from pathlib import Path
 
@@ -191,8 +193,13 @@ def assert_bad(capsys, parent: Path, out: Path, match: str, *argv) -> None:
     assert not out.exists() and sorted(parent.iterdir()) == before  # nothing half-written
 
 
+@functools.lru_cache(maxsize=1)
+def _log_data() -> dict:
+    return {k: v for k, v in scipy.io.loadmat(LOG).items() if not k.startswith("__")}
+
+
 def _resaved(tmp_path: Path, name: str, change) -> Path:
-    data = {k: v for k, v in scipy.io.loadmat(LOG).items() if not k.startswith("__")}
+    data = copy.deepcopy(_log_data())
     change(data)
     path = tmp_path / name
     scipy.io.savemat(path, data)
@@ -208,6 +215,33 @@ def test_not_a_mat_file(tmp_path, capsys):
 def test_missing_key(tmp_path, capsys):
     path = _resaved(tmp_path, "nokey.mat", lambda d: d.pop("record_all"))
     assert_bad(capsys, tmp_path, tmp_path / "set", "nokey.mat: has no 'record_all'", path)
+
+
+@pytest.mark.parametrize("key", ["record_ls_training", "shape_id", "surface_type", "vel"])
+def test_other_missing_keys(tmp_path, capsys, key):
+    path = _resaved(tmp_path, "nokey.mat", lambda d: d.pop(key))
+    assert_bad(capsys, tmp_path, tmp_path / "set", f"nokey.mat: has no {key!r}", path)
+
+
+def test_a_matlab_v73_file(tmp_path, capsys):
+    # the 128-byte header of an HDF5-based (v7.3) .mat file: text, subsystem offset, version 0x0200, 'IM'
+    (tmp_path / "v73.mat").write_bytes(b"MATLAB 7.3 MAT-file".ljust(116) + bytes(8) + b"\x00\x02IM" + bytes(512))
+    assert_bad(capsys, tmp_path, tmp_path / "set", "v73.mat: a MATLAB v7.3 (HDF5) file", tmp_path / "v73.mat")
+
+
+def _set_push(i: int, name: str, value) -> callable:
+    def change(data: dict) -> None:
+        data["record_all"][i, 0][name][0, 0] = value
+    return change
+
+
+def test_malformed_pushes(tmp_path, capsys):
+    path = _resaved(tmp_path, "short.mat", _set_push(3, "final_tip_pt", np.array([[0.3]])))
+    assert_bad(capsys, tmp_path, tmp_path / "set", "short.mat: record_all[3].final_tip_pt must be 2 finite numbers",
+               path)
+    still = lambda d: _set_push(7, "final_tip_pt", d["record_all"][7, 0]["init_tip_pt"][0, 0])(d)  # noqa: E731
+    path = _resaved(tmp_path, "still.mat", still)
+    assert_bad(capsys, tmp_path, tmp_path / "set", "still.mat: record_all[7]: the probe does not move", path)
 
 
 def test_unknown_shape(tmp_path, capsys):
