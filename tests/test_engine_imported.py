@@ -94,6 +94,41 @@ def test_step_size_does_not_change_a_central_push(tmp_path):
     np.testing.assert_allclose(a[-1, :3, 3], b[-1, :3, 3], atol=1e-4)
 
 
+def corner_loads(tmp_path: Path, shape: str, **world) -> np.ndarray:
+    """The normal forces (N) the ground puts on the object after it rests 1 s, one per contact."""
+    from dataclasses import replace
+
+    from sim._pybullet import pb
+    from sim.imported import _ground_urdf, _Scene, object_urdf
+
+    t = np.arange(4) / 15
+    p = np.column_stack([0.3 + 0 * t, 0 * t, 0 * t + Z])  # far away
+    trial = load_trial(synthetic_trial(tmp_path / f"{shape}_{len(world)}", shape_mesh(shape), p))
+    w = replace(load_imported_world()[0], **world)
+    c = pb.connect(pb.DIRECT)
+    try:
+        urdf = object_urdf(trial.mesh, 0.8, tmp_path, where="object.obj")
+        scene = _Scene(c, w, urdf, _ground_urdf(tmp_path, w), trial, 0.3, 0.25, physics_hz=w.physics_hz,
+                       p_probe_start=p[0])
+        for _ in range(round(w.physics_hz)):
+            pb.stepSimulation(physicsClientId=c)
+        return np.array([cp[9] for cp in pb.getContactPoints(scene.body, scene.ground, physicsClientId=c)])
+    finally:
+        pb.disconnect(c)
+
+
+@pytest.mark.parametrize("shape, corners", [("rect2", 4), ("hex", 6), ("ellip1", 4)])
+def test_each_corner_carries_its_share_at_any_step_size(tmp_path, shape, corners):
+    """A flat object on more than three corners is statically indeterminate; the compliant ground makes the
+    share determinate (on rigid contacts Bullet's solver gave a hexagon's corners 0.2-3.1 N, an ellipse's
+    1.56 / 2.36 N, and other shares at other step sizes)."""
+    weight = 0.8 * 9.81
+    for hz in (240.0, 1000.0):
+        loads = corner_loads(tmp_path / str(hz), shape, physics_hz=hz)
+        assert len(loads) == corners
+        np.testing.assert_allclose(loads, weight / corners, rtol=0.01)
+
+
 def test_engine_on_a_real_zhou_push_through_the_cli(tmp_path, capsys):
     assert main(["import", "zhou", str(DATA / "plywood_tri1_quadratic_v10.mat"), "--out", str(tmp_path / "set")]) == 0
     trial = tmp_path / "set" / "push_0000"
