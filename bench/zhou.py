@@ -69,11 +69,17 @@ COLUMNS: dict[str, tuple[str, Callable[[], object]]] = {
 _PREDICTORS: dict[str, object] = {}  # per worker process
 
 
-def _engine_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Callable[[], object]]:
-    """An engine column whose --engine-config sets ``variant``'s "KEY=VALUE ..." (the imported world's keys)."""
+def _pairs(variant: str, option: str) -> list[list[str]]:
+    """The [KEY, VALUE] pairs of a "KEY=VALUE ..." variant (exits naming ``option`` when it is not one)."""
     pairs = [item.split("=", 1) for item in variant.split()]
     if not pairs or any(len(pair) != 2 for pair in pairs):
-        sys.exit(f"bench/zhou.py: --engine-variant wants KEY=VALUE pairs, got {variant!r}")
+        sys.exit(f"bench/zhou.py: {option} wants KEY=VALUE pairs, got {variant!r}")
+    return pairs
+
+
+def _engine_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Callable[[], object]]:
+    """An engine column whose --engine-config sets ``variant``'s "KEY=VALUE ..." (the imported world's keys)."""
+    pairs = _pairs(variant, "--engine-variant")
     path = config_dir / f"engine_variant_{index}.yaml"
     path.write_text("".join(f"{key}: {value}\n" for key, value in pairs))
     return f"engine {variant}", functools.partial(registered, "engine", engine_config=str(path))
@@ -86,9 +92,7 @@ def _physics_variant(variant: str, config_dir: Path, index: int) -> tuple[str, C
 
     from predictors.io import config_path, read_yaml_mapping
 
-    pairs = [item.split("=", 1) for item in variant.split()]
-    if not pairs or any(len(pair) != 2 for pair in pairs):
-        sys.exit(f"bench/zhou.py: --physics-variant wants KEY=VALUE pairs, got {variant!r}")
+    pairs = _pairs(variant, "--physics-variant")
     shipped = config_path("predictors", "physics.yaml")
     raw = dict(read_yaml_mapping(shipped, what="physics configuration"))
     raw.update({key: yaml.safe_load(value) for key, value in pairs})

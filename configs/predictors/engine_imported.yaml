@@ -26,5 +26,5 @@ ground_contact_stiffness: 100000.0 # N/m at each contact of the ground (0: rigid
 ground_contact_damping: 300.0    # the weight each corner carries is determinate: rigid, Bullet's solver shared it
                            # out differently at each step size (a file's mean error moved 0.1-0.3 mm between 240
                            # and 1000 Hz). 300 N s/m is about critical for a quarter of a 1 kg object on 1e5 N/m;
-                           # it sinks 0.02 mm. Stiffer is not resolved at 240 Hz (1e6 N/m at 240 Hz moved the
-                           # final positions 0.4 mm from 1e6 at 1000 Hz and from 1e5 at either rate; docs/import.md)
+                           # it sinks 0.02 mm. Stiffer is not resolved at 240 Hz (1e6 N/m at 240 Hz put a file's
+                           # mean error 0.4 mm from where 1e6 at 1000 Hz and 1e5 at either rate put it; docs/import.md)
