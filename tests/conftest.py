@@ -92,3 +92,7 @@ def short_trial(box_trial: Path, tmp_path_factory: pytest.TempPathFactory) -> Pa
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+# the robustness tests' tiny trials (tests/_robust.py), made once per session
+from tests._robust import scene_yaml, tiny_dir, tiny_set  # noqa: E402, F401

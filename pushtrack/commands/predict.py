@@ -27,6 +27,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
     from pathlib import Path
 
     import numpy as np
@@ -35,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from predictors.formats.samples import samples_path, write_samples
     from predictors.formats.trial import load_trial
     from predictors.formats.tum import format_tum
-    from predictors.io import atomic_write_text
+    from predictors.io import atomic_write_text, check_output_files, output_group
     from pushtrack.commands.demo import motion_summary
     from pushtrack.registry import make_predictor
 
@@ -48,8 +49,12 @@ def run(args: argparse.Namespace) -> int:
                                config_path=args.physics_config, engine_config=args.engine_config)
     trial = load_trial(args.trial)
     out = Path(args.out)
-    if out.is_dir():
-        raise BadInput(out, "is a directory; give a file name for the prediction")
+    extra = samples_path(out) if args.samples > 0 else None
+    check_output_files([out, extra], inputs=[trial.path, args.model, args.physics_config])
+    need = args.samples * (trial.steps + 1) * 16 * 8  # the samples' float64 poses
+    if need > os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"):
+        raise BadInput("--samples", f"{args.samples} samples of {trial.steps + 1} poses need {need / 2**30:.0f} GiB,"
+                                    " more than this machine's memory")
     with Progress(1, f"predict {trial.name} ({predictor.name})") as bar:
         start = time.perf_counter()
         prediction = predictor.predict(trial, rng=np.random.default_rng(args.seed), samples=args.samples)
@@ -57,13 +62,11 @@ def run(args: argparse.Namespace) -> int:
         bar.advance()
     # checked (format_tum refuses NaN) before anything is written
     text = format_tum(trial.t, prediction.T_world_object, header=f"pushtrack predict --predictor {predictor.name}")
-    extra = samples_path(out) if args.samples > 0 else None
-    try:
+    # P.txt and P.samples.npz are one run's group; an older run's samples beside a prediction without any go
+    with output_group(out, [extra], stale=[samples_path(out)]):
         if extra is not None:
             write_samples(extra, prediction.samples)
         atomic_write_text(out, text)
-    except OSError as exc:
-        raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None
     travel, turn, tilt = motion_summary(prediction.T_world_object)
     print(f"{'trial':<14} {'predictor':<10} {'steps':>5} {'travel [m]':>10} {'turn [deg]':>10} {'tilt [deg]':>10}"
           f" {'seconds':>8}")

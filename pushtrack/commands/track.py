@@ -52,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
     from predictors.formats.particle_log import ParticleLog, write_particle_log
     from predictors.formats.trial import load_trial
     from predictors.formats.tum import write_tum
-    from predictors.formats.video import read_video, write_video
+    from predictors.formats.video import VIDEO_SUFFIXES, read_video, write_video
+    from predictors.io import check_output_files, output_group
     from pushtrack.progress import Progress
     from tracker.tracking import MOTIONS, motion_model, track
 
@@ -63,9 +64,11 @@ def run(args: argparse.Namespace) -> int:
     if args.sharpness is not None and (not np.isfinite(args.sharpness) or args.sharpness <= 0):
         raise BadInput("--sharpness", f"must be a positive number, got {args.sharpness}")
     out = Path(args.out)
-    if out.is_dir():
-        raise BadInput(out, "is a directory")
     trial = load_trial(args.trial)
+    # every output path is checked before the long work, and none may be one of the inputs
+    check_output_files([out, confidence_path(out), args.particles_log, args.overlay],
+                       inputs=[trial.path, args.video, args.camera, args.model],
+                       suffixes={args.overlay: VIDEO_SUFFIXES} if args.overlay is not None else None)
     n = len(trial.T_world_finger)
     camera = read_camera(args.camera) if args.camera is not None else trial.camera
     video = Path(args.video) if args.video is not None else trial.video
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             raise BadInput(trial.path, "has no video: give --video V --camera C.json, or use --no-observe")
         if camera is None:
             raise BadInput(trial.path, "has no camera: give --camera C.json")
-        frames = read_video(video, n_frames=n, width=camera.width, height=camera.height)
+        frames = read_video(video, n_frames=n, width=camera.width, height=camera.height, exact=True)
     if args.model is not None and not Path(args.model).is_file():
         raise BadInput(args.model, "no such model file")
 
@@ -100,34 +103,36 @@ def run(args: argparse.Namespace) -> int:
     if not np.all(np.isfinite(T)):
         raise RuntimeError("the filter produced a non-finite pose")
     confidence = result.confidence()
-    write_tum(out, trial.t, T, header=(
-        f"pushtrack track {trial.name}: motion={args.motion} particles={args.particles} seed={args.seed}"
-        f" observe={'no' if args.no_observe else 'yes'}; t x y z qx qy qz qw"))
-    write_confidence(confidence_path(out), Confidence(t=trial.t, ess=result.ess, informative=result.informative,
-                                                      best_iou=result.best_iou, spread=result.spread,
-                                                      confidence=confidence))
-    if args.particles_log is not None:
-        # --no-observe logs no particles: the open-loop filter's mean stands for them, with weight 1
-        log = (ParticleLog(result.particles, result.weights, trial.t) if result.particles is not None
-               else ParticleLog(T[:, None], np.ones((n, 1)), trial.t))
-        write_particle_log(args.particles_log, log)
+    # the track, its confidence, particle log and overlay are one run's group: published together
+    with output_group(out, [confidence_path(out), args.particles_log, args.overlay]):
+        write_tum(out, trial.t, T, header=(
+            f"pushtrack track {trial.name}: motion={args.motion} particles={args.particles} seed={args.seed}"
+            f" observe={'no' if args.no_observe else 'yes'}; t x y z qx qy qz qw"))
+        write_confidence(confidence_path(out), Confidence(t=trial.t, ess=result.ess, informative=result.informative,
+                                                          best_iou=result.best_iou, spread=result.spread,
+                                                          confidence=confidence))
+        if args.particles_log is not None:
+            # --no-observe logs no particles: the open-loop filter's mean stands for them, with weight 1
+            log = (ParticleLog(result.particles, result.weights, trial.t) if result.particles is not None
+                   else ParticleLog(T[:, None], np.ones((n, 1)), trial.t))
+            write_particle_log(args.particles_log, log)
 
-    if args.overlay is not None:
-        from pushtrack.overlay import draw_overlay
+        if args.overlay is not None:
+            from pushtrack.overlay import draw_overlay
 
-        if args.no_observe:
-            T_open = T
-        elif args.motion == "physics":
-            from predictors.physics import PhysicsExpert
-            from predictors.rollout import rollout_most_likely
+            if args.no_observe:
+                T_open = T
+            elif args.motion == "physics":
+                from predictors.physics import PhysicsExpert
+                from predictors.rollout import rollout_most_likely
 
-            expert = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(args.seed))
-            T_open, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger,
-                                            rng=np.random.default_rng(args.seed))
-        else:
-            T_open = run_filter(False, "open-loop prediction").T_world_object
-        write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_open,
-                                               T_world_track=None if args.no_observe else T), fps=1.0 / trial.dt)
+                expert = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(args.seed))
+                T_open, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger,
+                                                rng=np.random.default_rng(args.seed))
+            else:
+                T_open = run_filter(False, "open-loop prediction").T_world_object
+            write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_open,
+                                                   T_world_track=None if args.no_observe else T), fps=1.0 / trial.dt)
     low = int(np.sum(confidence[1:] < 0.5))
     print(f"wrote {out} ({n} poses); {low} of {n - 1} steps with low confidence (< 0.5)", file=sys.stdout)
     return 0
