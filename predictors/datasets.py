@@ -12,6 +12,7 @@ one height at which the whole probe–object contact is covered without the prob
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -313,6 +314,9 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInput(out, "exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()) and not _is_imported_trial(out):
+        raise BadInput(out, "holds something other than a trial written by pushtrack import; refusing to replace"
+                            " it (give a new directory)")
     try:
         with atomic_directory(out) as tmp:
             write_trial_files(tmp, meta=meta, t=t, T_world_finger=T_world_finger,
@@ -320,6 +324,15 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
     except OSError as exc:  # unwritable or missing parent, full disk: nothing is left behind either way
         raise BadInput(out, f"cannot write there: {exc.strerror or exc}") from None
     return out
+
+
+def _is_imported_trial(path: Path) -> bool:
+    """Whether ``path`` is a trial that an import wrote (which a new import of it may replace)."""
+    try:
+        meta = json.loads((path / "meta.json").read_text())
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(meta, dict) and meta.get("world") == "imported"
 
 
 def mesh_for(shape: str | None, mesh_path: str | os.PathLike | None) -> tuple[trimesh.Trimesh, str]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from predictors.sweep import DirectoryData, Piece, Sweep, pack_directory, write_directory
 from predictors.errors import BadInput
+from predictors.io import read_json
 from predictors.formats.trial import FingerGeometry, write_trial_files
 from sim import katana
 from sim.objects import ObjectSpec
@@ -115,6 +116,38 @@ def check_output_dir(out: str | os.PathLike) -> Path:
     except (PermissionError, FileExistsError, NotADirectoryError, OSError) as exc:
         raise BadInput(out, f"cannot write there: {exc.strerror or exc}") from None
     return out
+
+
+def is_set(out: str | os.PathLike) -> bool:
+    """Whether every visible entry of ``out`` is a trial directory (a set ``record`` may add to)."""
+    out = Path(out)
+    entries = [p for p in out.iterdir() if not p.name.startswith(".")]
+    return all(p.is_dir() and (p / "meta.json").is_file() for p in entries)
+
+
+def check_set_matches(out: str | os.PathLike, *, obj: ObjectSpec, world: WorldProfile, cfg: dict, seed: int,
+                      video: bool) -> None:
+    """Refuse to add trials to a set whose trials were recorded otherwise (another seed, object, world,
+    rate, length or video), which would mix them silently.
+
+    Raises:
+        BadInput: naming the first trial that differs and how.
+    """
+    want = {"seed": int(seed), "world": world.name, "object": obj.name, "dt": 1.0 / cfg["trial"]["rate_hz"],
+            "steps": int(cfg["trial"]["steps"]), "video": bool(video)}
+    for path in sorted(Path(out).iterdir()):
+        if path.name.startswith(".") or not path.is_dir():
+            continue
+        meta = read_json(path / "meta.json")
+        have = {"seed": meta.get("seed"), "world": meta.get("world"),
+                "object": (meta.get("object") or {}).get("name") if isinstance(meta, dict) else None,
+                "dt": meta.get("dt"), "steps": meta.get("steps"), "video": "video" in meta}
+        differ = [f"{k} {have[k]!r} (this run: {want[k]!r})" for k in want
+                  if not (have[k] == want[k] or (k == "dt" and isinstance(have[k], float)
+                                                  and abs(have[k] - want[k]) < 1e-12))]
+        if differ:
+            raise BadInput(out, f"already holds trials recorded otherwise ({path.name}: {', '.join(differ)});"
+                                " record into another directory")
 
 
 def record_trial(obj: ObjectSpec, world: WorldProfile, cfg: dict, *, seed: int, index: int,

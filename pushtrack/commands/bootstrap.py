@@ -33,6 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     from predictors.formats.trial import trial_dirs
+    from predictors.io import output_directory
     from tracker.bootstrap import Bootstrap, BootstrapOptions
     from pushtrack.progress import Progress
 
@@ -45,7 +46,9 @@ def run(args: argparse.Namespace) -> int:
             bar = Progress(total, "bootstrap")
         bar.advance(done - bar.done, note=note)
 
-    with open_sweep(args) as sweep:
+    # OUT is locked while the run writes it; a directory of other files is refused, a run's own is resumed
+    with output_directory(args.out, ours=lambda out: (out / "plan.json").is_file(), what="bootstrap run"), \
+            open_sweep(args) as sweep:
         run_ = Bootstrap(args.set, args.out, BootstrapOptions(rounds=args.rounds, holdout=holdout,
                                                               particles=args.particles, seed=args.seed),
                          on_progress=progress, sweep=sweep)

@@ -44,16 +44,27 @@ def motion_summary(T: np.ndarray) -> tuple[float, float, float]:
 
 def run(args: argparse.Namespace) -> int:
     from predictors.errors import BadInput
-    from predictors.formats.trial import load_trial
+    from predictors.io import output_directory
     from sim.objects import load_object
-    from sim.record import record_set
     from sim.scene import load_scene_config
     from sim.worlds import load_world
 
     if args.trials < 1:
         raise BadInput("--trials", f"must be at least 1, got {args.trials}")
-    out = Path(args.out)
+    if args.view:
+        from pushtrack.commands._bind import check_bind
+
+        check_bind("127.0.0.1", args.port)  # before the whole demo, not after it
     obj, world, cfg = load_object(args.object), load_world("real"), load_scene_config()
+    with output_directory(args.out, ours=lambda d: {p.name for p in d.iterdir() if not p.name.startswith(".")}
+                          <= {"trials", "tracks", "predictions"}, what="pushtrack demo's directory") as out:
+        return _run(args, out, obj, world, cfg)
+
+
+def _run(args: argparse.Namespace, out: Path, obj, world, cfg) -> int:
+    from predictors.formats.trial import load_trial
+    from sim.record import record_set
+
     with Progress(args.trials, f"demo: record {obj.name} (real)") as bar:
         paths = record_set(out / "trials", obj, world, cfg, trials=args.trials, seed=args.seed,
                            on_trial=lambda i, p: bar.advance(note=p.name))

@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
 
-    from predictors.io import atomic_write_json
+    from predictors.io import atomic_write_json, check_output_files
     from predictors.errors import BadInput
     from pushtrack.registry import make_predictor
     from predictors.formats.trial import trial_dirs
@@ -160,8 +160,7 @@ def run(args: argparse.Namespace) -> int:
                                temperature=args.temperature, n_particles=args.particles,
                                config_path=args.physics_config, engine_config=args.engine_config)
     paths = [p for s in args.sets for p in trial_dirs(s)]
-    if args.json is not None and Path(args.json).is_dir():
-        raise BadInput(args.json, "is a directory; give a file name for the report")
+    check_output_files([args.json], inputs=[*paths, args.model, args.physics_config])
     with open_sweep(args) as sweep:
         report = evaluate_trials(paths, predictor, seed=args.seed, progress_label=f"evaluate {predictor.name}",
                                  sweep=sweep)
@@ -185,8 +184,5 @@ def run(args: argparse.Namespace) -> int:
               " is known at the first and last step only (meta.json ground_truth_steps); they score E_f and the"
               " final errors")
     if args.json is not None:
-        try:
-            atomic_write_json(args.json, report)
-        except OSError as exc:
-            raise BadInput(args.json, f"cannot write: {exc.strerror or exc}") from None
+        atomic_write_json(args.json, report)
     return 0

@@ -39,24 +39,34 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
-    from pathlib import Path
-
-    from predictors.io import atomic_write_json, atomic_write_text
-    from predictors.errors import BadInput
-    from pushtrack.experiments import fig9, transfer
-    from pushtrack.progress import Progress
+    from predictors.io import output_directory
+    from pushtrack.experiments import fig9
 
     cfg = fig9.load_fig9_config(args.config, objects=args.objects, trials=args.trials, folds=args.folds,
                                 seed=args.seed)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise BadInput(out, "exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
     for name in (cfg.objects if args.name == "fig9" else cfg.transfer_train + cfg.transfer_test):
         from sim.objects import load_object
 
         load_object(name)  # an unknown object is bad input before any long work
+    with output_directory(args.out, ours=_ours, what="pushtrack experiment's directory") as out:
+        return _run(args, cfg, out)
+
+
+OUTPUTS = {"sets", "fig9.json", "fig9.md", "fig9.png", "transfer.json", "transfer.md", "transfer.png"}
+
+
+def _ours(out) -> bool:
+    """Whether a directory holds only what an experiment writes (a killed or earlier run's)."""
+    return {p.name for p in out.iterdir() if not p.name.startswith(".")} <= OUTPUTS
+
+
+def _run(args: argparse.Namespace, cfg, out) -> int:
+    import sys
+
+    from predictors.io import atomic_write_json, atomic_write_text
+    from pushtrack.experiments import fig9, transfer
+    from pushtrack.progress import Progress
+
     if args.name == "fig9":
         with open_sweep(args) as sweep, Progress(fig9.count_pieces(cfg), "experiment fig9") as bar:
             report = fig9.run_fig9(cfg, out, sweep=sweep, progress=bar)

@@ -30,15 +30,15 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from predictors.errors import BadInput
+    from predictors.io import check_output_files
     from predictors.poe import load_poe_settings, train, trial_training_data
     from predictors.formats.trial import load_trial, trial_dirs
     from pushtrack.progress import Progress
 
     out = Path(args.out)
-    if out.is_dir():
-        raise BadInput(out, "is a directory; give a file name for the model")
     settings = load_poe_settings(args.config)
     paths = [p for s in args.sets for p in trial_dirs(s)]
+    check_output_files([out], inputs=[*paths, args.config])
     trials = [load_trial(p) for p in paths]
     for trial in trials:
         if not trial.has_ground_truth:
@@ -51,10 +51,7 @@ def run(args: argparse.Namespace) -> int:
             data.append(trial_training_data(trial, settings))
             bar.advance(note=trial.name)
     model = train(trials, rng=np.random.default_rng(args.seed), settings=settings, data=data)
-    try:
-        model.save(out)
-    except OSError as exc:
-        raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None
+    model.save(out)
     sizes = ", ".join(f"{name} {kde.n} samples (sigma_p {kde.bandwidths.sigma_p * 1000:.2f} mm, ang"
                       f" {kde.bandwidths.ang:.0f}, h {np.array2string(np.unique(kde.bandwidths.h), precision=3)})" for name, kde in model.experts.items())
     print(f"trained on {model.n_trials} trials of {', '.join(model.objects)} ({model.world}) in"

@@ -36,7 +36,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     from predictors.errors import BadInput
     from sim.objects import load_object
-    from sim.record import check_output_dir, record_set
+    from predictors.io import output_directory
+    from sim.record import check_set_matches, is_set, record_set
     from sim.scene import load_scene_config
     from sim.worlds import load_world
 
@@ -45,10 +46,12 @@ def run(args: argparse.Namespace) -> int:
     obj = load_object(args.object, mass=args.mass)
     world = load_world(args.world)
     cfg = load_scene_config(args.scene)
-    check_output_dir(args.out)
-    with open_sweep(args) as sweep, Progress(args.trials, f"record {obj.name} ({world.name})") as bar:
-        paths = record_set(args.out, obj, world, cfg, trials=args.trials, seed=args.seed, video=not args.no_video,
-                           first_index=args.first_index, on_trial=lambda i, p: bar.advance(note=p.name),
-                           sweep=sweep)
+    # OUT is locked while it is written; a set of other trials or a directory of other files is refused
+    with output_directory(args.out, ours=is_set, what="set of trials") as out:
+        check_set_matches(out, obj=obj, world=world, cfg=cfg, seed=args.seed, video=not args.no_video)
+        with open_sweep(args) as sweep, Progress(args.trials, f"record {obj.name} ({world.name})") as bar:
+            paths = record_set(out, obj, world, cfg, trials=args.trials, seed=args.seed, video=not args.no_video,
+                               first_index=args.first_index, on_trial=lambda i, p: bar.advance(note=p.name),
+                               sweep=sweep)
     print(f"wrote {len(paths)} trials to {args.out}", file=sys.stdout)
     return 0
