@@ -52,8 +52,8 @@ def config_path(*parts: str) -> Path:
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.pushtrack-(?P<pid>\d+)-[^.]+\.(tmp|old)(\.[A-Za-z0-9]+)?$")
 # A test hook (docs/robustness.md): PUSHTRACK_TEST_KILL_AT="POINT" or "POINT:N" makes the process send itself
 # a signal (SIGKILL, or PUSHTRACK_TEST_SIGNAL, e.g. SIGSTOP) the Nth time (default: the first) it reaches
-# POINT: "write" (an atomic write, complete but not yet renamed into place) or "publish" (a group's member
-# renamed into place), so that tests kill or pause a run at a chosen moment. Unset, it does nothing.
+# POINT: "write" (an atomic write, complete but not yet renamed into place), "publish" (a group's member
+# renamed into place) or "plan" (bootstrap's plan.json written), so that tests kill or pause a run at a chosen moment. Unset, it does nothing.
 KILL_HOOK_ENV = "PUSHTRACK_TEST_KILL_AT"
 SIGNAL_HOOK_ENV = "PUSHTRACK_TEST_SIGNAL"
 _hook_counts: dict[str, int] = {}

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from predictors.io import atomic_path, atomic_write_json
+from predictors.io import atomic_path, atomic_write_json, directory_hash, kill_point, read_json
 from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points, score_set, score_trial
 from predictors.formats.trial import Trial, load_trial, trial_dirs, write_trial_files
@@ -121,20 +121,25 @@ class Bootstrap:
     # -- bookkeeping ------------------------------------------------------------------------------------
 
     def _check_plan(self, set_path: Path) -> None:
+        # what identifies the inputs: a resume after the set was re-recorded must not mix old and new trials
         plan = {"format": FORMAT, "set": str(set_path.resolve()), "train": [t.name for t in self.train],
                 "holdout": [t.name for t in self.holdout], "particles": self.options.particles,
-                "seed": self.options.seed}
+                "seed": self.options.seed, "inputs": {t.name: directory_hash(t.path) for t in self.trials}}
         path = self.out / "plan.json"
         if path.is_file():
-            old = json.loads(path.read_text())
+            old = read_json(path)
+            if not isinstance(old, dict):
+                raise BadInput(path, "must hold a JSON object (a bootstrap run's plan)")
             if old != plan:
                 changed = sorted(k for k in plan if old.get(k) != plan[k])
+                if changed == ["inputs"] and isinstance(old.get("inputs"), dict):
+                    trials = sorted(n for n in plan["inputs"] if old["inputs"].get(n) != plan["inputs"][n])
+                    raise BadInput(path, f"was made from other trials: {', '.join(trials)} changed since (their"
+                                         " files differ); use another output directory")
                 raise BadInput(path, f"was made by a run with other {', '.join(changed)}; use another output directory")
         else:
-            try:
-                atomic_write_json(path, plan)
-            except OSError as exc:
-                raise BadInput(self.out, f"cannot write there: {exc.strerror or exc}") from None
+            atomic_write_json(path, plan)  # (a write error is bad input naming the file)
+            kill_point("plan")  # the test hook (predictors.io): a run killed as soon as it has a plan
 
     def _count_work(self) -> int:
         n_train, n_hold = len(self.train), len(self.holdout)
