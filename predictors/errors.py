@@ -24,3 +24,8 @@ class BadInput(Exception):
     def __reduce__(self):
         # so that it crosses a process pool (bootstrap --jobs, the benchmarks) as itself
         return (type(self), (self.where, self.problem))
+
+
+class InputWarning(UserWarning):
+    """Input that is probably wrong but may be meant (an object that starts below the table): the command line
+    prints it in one line on stderr and goes on."""

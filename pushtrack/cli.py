@@ -12,11 +12,43 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 # subcommand → module in tracker.commands; each module has add_parser(subparsers) and run(args)
 COMMANDS = ["record", "import", "predict", "evaluate", "learn", "experiment", "track", "bootstrap", "view", "demo"]
 # commands whose module name differs from the command (``import`` is a Python keyword)
 MODULES = {"import": "import_"}
+
+
+# the range of every integer option of this name, whichever command takes it: checked while parsing, so that
+# a value no command can use is one line and status 2 before any work (a negative --seed once crashed every
+# command in numpy's SeedSequence, after bootstrap had written its plan.json)
+INT_RANGES = {"seed": (0, None), "first_index": (0, None), "port": (0, 65535), "trials": (1, None),
+              "particles": (1, None), "rounds": (0, None), "holdout": (1, None), "folds": (2, None),
+              "jobs": (1, None), "samples": (0, None)}
+
+
+def _check_int_options(args: argparse.Namespace) -> None:
+    """Refuse an integer option outside its range (INT_RANGES), named by its flag."""
+    from predictors.errors import BadInput
+
+    for dest in args._ints:
+        value = getattr(args, dest, None)
+        low, high = INT_RANGES[dest]
+        if value is not None and (value < low or (high is not None and value > high)):
+            bound = f"{low}-{high}" if high is not None else f"at least {low}"
+            raise BadInput(dest, f"must be {bound}, got {value}")
+
+
+def _all_actions(parser: argparse.ArgumentParser) -> list[argparse.Action]:
+    """A parser's actions and those of its subcommands (``import mitpush``)."""
+    actions = []
+    for action in parser._actions:
+        actions.append(action)
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                actions += _all_actions(sub)
+    return actions
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         module = importlib.import_module(f"pushtrack.commands.{MODULES.get(name, name)}")
         command = module.add_parser(sub)
-        command.set_defaults(_run=module.run, _flags=_option_flags(command))
+        ints = sorted({a.dest for a in _all_actions(command) if a.type is int and a.dest in INT_RANGES})
+        command.set_defaults(_run=module.run, _flags=_option_flags(command), _ints=ints)
     return parser
 
 
@@ -50,11 +83,31 @@ def _option_flags(parser: argparse.ArgumentParser) -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warnings(args.command, warnings.showwarning)
+        return _run(args)
+
+
+def _one_line_warnings(command: str, show):
+    """Input warnings (predictors.errors.InputWarning) as one line on stderr, like the errors."""
+    from predictors.errors import InputWarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, InputWarning):
+            print(f"pushtrack {command}: warning: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    return showwarning
+
+
+def _run(args: argparse.Namespace) -> int:
     from predictors.errors import BadInput
     from predictors.sweep import PieceFailed
 
-    args = build_parser().parse_args(argv)
     try:
+        _check_int_options(args)
         return int(args._run(args) or 0)
     except BadInput as exc:
         where = args._flags.get(exc.where, exc.where)
@@ -63,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     except PieceFailed as exc:
         print(f"{exc.remote_traceback.rstrip()}\npushtrack {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except MemoryError:
+        print(f"pushtrack {args.command}: error: not enough memory for what the options ask (a --samples or"
+              " --particles too large?)", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"pushtrack {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -317,7 +317,7 @@ def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, mod
     # box track of 20 was lost in round 0 and not later, which alone moved the mean E_t by 0.7 mm).
     rng = _rng(seed, _TRACK, index)
     camera = trial.camera
-    frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height)
+    frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height, exact=True)
     motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model,
                           trial=trial)
     base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0])

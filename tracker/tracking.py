@@ -151,7 +151,8 @@ def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.
     if frames is None:
         from predictors.formats.video import read_video
 
-        frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
+        frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height,
+                            exact=True)
     return track(frames, camera=trial.camera, mesh=trial.mesh, finger=trial.finger,
                  T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                  color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=n_particles, rng=rng,

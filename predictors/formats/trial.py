@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,12 +21,16 @@ import numpy as np
 import trimesh
 
 from predictors.io import atomic_write_json, atomic_write_text
-from predictors.errors import BadInput
+from predictors.errors import BadInput, InputWarning
 from predictors.io import read_json
 from predictors.se3 import transform_from_pq
 from predictors.formats.tum import format_tum, read_tum
 
 FORMAT = "pushtrack-trial/1"
+# time stamps that differ by less agree (TUM files hold 9 significant digits: 1e-8 s at 10 s)
+TIME_TOLERANCE = 1e-6
+# an initial pose this far (m) below the table top or into the finger is reported
+START_TOLERANCE = 0.002
 FINGER_SHAPES = ("sphere_rod", "cylinder")
 
 
@@ -91,6 +96,13 @@ class Camera:
             raise BadInput(where, "camera holds NaN or infinite values")
         if width <= 0 or height <= 0 or K[0, 0] <= 0 or K[1, 1] <= 0:
             raise BadInput(where, "camera size and focal lengths must be positive")
+        if not np.allclose(K[[1, 2, 2], [0, 0, 1]], 0.0) or not np.isclose(K[2, 2], 1.0):
+            raise BadInput(where, "camera K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
+        R = T[:3, :3]
+        if (not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+                or np.linalg.det(R) < 0):
+            raise BadInput(where, "camera T_world_camera is not a rigid transform (a rotation and a translation,"
+                                  " last row 0 0 0 1)")
         return cls(width=width, height=height, K=K, T_world_camera=T)
 
     def to_meta(self) -> dict[str, Any]:
@@ -170,6 +182,9 @@ class Trial:
                 raise BadInput(path, f"expected {len(steps)} poses ({what}), got {len(T)}")
             if not self.ground_truth_complete and not np.allclose(t, steps * self.dt, rtol=0, atol=1e-6):
                 raise BadInput(path, "time stamps are not those of meta.json's ground_truth_steps (step x dt)")
+            if self.ground_truth_complete and not np.allclose(t, self.t, rtol=0.0, atol=TIME_TOLERANCE):
+                k = int(np.argmax(np.abs(t - self.t) > TIME_TOLERANCE))
+                raise BadInput(path, f"pose {k}: time stamp {t[k]:.9g} s, but finger.txt's is {self.t[k]:.9g} s")
             self._ground_truth = T
         return self.ground_truth_steps, self._ground_truth
 
@@ -215,6 +230,9 @@ def _read_meta(path: Path) -> dict[str, Any]:
         if known[0] != 0 or any(b <= a for a, b in zip(known, known[1:])) or known[-1] > steps:
             raise BadInput(path, f"ground_truth_steps must start at 0 and increase up to steps ({steps}),"
                                  f" got {known!r}")
+    mesh = meta["object"]["mesh"]
+    if not isinstance(mesh, str) or not mesh or Path(mesh).name != mesh:
+        raise BadInput(path, f"object.mesh must be the name of a file in the trial directory, got {mesh!r}")
     return meta
 
 
@@ -258,6 +276,10 @@ def _read_initial_pose(path: Path) -> np.ndarray:
                 raise BadInput(path, "no poses")
     except FileNotFoundError:
         raise BadInput(path, "no such file (the initial object pose is needed)") from None
+    except UnicodeDecodeError:
+        raise BadInput(path, "cannot read: not a text file") from None
+    except OSError as exc:
+        raise BadInput(path, f"cannot read: {exc.strerror or exc}") from None
     fields = line.split()
     try:
         values = np.array([float(v) for v in fields])
@@ -306,6 +328,11 @@ def load_trial(path: str | os.PathLike) -> Trial:
         raise BadInput(path / "finger.txt", f"expected {n} poses (steps + 1), got {len(T_world_finger)}")
     if np.any(np.diff(t) <= 0):
         raise BadInput(path / "finger.txt", "time stamps must increase")
+    steps_dt = np.diff(t)
+    if np.any(np.abs(steps_dt - meta["dt"]) > TIME_TOLERANCE):
+        k = int(np.argmax(np.abs(steps_dt - meta["dt"]) > TIME_TOLERANCE))
+        raise BadInput(path / "finger.txt", f"time stamps {k} and {k + 1} are {steps_dt[k]:.9g} s apart, but"
+                                            f" meta.json's dt is {meta['dt']:.9g} s")
     finger = FingerGeometry.from_meta(meta["finger"], where) if isinstance(meta["finger"], dict) else None
     if finger is None:
         raise BadInput(where, "finger must be an object")
@@ -322,9 +349,27 @@ def load_trial(path: str | os.PathLike) -> Trial:
             raise BadInput(where, "camera must be an object")
         camera = Camera.from_meta(meta["camera"], where)
     joints = read_joints(path / "joints.txt", n) if (path / "joints.txt").exists() else None
+    T_world_object = _read_initial_pose(path / "object.txt")
+    _warn_start(path / "object.txt", mesh, T_world_object, T_world_finger[0], finger)
     return Trial(path=path, meta=meta, t=t, T_world_finger=T_world_finger,
-                 T_world_object_initial=_read_initial_pose(path / "object.txt"), mesh=mesh, finger=finger,
+                 T_world_object_initial=T_world_object, mesh=mesh, finger=finger,
                  camera=camera, video=video, joints=joints)
+
+
+def _warn_start(where: Path, mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_finger: np.ndarray,
+                finger: FingerGeometry) -> None:
+    """Warn (:class:`~predictors.errors.InputWarning`) when the initial object pose is physically odd: the
+    object starts well below the table top (z = 0) or with the finger's centre inside it."""
+    p_world = mesh.vertices @ T_world_object[:3, :3].T + T_world_object[:3, 3]
+    depth = -float(p_world[:, 2].min())
+    if depth > START_TOLERANCE:
+        warnings.warn(f"{where}: line 1: the object starts {1000 * depth:.1f} mm below the table top (z = 0)",
+                      InputWarning, stacklevel=3)
+    p_object = np.linalg.solve(T_world_object, T_world_finger[:, 3])[:3]
+    inside = float(trimesh.proximity.signed_distance(mesh, p_object[None])[0])
+    if inside > START_TOLERANCE:
+        warnings.warn(f"{where}: line 1: the finger's centre starts {1000 * inside:.1f} mm inside the object",
+                      InputWarning, stacklevel=3)
 
 
 def trial_dirs(set_path: str | os.PathLike) -> list[Path]:

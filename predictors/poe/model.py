@@ -106,6 +106,9 @@ class PoEModel:
         """
         path = Path(path)
         arrays = read_npz(path, what="model file")
+        for key, value in arrays.items():
+            if value.dtype.kind in "fc" and not np.all(np.isfinite(value)):
+                raise BadInput(path, f"array {key!r} holds NaN or infinite values")
         fmt = str(arrays.get("format", ""))
         if fmt != MODEL_FORMAT:
             raise BadInput(path, f"model format must be {MODEL_FORMAT!r}, got {fmt or 'none'!r} "
