@@ -49,6 +49,14 @@ def tiny_set(tiny_dir: Path, scene_yaml: Path) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def tiny_model(tiny_dir: Path, tiny_set: Path) -> Path:
+    """The learned experts of the tiny set (pushtrack learn); read-only."""
+    out = tiny_dir / "model.npz"
+    assert main(["learn", str(tiny_set), "--out", str(out)]) == 0
+    return out
+
+
 def copy_trial(src: Path, dst: Path) -> Path:
     import shutil
 

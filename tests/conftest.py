@@ -95,4 +95,4 @@ def rng() -> np.random.Generator:
 
 
 # the robustness tests' tiny trials (tests/_robust.py), made once per session
-from tests._robust import scene_yaml, tiny_dir, tiny_set  # noqa: E402, F401
+from tests._robust import scene_yaml, tiny_dir, tiny_model, tiny_set  # noqa: E402, F401

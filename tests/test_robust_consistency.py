@@ -76,10 +76,9 @@ def test_a_camera_that_is_not_rigid_or_has_a_singular_k_is_refused(tmp_path, tin
     assert not (tmp_path / "t.txt").exists()
 
 
-def test_a_model_with_nan_is_refused(tmp_path, tiny_set, capsys):
+def test_a_model_with_nan_is_refused(tmp_path, tiny_set, tiny_model, capsys):
     model = tmp_path / "m.npz"
-    assert main(["learn", str(tiny_set), "--out", str(model)]) == 0
-    with np.load(model) as data:
+    with np.load(tiny_model) as data:
         arrays = {k: data[k] for k in data.files}
     name = next(k for k, v in arrays.items() if v.dtype.kind == "f" and v.size)
     arrays[name] = arrays[name].copy()

@@ -29,6 +29,8 @@ from predictors.formats.tum import format_tum, read_tum
 FORMAT = "pushtrack-trial/1"
 # time stamps that differ by less agree (TUM files hold 9 significant digits: 1e-8 s at 10 s)
 TIME_TOLERANCE = 1e-6
+# a mesh larger than this (m) along any axis is taken for one in other units (millimetres)
+MAX_MESH_EXTENT = 2.0
 # an initial pose this far (m) below the table top or into the finger is reported
 START_TOLERANCE = 0.002
 FINGER_SHAPES = ("sphere_rod", "cylinder")
@@ -257,6 +259,11 @@ def load_mesh(path: str | os.PathLike, *, require_watertight: bool = True) -> tr
         raise BadInput(path, "holds no triangles")
     if not np.all(np.isfinite(mesh.vertices)):
         raise BadInput(path, "mesh has NaN or infinite vertices")
+    extents = mesh.extents
+    if extents.max() > MAX_MESH_EXTENT:
+        raise BadInput(path, f"mesh is {' x '.join(f'{e:g}' for e in extents)} units across; meshes are read in"
+                             f" metres and an object larger than {MAX_MESH_EXTENT:g} m is not pushed: is it in"
+                             " millimetres? (scale it by 0.001)")
     if require_watertight and not mesh.is_watertight:
         raise BadInput(path, "mesh is not watertight (it has holes or open edges)")
     if require_watertight and mesh.volume <= 0:
