@@ -5,6 +5,7 @@ Each :class:`PushScene` owns one DIRECT pybullet client; keep it on one thread.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -36,6 +37,12 @@ def load_scene_config(path: str | os.PathLike | None = None) -> dict:
     for section in SCENE_SECTIONS:
         if not isinstance(cfg.get(section), dict):
             raise BadInput(path, f"missing section {section!r}")
+    trial = cfg["trial"]
+    for key, kind in (("rate_hz", (int, float)), ("steps", int)):
+        value = trial.get(key)
+        if isinstance(value, bool) or not isinstance(value, kind) or not math.isfinite(value) or value <= 0:
+            raise BadInput(path, f"trial.{key} must be a positive {'integer' if kind is int else 'number'},"
+                                 f" got {value!r}")
     return cfg
 
 
