@@ -32,11 +32,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     from predictors.errors import BadInput
+    from pushtrack.commands._bind import check_bind
     from pushtrack.viewer.server import serve
     from pushtrack.viewer.scene import build_viewer_scene
 
     if not 0 <= args.port <= 65535:
         raise BadInput("--port", f"must be 0-65535, got {args.port}")
+    check_bind(args.host, args.port)
     scene = build_viewer_scene(args.trial, prediction=args.prediction, samples=args.samples, track=args.track,
                                particles=args.particles_log,
                                **({} if args.seed is None else {"seed": args.seed}))
