@@ -88,20 +88,31 @@ def _polyflap_mesh(length: float, width: float, thickness: float) -> trimesh.Tri
     return mesh
 
 
+def _source(path: Path) -> str:
+    """What meta.json records as an object's source: a shipped spec by its place in the repository
+    (``configs/objects/box.yaml``), not this checkout's absolute path, so that two clones write the same
+    trials; a file of the user's as it was given."""
+    try:
+        return "configs/" + Path(path).resolve().relative_to(config_path().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def _builtin(cfg: dict, where: Path) -> ObjectSpec:
     shape = cfg.get("shape")
     mass = _positive(cfg, "mass", where)
     color = tuple(float(c) for c in cfg.get("color", DEFAULT_COLOR))
     name = str(cfg.get("name", where.stem))
+    source = _source(where)
     if shape == "box":
         size = _positive(cfg, "size", where, 3)
         mesh = trimesh.creation.box(extents=size)
         return ObjectSpec(name, mesh, mass, color, "box", boxes=(CollisionBox(size, (0.0, 0.0, 0.0)),),
-                          source=str(where))
+                          source=source)
     if shape == "cylinder":
         radius, height = _positive(cfg, "radius", where), _positive(cfg, "height", where)
         mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=48)
-        return ObjectSpec(name, mesh, mass, color, "cylinder", radius=radius, height=height, source=str(where))
+        return ObjectSpec(name, mesh, mass, color, "cylinder", radius=radius, height=height, source=source)
     if shape == "polyflap":
         length, width, thickness = _positive(cfg, "plate", where, 3)
         mesh = _polyflap_mesh(length, width, thickness)
@@ -109,7 +120,7 @@ def _builtin(cfg: dict, where: Path) -> ObjectSpec:
         mesh.apply_translation(-centroid)
         flat = CollisionBox((length, width, thickness), tuple(np.array([length / 2, 0, thickness / 2]) - centroid))
         upright = CollisionBox((thickness, width, length), tuple(np.array([thickness / 2, 0, length / 2]) - centroid))
-        return ObjectSpec(name, mesh, mass, color, "boxes", boxes=(flat, upright), source=str(where))
+        return ObjectSpec(name, mesh, mass, color, "boxes", boxes=(flat, upright), source=source)
     raise BadInput(where, f"shape must be box, cylinder or polyflap, got {shape!r}")
 
 
@@ -139,7 +150,7 @@ def load_object(name_or_path: str | os.PathLike, *, mass: float | None = None,
         mesh = load_mesh(path)
         if mass is None:
             raise BadInput(path, "a mesh object needs a mass (kg)")
-        spec = ObjectSpec(path.stem, mesh, 1.0, DEFAULT_COLOR, "mesh", source=str(path.resolve()))
+        spec = ObjectSpec(path.stem, mesh, 1.0, DEFAULT_COLOR, "mesh", source=_source(path))
     else:
         raise BadInput(text, f"unknown object; built-in objects are {', '.join(builtin_object_names())},"
                              " or give a mesh file (OBJ/STL) and its mass")

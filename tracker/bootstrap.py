@@ -103,7 +103,9 @@ class Bootstrap:
             raise BadInput("rounds", f"must be at least 0, got {options.rounds}")
         if options.particles < 1:
             raise BadInput("particles", f"must be at least 1, got {options.particles}")
-        if not 1 <= options.holdout <= len(paths) - 2:
+        if options.holdout < 1:
+            raise BadInput("holdout", f"must be at least 1 (the held-out trials score each round), got {options.holdout}")
+        if options.holdout > len(paths) - 2:
             raise BadInput("holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
                                       f" got {options.holdout}")
         self.trials = [load_trial(p) for p in paths]
