@@ -107,6 +107,7 @@ def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: in
     from predictors.formats.samples import samples_path, write_samples
     from predictors.formats.trial import load_trial
     from predictors.formats.tum import write_tum
+    from predictors.io import output_group
     from pushtrack.registry import make_predictor
     from pushtrack.viewer.scene import build_viewer_scene
     from pushtrack.viewer.server import serve
@@ -118,8 +119,9 @@ def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: in
         bar.advance()
     predictions.mkdir(parents=True, exist_ok=True)
     out = predictions / f"{trial.name}.physics.txt"
-    write_samples(samples_path(out), prediction.samples)
-    write_tum(out, trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics")
+    with output_group(out, [samples_path(out)]):  # the prediction and its samples: one run's
+        write_samples(samples_path(out), prediction.samples)
+        write_tum(out, trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics")
     print(f"wrote {out} and {samples_path(out)}", flush=True)
     try:
         serve(build_viewer_scene(trial, prediction=out, samples=samples_path(out)), host="127.0.0.1", port=port)
