@@ -128,15 +128,15 @@ def _publish_mode(path: Path, mode: int) -> None:
     os.chmod(path, mode & ~_umask())
 
 
-def _cannot_write(path: Path, exc: OSError) -> BadInput:
-    return BadInput(path, f"cannot write: {exc.strerror or exc}")
+def _cannot_write(path: Path, exc: OSError, *, there: bool = False) -> BadInput:
+    return BadInput(path, f"cannot write{' there' if there else ''}: {exc.strerror or exc}")
 
 
 def _make_parent(path: Path) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise _cannot_write(path, exc) from None
+        raise _cannot_write(path, exc, there=True) from None
     clean_stale_temporaries(path.parent, path.name)
 
 
@@ -160,7 +160,7 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = ".tmp") -> Iterator[Pa
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temporary_prefix(path),
                                    suffix=".tmp" if suffix == ".tmp" else f".tmp{suffix}")
     except OSError as exc:
-        raise _cannot_write(path, exc) from None
+        raise _cannot_write(path, exc, there=True) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -220,7 +220,7 @@ def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
     try:
         tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=_temporary_prefix(path), suffix=".tmp"))
     except OSError as exc:
-        raise _cannot_write(path, exc) from None
+        raise _cannot_write(path, exc, there=True) from None
     try:
         try:
             yield tmp

@@ -15,9 +15,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from predictors.io import KILL_HOOK_ENV, SIGNAL_HOOK_ENV, config_path
+from predictors.io import config_path
 from pushtrack.cli import main
 
+# the test hook of predictors.io (docs/robustness.md)
+KILL_HOOK_ENV, SIGNAL_HOOK_ENV = "PUSHTRACK_TEST_KILL_AT", "PUSHTRACK_TEST_SIGNAL"
 TINY_STEPS = 6  # 7 poses: the finger has not reached the object, which no case here needs
 
 
