@@ -147,7 +147,6 @@ def _fmt_av(row: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     import math
-    from pathlib import Path
 
     from predictors.io import atomic_write_json, check_output_files
     from predictors.errors import BadInput
