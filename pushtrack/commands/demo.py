@@ -63,8 +63,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, out: Path, obj, world, cfg) -> int:
     from predictors.formats.trial import load_trial
-    from sim.record import record_set
+    from sim.record import check_set_matches, record_set
 
+    if (out / "trials").is_dir():  # an earlier demo's: the same seed and object, or refused (no mixed set)
+        check_set_matches(out / "trials", obj=obj, world=world, cfg=cfg, seed=args.seed, video=True)
     with Progress(args.trials, f"demo: record {obj.name} (real)") as bar:
         paths = record_set(out / "trials", obj, world, cfg, trials=args.trials, seed=args.seed,
                            on_trial=lambda i, p: bar.advance(note=p.name))
