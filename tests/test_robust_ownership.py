@@ -103,3 +103,11 @@ def test_two_records_into_one_set_at_once(tmp_path, scene_yaml):
     seeds = {json.loads((p / "meta.json").read_text())["seed"] for p in out.iterdir() if p.is_dir()}
     assert seeds == {1}
     assert [p.name for p in out.iterdir()] == ["trial_0000"]  # and the lock is gone
+
+
+def test_demo_refuses_an_earlier_demo_of_another_seed(tmp_path, tiny_set, capsys):
+    trials = tmp_path / "demo" / "trials"
+    copy_trial(tiny_set / "trial_0000", trials / "trial_0000")
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--trials", "1", "--seed", "0"]) == 2
+    assert "already holds trials recorded otherwise (trial_0000: seed 5 (this run: 0)" in error_line(capsys)
+    assert [p.name for p in trials.iterdir()] == ["trial_0000"]
