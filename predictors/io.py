@@ -53,7 +53,8 @@ _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.pushtrack-(?P<pid>\d+)-[^.]+\.(tmp|ol
 # A test hook (docs/robustness.md): PUSHTRACK_TEST_KILL_AT="POINT" or "POINT:N" makes the process send itself
 # a signal (SIGKILL, or PUSHTRACK_TEST_SIGNAL, e.g. SIGSTOP) the Nth time (default: the first) it reaches
 # POINT: "write" (an atomic write, complete but not yet renamed into place), "publish" (a group's member
-# renamed into place) or "plan" (bootstrap's plan.json written), so that tests kill or pause a run at a chosen moment. Unset, it does nothing.
+# renamed into place) or "plan" (bootstrap's plan.json written), so that tests kill or pause a run at a
+# chosen moment. Unset, it does nothing.
 KILL_HOOK_ENV = "PUSHTRACK_TEST_KILL_AT"
 SIGNAL_HOOK_ENV = "PUSHTRACK_TEST_SIGNAL"
 _hook_counts: dict[str, int] = {}

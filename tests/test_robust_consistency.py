@@ -109,4 +109,5 @@ def test_an_object_below_the_table_or_in_the_finger_is_warned_about(tmp_path, ti
     _rewrite_tum(trial / "object.txt", onto_finger)
     assert main(_static(trial, tmp_path / "p.txt")) == 0
     warning = [line for line in capsys.readouterr().err.splitlines() if "warning:" in line]
-    assert len(warning) == 1 and "line 1: the finger's centre starts" in warning[0] and "inside the object" in warning[0]
+    assert len(warning) == 1
+    assert "line 1: the finger's centre starts" in warning[0] and "inside the object" in warning[0]

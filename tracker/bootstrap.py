@@ -104,7 +104,8 @@ class Bootstrap:
         if options.particles < 1:
             raise BadInput("particles", f"must be at least 1, got {options.particles}")
         if options.holdout < 1:
-            raise BadInput("holdout", f"must be at least 1 (the held-out trials score each round), got {options.holdout}")
+            raise BadInput("holdout", f"must be at least 1 (the held-out trials score each round), got"
+                                      f" {options.holdout}")
         if options.holdout > len(paths) - 2:
             raise BadInput("holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
                                       f" got {options.holdout}")
