@@ -545,7 +545,7 @@ def read_npz(path: str | os.PathLike, *, what: str = "file") -> dict[str, np.nda
     if magic == b"\x93NUMPY":
         raise BadInput(path, "not a readable .npz without pickles: a single .npy array, not an .npz archive")
     if not magic.startswith(b"PK\x03\x04"):
-        raise BadInput(path, f"not an .npz archive (no zip signature; {'empty' if not magic else 'other data'})")
+        raise BadInput(path, f"not a readable .npz: not a zip archive ({'empty' if not magic else 'other data'})")
     try:
         data = np.load(path, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):

@@ -26,7 +26,7 @@ def test_random_bytes_are_not_called_pickled_data(tmp_path, tiny_set, capsys):
     assert main(["predict", str(tiny_set / "trial_0000"), "--predictor", "poe", "--model", str(model),
                  "--out", str(tmp_path / "p.txt")]) == 2
     line = error_line(capsys)
-    assert line.endswith("m.npz: not an .npz archive (no zip signature; other data)") and "pickle" not in line
+    assert line.endswith("m.npz: not a readable .npz: not a zip archive (other data)") and "pickle" not in line
 
 
 def test_an_unreadable_meta_json_is_not_called_invalid_json(tmp_path, tiny_set, capsys):

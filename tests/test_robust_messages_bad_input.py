@@ -48,7 +48,7 @@ def test_damaged_model_files_are_named(tmp_path, tiny_set, tiny_model, capsys):
     with renamed_npy.open("wb") as f:
         np.save(f, np.zeros(3))
     for model, problem in [(truncated, "not a readable .npz without pickles"),
-                           (renamed_json, "not an .npz archive (no zip signature; other data)"),
+                           (renamed_json, "not a readable .npz: not a zip archive (other data)"),
                            (renamed_npy, "not a readable .npz without pickles: a single .npy array")]:
         assert main(["predict", str(tiny_set / "trial_0000"), "--predictor", "poe", "--model", str(model),
                      "--out", str(tmp_path / "p.txt")]) == 2
