@@ -314,7 +314,7 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInput(out, "exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not _is_imported_trial(out):
+    if out.is_dir() and any(out.iterdir()) and not is_imported_trial(out):
         raise BadInput(out, "holds something other than a trial written by pushtrack import; refusing to replace"
                             " it (give a new directory)")
     try:
@@ -326,7 +326,7 @@ def import_push(push: PlanarPush, mesh: trimesh.Trimesh, out: str | os.PathLike,
     return out
 
 
-def _is_imported_trial(path: Path) -> bool:
+def is_imported_trial(path: Path) -> bool:
     """Whether ``path`` is a trial that an import wrote (which a new import of it may replace)."""
     try:
         meta = json.loads((path / "meta.json").read_text())

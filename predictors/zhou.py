@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from predictors.datasets import (MITPUSH_THICKNESS, SHAPES, STEEL_DENSITY, outline_distance, shape_mesh,
-                                 shape_outline)
+from predictors.datasets import (MITPUSH_THICKNESS, SHAPES, STEEL_DENSITY, is_imported_trial, outline_distance,
+                                 shape_mesh, shape_outline)
 from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry, write_trial_files
 from predictors.io import atomic_directory
@@ -238,6 +238,9 @@ def import_zhou(log: ZhouLog, out: str | os.PathLike, *, rate: float = 15.0, pen
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInput(out, "exists and is not a directory")
+    if out.is_dir() and not all(p.name.startswith(".") or is_imported_trial(p) for p in out.iterdir()):
+        raise BadInput(out, "holds something other than trials written by pushtrack import; refusing to replace it"
+                            " (give a new directory)")
     names = [f"push_{i:04d}" for i in range(len(log))]
     try:
         with atomic_directory(out) as tmp:

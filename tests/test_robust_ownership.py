@@ -111,3 +111,13 @@ def test_demo_refuses_an_earlier_demo_of_another_seed(tmp_path, tiny_set, capsys
     assert main(["demo", "--out", str(tmp_path / "demo"), "--trials", "1", "--seed", "0"]) == 2
     assert "already holds trials recorded otherwise (trial_0000: seed 5 (this run: 0)" in error_line(capsys)
     assert [p.name for p in trials.iterdir()] == ["trial_0000"]
+
+
+def test_import_zhou_refuses_a_directory_that_is_not_its_set(tmp_path, tiny_set, capsys):
+    log = Path(__file__).parent / "data" / "plywood_tri1_quadratic_v10.mat"
+    (tmp_path / "thesis.tex").write_text("years of work")
+    for out in (tmp_path, tiny_set):
+        assert main(["import", "zhou", str(log), "--out", str(out)]) == 2
+        assert "holds something other than trials written by pushtrack import" in error_line(capsys)
+    assert (tmp_path / "thesis.tex").read_text() == "years of work"
+    assert sorted(p.name for p in tiny_set.iterdir()) == ["trial_0000", "trial_0001", "trial_0002"]
