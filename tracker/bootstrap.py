@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from predictors.io import atomic_path, atomic_write_json
+from predictors.io import atomic_path, atomic_write_json, directory_hash, kill_point, read_json
 from predictors.errors import BadInput
 from predictors.metrics import errors_and_ranges, metric_points, score_set, score_trial
 from predictors.formats.trial import Trial, load_trial, trial_dirs, write_trial_files
@@ -103,7 +103,10 @@ class Bootstrap:
             raise BadInput("rounds", f"must be at least 0, got {options.rounds}")
         if options.particles < 1:
             raise BadInput("particles", f"must be at least 1, got {options.particles}")
-        if not 1 <= options.holdout <= len(paths) - 2:
+        if options.holdout < 1:
+            raise BadInput("holdout", f"must be at least 1 (the held-out trials score each round), got"
+                                      f" {options.holdout}")
+        if options.holdout > len(paths) - 2:
             raise BadInput("holdout", f"must leave at least 2 of the {len(paths)} trials for training,"
                                       f" got {options.holdout}")
         self.trials = [load_trial(p) for p in paths]
@@ -121,20 +124,25 @@ class Bootstrap:
     # -- bookkeeping ------------------------------------------------------------------------------------
 
     def _check_plan(self, set_path: Path) -> None:
+        # what identifies the inputs: a resume after the set was re-recorded must not mix old and new trials
         plan = {"format": FORMAT, "set": str(set_path.resolve()), "train": [t.name for t in self.train],
                 "holdout": [t.name for t in self.holdout], "particles": self.options.particles,
-                "seed": self.options.seed}
+                "seed": self.options.seed, "inputs": {t.name: directory_hash(t.path) for t in self.trials}}
         path = self.out / "plan.json"
         if path.is_file():
-            old = json.loads(path.read_text())
+            old = read_json(path)
+            if not isinstance(old, dict):
+                raise BadInput(path, "must hold a JSON object (a bootstrap run's plan)")
             if old != plan:
                 changed = sorted(k for k in plan if old.get(k) != plan[k])
+                if changed == ["inputs"] and isinstance(old.get("inputs"), dict):
+                    trials = sorted(n for n in plan["inputs"] if old["inputs"].get(n) != plan["inputs"][n])
+                    raise BadInput(path, f"was made from other trials: {', '.join(trials)} changed since (their"
+                                         " files differ); use another output directory")
                 raise BadInput(path, f"was made by a run with other {', '.join(changed)}; use another output directory")
         else:
-            try:
-                atomic_write_json(path, plan)
-            except OSError as exc:
-                raise BadInput(self.out, f"cannot write there: {exc.strerror or exc}") from None
+            atomic_write_json(path, plan)  # (a write error is bad input naming the file)
+            kill_point("plan")  # the test hook (predictors.io): a run killed as soon as it has a plan
 
     def _count_work(self) -> int:
         n_train, n_hold = len(self.train), len(self.holdout)
@@ -312,7 +320,7 @@ def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, mod
     # box track of 20 was lost in round 0 and not later, which alone moved the mean E_t by 0.7 mm).
     rng = _rng(seed, _TRACK, index)
     camera = trial.camera
-    frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height)
+    frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height, exact=True)
     motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model,
                           trial=trial)
     base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0])

@@ -44,16 +44,29 @@ def motion_summary(T: np.ndarray) -> tuple[float, float, float]:
 
 def run(args: argparse.Namespace) -> int:
     from predictors.errors import BadInput
-    from predictors.formats.trial import load_trial
+    from predictors.io import output_directory
     from sim.objects import load_object
-    from sim.record import record_set
     from sim.scene import load_scene_config
     from sim.worlds import load_world
 
     if args.trials < 1:
         raise BadInput("--trials", f"must be at least 1, got {args.trials}")
-    out = Path(args.out)
+    if args.view:
+        from pushtrack.commands._bind import check_bind
+
+        check_bind("127.0.0.1", args.port)  # before the whole demo, not after it
     obj, world, cfg = load_object(args.object), load_world("real"), load_scene_config()
+    with output_directory(args.out, ours=lambda d: {p.name for p in d.iterdir() if not p.name.startswith(".")}
+                          <= {"trials", "tracks", "predictions"}, what="pushtrack demo's directory") as out:
+        return _run(args, out, obj, world, cfg)
+
+
+def _run(args: argparse.Namespace, out: Path, obj, world, cfg) -> int:
+    from predictors.formats.trial import load_trial
+    from sim.record import check_set_matches, record_set
+
+    if (out / "trials").is_dir():  # an earlier demo's: the same seed and object, or refused (no mixed set)
+        check_set_matches(out / "trials", obj=obj, world=world, cfg=cfg, seed=args.seed, video=True)
     with Progress(args.trials, f"demo: record {obj.name} (real)") as bar:
         paths = record_set(out / "trials", obj, world, cfg, trials=args.trials, seed=args.seed,
                            on_trial=lambda i, p: bar.advance(note=p.name))
@@ -96,6 +109,7 @@ def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: in
     from predictors.formats.samples import samples_path, write_samples
     from predictors.formats.trial import load_trial
     from predictors.formats.tum import write_tum
+    from predictors.io import output_group
     from pushtrack.registry import make_predictor
     from pushtrack.viewer.scene import build_viewer_scene
     from pushtrack.viewer.server import serve
@@ -107,8 +121,9 @@ def view_first_trial(trial_path: Path, predictions: Path, *, seed: int, port: in
         bar.advance()
     predictions.mkdir(parents=True, exist_ok=True)
     out = predictions / f"{trial.name}.physics.txt"
-    write_samples(samples_path(out), prediction.samples)
-    write_tum(out, trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics")
+    with output_group(out, [samples_path(out)]):  # the prediction and its samples: one run's
+        write_samples(samples_path(out), prediction.samples)
+        write_tum(out, trial.t, prediction.T_world_object, header="pushtrack demo --predictor physics")
     print(f"wrote {out} and {samples_path(out)}", flush=True)
     try:
         serve(build_viewer_scene(trial, prediction=out, samples=samples_path(out)), host="127.0.0.1", port=port)
