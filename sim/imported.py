@@ -275,7 +275,8 @@ class _Scene:
         self.client, self.w = client, w
         c = client
         pb.setGravity(0, 0, -w.gravity, physicsClientId=c)
-        # SAT gives a convex piece's face all its corners as contacts at once (GJK adds one point a step)
+        # SAT: a convex mesh that is not a prism (one piece on the ground) touches down at a face's corners at
+        # once (GJK adds one point a step)
         pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / physics_hz, numSolverIterations=int(w.solver_iterations),
                                      solverResidualThreshold=w.solver_residual_threshold,
                                      deterministicOverlappingPairs=1, enableSAT=1, erp=w.constraint_erp,
