@@ -2,7 +2,9 @@
 
 Side by side with the naive baseline: the same filter whose particle silhouettes are rendered one by one
 with pybullet's TinyRenderer (sim/silhouette_baseline.py) instead of projected and filled with OpenCV.
-Times the filter only (segmentation, motion model, rendering, likelihood, resampling), not video decoding.
+Times the filter only (segmentation, motion model, rendering, likelihood, resampling), not video decoding,
+nor building the motion model (the surface contact's look-up grid, about 0.5 s per object and process); the
+first run is preceded by an untimed 2-frame one, whose time is printed (numba's kernels load from their cache).
 
     python bench/track.py [TRIAL ...] [--frames 60] [--baseline-frames 4]
 
@@ -42,20 +44,23 @@ class _BaselineRenderer:
         return self.pybullet.render_batch(T, roi)
 
 
-def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baseline: bool, seed: int = 0) -> float:
+def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baseline: bool,
+                      seed: int = 0) -> tuple[float, float]:
+    """Frames per second of the filter over the trial's first ``n_frames`` frames: wall clock and CPU time
+    (on a loaded machine the CPU figure is the steadier one)."""
     rng = np.random.default_rng(seed)
     motion = motion_model("physics", trial.mesh, trial.finger, rng=rng, trial=trial)
     renderer = _BaselineRenderer(trial.mesh, trial.camera) if baseline else None
     n = n_frames + 1
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     track(frames[:n], camera=trial.camera, mesh=trial.mesh, finger=trial.finger, T_world_finger=trial.T_world_finger[:n],
           T_world_object_initial=trial.T_world_object_initial, color=np.asarray(trial.meta["object"]["color"]),
           motion=motion, n_particles=n_particles, rng=rng, joints=trial.joints[:n],
           base_xyz=trial.meta["arm"]["base_xyz"], renderer=renderer)
-    elapsed = time.perf_counter() - start
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
     if baseline:
         renderer.pybullet.close()
-    return n_frames / elapsed
+    return n_frames / elapsed, n_frames / cpu
 
 
 def main() -> int:
@@ -76,15 +81,20 @@ def main() -> int:
         tmp = tempfile.TemporaryDirectory(prefix="bench-track-")
         paths = record_set(tmp.name, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=7)
     # the steps after the finger reaches the object are the costly ones: start timing at step 0 anyway
-    print(f"{'trial':<24} {'object':<9} {'particles':>9} {'ours (frames/s)':>16} {'pybullet TinyRenderer (frames/s)':>33} {'speed-up':>9}")
-    for path in paths:
+    print(f"{'trial':<24} {'object':<9} {'particles':>9} {'ours (frames/s)':>16} {'ours, CPU':>10}"
+          f" {'pybullet TinyRenderer (frames/s)':>33} {'speed-up':>9}")
+    for i, path in enumerate(paths):
         trial = load_trial(path)
         frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
+        if i == 0:  # once, untimed: numba's compiled kernels load from their cache (or compile)
+            start = time.perf_counter()
+            frames_per_second(trial, frames, args.particles[0], 2, baseline=False)
+            print(f"(one-time cost, untimed: {time.perf_counter() - start:.1f} s for the first 2-frame run)")
         for n_particles in args.particles:
-            ours = frames_per_second(trial, frames, n_particles, args.frames, baseline=False)
-            base = frames_per_second(trial, frames, n_particles, args.baseline_frames, baseline=True)
-            print(f"{trial.name:<24} {trial.meta['object']['name']:<9} {n_particles:>9} {ours:>16.1f} {base:>33.2f}"
-                  f" {ours / base:>8.0f}x", flush=True)
+            ours, ours_cpu = frames_per_second(trial, frames, n_particles, args.frames, baseline=False)
+            base, _ = frames_per_second(trial, frames, n_particles, args.baseline_frames, baseline=True)
+            print(f"{trial.name:<24} {trial.meta['object']['name']:<9} {n_particles:>9} {ours:>16.1f} {ours_cpu:>10.1f}"
+                  f" {base:>33.2f} {ours / base:>8.0f}x", flush=True)
     import os
 
     print(f"(320x240 video; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end: other work on"

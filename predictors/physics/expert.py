@@ -110,7 +110,7 @@ class PhysicsExpert:
 
     def energy(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray, T_world_finger_next: np.ndarray,
                q: np.ndarray, *, subset: np.ndarray | None = None,
-               T_world_finger: np.ndarray | None = None) -> np.ndarray:
+               T_world_finger: np.ndarray | None = None, compiled: bool = True) -> np.ndarray:
         """E(q) (eq. 13) of candidate motions.
 
         Args:
@@ -123,6 +123,8 @@ class PhysicsExpert:
                 All particles when None.
             T_world_finger: array, shape (4, 4) or (..., 4, 4), the finger at t: needed for friction with
                 the finger (``C_ff``); that term is left out when None.
+            compiled: with ``finger_model: surface`` and one finger pose, evaluate in the compiled kernel
+                (predictors/physics/surface_kernels.py); False: in numpy, the reference the tests compare it to.
 
         Returns:
             array, shape (..., S).
@@ -132,6 +134,10 @@ class PhysicsExpert:
         T_prev = np.asarray(T_world_object_prev, dtype=float)
         q = np.asarray(q, dtype=float)
         Tf = np.asarray(T_world_finger_next, dtype=float)
+        if compiled and self.surface_contact is not None:
+            Tf_one, To_one = _one_pose(Tf), None if T_world_finger is None else _one_pose(T_world_finger)
+            if Tf_one is not None and (T_world_finger is None or To_one is not None):
+                return self._surface_energy(T, T_prev, Tf_one, q, subset, To_one)
         c = self.centroid(T)[..., None, None, :]  # (..., 1, 1, 3)
         c_prev = self.centroid(T_prev)[..., None, None, :]
         t = q[..., :, None, :3]  # (..., S, 1, 3)
@@ -179,6 +185,34 @@ class PhysicsExpert:
                                                margin=cfg.finger_margin, depth_normal=(depth, normal))
             E = E + penetration_energy(depth, C_r=cfg.C_r)  # eq. 17, the finger
         return E
+
+    def _surface_energy(self, T: np.ndarray, T_prev: np.ndarray, Tf: np.ndarray, q: np.ndarray,
+                        subset: np.ndarray | tuple | None, T_world_finger: np.ndarray | None) -> np.ndarray:
+        """:meth:`energy` with ``finger_model: surface`` for one finger pose, compiled
+        (predictors/physics/surface_kernels.py): the same terms, one candidate at a time, without numpy's
+        per-call overhead. Shapes as :meth:`energy`'s."""
+        from predictors.physics import surface_kernels
+
+        cfg = self.config
+        lead = np.broadcast_shapes(T.shape[:-2], T_prev.shape[:-2], q.shape[:-2])
+        n_lead = int(np.prod(lead)) if lead else 1
+        S = q.shape[-2]
+        T = np.broadcast_to(T, lead + (4, 4)).reshape(n_lead, 4, 4)
+        T_prev = np.broadcast_to(T_prev, lead + (4, 4)).reshape(n_lead, 4, 4)
+        q = np.ascontiguousarray(np.broadcast_to(q, lead + (S, 6)).reshape(n_lead, S, 6))
+        ground = subset[0] if isinstance(subset, tuple) else subset
+        offsets = self._p_object_offsets if ground is None else self._p_object_offsets[ground]
+        contact = self.surface_contact
+        spheres = contact.p_finger_centres @ Tf[:3, :3].T + Tf[:3, 3]
+        friction = T_world_finger is not None and cfg.C_ff > 0
+        step = Tf[:3, 3] - np.asarray(T_world_finger, dtype=float)[:3, 3] if friction else np.zeros(3)
+        out = np.empty((n_lead, S))
+        surface_kernels.energies(np.ascontiguousarray(T[:, :3, :3]), np.ascontiguousarray(T[:, :3, 3]),
+                                 np.ascontiguousarray(T_prev[:, :3, :3]), np.ascontiguousarray(T_prev[:, :3, 3]), q,
+                                 self.p_object_centroid, np.ascontiguousarray(offsets), self._second_moment,
+                                 np.ascontiguousarray(spheres), step, *contact.grid_arguments(),
+                                 surface_kernels.pack_surface_constants(cfg, friction=friction), out)
+        return out.reshape(lead + (S,))
 
     def _rms_acceleration_energy(self, T: np.ndarray, T_prev: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``C_a · sqrt(mean_i |q v_i − 2 v_i + v_i,prev|²)``: eq. 14 per particle, so that a change of
@@ -362,3 +396,12 @@ class PhysicsExpert:
         for _ in range(de.polish):
             x, best = polish_axes(f, x, best, lo, hi)
         return x, best
+
+
+def _one_pose(T: np.ndarray) -> np.ndarray | None:
+    """The pose of an array of poses that are all the same (array, shape (4, 4)), or None when they differ."""
+    T = np.asarray(T, dtype=float)
+    if T.ndim == 2:
+        return T
+    flat = T.reshape(-1, 16)
+    return flat[0].reshape(4, 4) if np.all(flat == flat[0]) else None

@@ -12,12 +12,14 @@ against the finger. Both are then the same for any motion that leaves the surfac
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
 
 from predictors.geometry import points_on_surface
 from predictors.formats.trial import FingerGeometry
+from predictors.physics import surface_kernels
 
 
 def spheres_from_finger(finger: FingerGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -72,11 +74,19 @@ class FingerContact:
                  max_gap: float = 0.01, rod_gap: float = 0.001) -> None:
         self.p_finger_centres, self.radii, pushes = spheres_from_finger(finger)
         self.p_object_surface, self.n_object_surface = surface_samples(mesh, n_surface)
-        self._tree = cKDTree(self.p_object_surface)
-        self._reach = float(np.linalg.norm(np.asarray(mesh.bounds), axis=1).max())
         self.max_gap = float(max_gap)
         self.rod_gap = float(rod_gap)
         self._bound = self.radii + np.where(pushes, self.max_gap, self.rod_gap)
+        # the compiled look-up's grid (predictors/physics/surface_kernels.py), shared by every contact of the
+        # same surface sample and bounds in this process
+        self.grid = _grid_for(self.p_object_surface, float(self._bound.max()))
+
+    def grid_arguments(self) -> tuple:
+        """The look-up's arguments of the compiled kernels, after the finger's spheres (world, (J, 3)):
+        radii, bounds, the grid's arrays, the samples and their normals."""
+        g = self.grid
+        return (self.radii, self._bound, g.origin, g.cell, g.dims, g.lower, g.box, g.starts, g.members, g.reach,
+                self.p_object_surface, self.n_object_surface)
 
     def contact(self, T_world_object_next: np.ndarray, T_world_finger_next: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -101,37 +111,27 @@ class FingerContact:
         p_world_spheres = self.p_finger_centres @ Tf[:3, :3].T + Tf[:3, 3]  # (J, 3)
         # Each sphere is looked up only within its radius plus a gap (beyond, only "not touching" matters):
         # the tip within max_gap, so friction can act on poses off by millimetres; the thin rod within
-        # rod_gap, as a constraint only. Spheres no candidate brings that near are left out.
-        bound = self._bound
+        # rod_gap, as a constraint only. Compiled (predictors/physics/surface_kernels.py): the same nearest
+        # samples as a k-d tree query with that distance bound.
         T_flat = T.reshape(-1, 4, 4)
-        # (the Frobenius norm bounds the rotations' spectral norm from above, without an SVD per pose)
-        spread = float(np.linalg.norm(T_flat[:, :3, 3] - T_flat[0, :3, 3], axis=1).max()
-                       + self._reach * np.linalg.norm(T_flat[:, :3, :3] - T_flat[0, :3, :3], axis=(1, 2)).max())
-        d0, _ = self._tree.query((p_world_spheres - T_flat[0, :3, 3]) @ T_flat[0, :3, :3])
-        near = d0 < bound + spread
-        near[0] = True  # the first always: a pose with no sphere near reports its gap
-        p_world_spheres, radii, bound = p_world_spheres[near], self.radii[near], bound[near]
-        # object frame: R^T (p − t), as a row-vector product
-        p_object_spheres = np.matmul(p_world_spheres[None] - T_flat[:, None, :3, 3], T_flat[:, :3, :3])  # (M, J, 3)
-        shape = p_object_spheres.shape[:2]
-        distance = np.empty(shape)
-        index = np.empty(shape, dtype=np.intp)
-        for j in range(shape[1]):
-            distance[:, j], index[:, j] = self._tree.query(p_object_spheres[:, j], distance_upper_bound=bound[j])
-        missed = ~np.isfinite(distance)
-        index = np.minimum(index, len(self.p_object_surface) - 1)
-        distance = np.where(missed, bound, distance)
-        s = self.p_object_surface[index]
-        n = self.n_object_surface[index]
-        outside = missed | (np.einsum("mji,mji->mj", p_object_spheres - s, n) >= 0.0)
-        depth = radii - np.where(outside, distance, -distance)  # (M, J)
-        # a sphere the look-up missed is farther than its bound: it must not win over a real contact, and
-        # when every sphere missed, the first reports its bound (out of contact)
-        j = np.argmax(np.where(missed, -np.inf, depth), axis=1)
-        m = np.arange(len(j))
-        best = np.where(missed.all(axis=1), radii[0] - bound[0], depth[m, j])
+        depth = np.empty(len(T_flat))
+        index = np.empty(len(T_flat), dtype=np.int64)
+        surface_kernels.contacts(np.ascontiguousarray(T_flat[:, :3, :3]), np.ascontiguousarray(T_flat[:, :3, 3]),
+                                 np.ascontiguousarray(p_world_spheres), *self.grid_arguments(), depth, index)
         lead = T.shape[:-2]
-        return (best.reshape(lead), s[m, j].reshape(lead + (3,)), n[m, j].reshape(lead + (3,)))
+        return (depth.reshape(lead), self.p_object_surface[index].reshape(lead + (3,)),
+                self.n_object_surface[index].reshape(lead + (3,)))
+
+
+@lru_cache(maxsize=8)
+def _cached_grid(key: bytes, shape: tuple[int, int], bound: float) -> surface_kernels.SurfaceGrid:
+    return surface_kernels.SurfaceGrid(np.frombuffer(key, dtype=float).reshape(shape), bound=bound)
+
+
+def _grid_for(p_surface: np.ndarray, bound: float) -> surface_kernels.SurfaceGrid:
+    """The look-up grid of these samples (made once per process for each object: about 0.5 s)."""
+    p = np.ascontiguousarray(p_surface, dtype=float)
+    return _cached_grid(p.tobytes(), p.shape, bound)
 
 
 def finger_contact_energy(contact: FingerContact, T_world_object: np.ndarray, T_world_object_next: np.ndarray,
