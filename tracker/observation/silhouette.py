@@ -10,6 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import trimesh
+from numba import njit
 
 from predictors.se3 import invert_transform, transform_points
 from predictors.formats.trial import Camera
@@ -77,9 +78,12 @@ class SilhouetteRenderer:
         Returns:
             uv: array, shape (N, V, 2). p_camera: array, shape (N, V, 3), the vertices in the camera frame.
         """
-        T_camera_object = self.T_camera_world @ T_world_object
-        p_camera = np.einsum("nij,vj->nvi", T_camera_object[:, :3, :3], self.vertices) + T_camera_object[:, None, :3, 3]
-        uv, _ = _project(self.camera, p_camera)
+        T_camera_object = np.ascontiguousarray(self.T_camera_world @ T_world_object)
+        # compiled: numpy's einsum took a slow path here (a cylinder's 98 vertices at 200 poses: a fifth of the
+        # tracker's time), and a BLAS product would start threads
+        uv = np.empty((len(T_camera_object), len(self.vertices), 2))
+        p_camera = np.empty((len(T_camera_object), len(self.vertices), 3))
+        _project_vertices(T_camera_object, self.vertices, np.asarray(self.camera.K, dtype=float), uv, p_camera)
         return uv, p_camera
 
     def bounds(self, T_world_object: np.ndarray, *, margin: int = 2) -> tuple[int, int, int, int] | None:
@@ -155,6 +159,23 @@ class SilhouetteRenderer:
             return image
         out[...] = image
         return out
+
+
+@njit(cache=True)
+def _project_vertices(T_camera_object, vertices, K, uv, p_camera) -> None:
+    """The vertices (V, 3) in the camera (p_camera, (N, V, 3)) and the image (uv, (N, V, 2)) at each pose
+    (T_camera_object, (N, 4, 4)), as :func:`_project`."""
+    for n in range(T_camera_object.shape[0]):
+        T = T_camera_object[n]
+        for v in range(vertices.shape[0]):
+            x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+            px = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
+            py = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
+            pz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+            p_camera[n, v, 0], p_camera[n, v, 1], p_camera[n, v, 2] = px, py, pz
+            safe = pz if pz > 1e-6 else 1e-6
+            uv[n, v, 0] = K[0, 0] * px / safe + K[0, 2]
+            uv[n, v, 1] = K[1, 1] * py / safe + K[1, 2]
 
 
 def _erode_4(masks: np.ndarray) -> np.ndarray:
