@@ -66,6 +66,7 @@ class PhysicsExpert:
         self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
         self.surface_contact = FingerContact(mesh, finger) if self.config.finger_model == "surface" else None
         self._local = None  # the deterministic solver (predictors/physics/solver.py), made on first use
+        self._surface_constants = None  # the compiled surface energy's constants (predictors/physics/surface_kernels.py)
 
     @property
     def n_particles(self) -> int:
@@ -197,21 +198,20 @@ class PhysicsExpert:
         lead = np.broadcast_shapes(T.shape[:-2], T_prev.shape[:-2], q.shape[:-2])
         n_lead = int(np.prod(lead)) if lead else 1
         S = q.shape[-2]
-        T = np.broadcast_to(T, lead + (4, 4)).reshape(n_lead, 4, 4)
-        T_prev = np.broadcast_to(T_prev, lead + (4, 4)).reshape(n_lead, 4, 4)
+        T = np.ascontiguousarray(np.broadcast_to(T, lead + (4, 4)).reshape(n_lead, 4, 4))
+        T_prev = np.ascontiguousarray(np.broadcast_to(T_prev, lead + (4, 4)).reshape(n_lead, 4, 4))
         q = np.ascontiguousarray(np.broadcast_to(q, lead + (S, 6)).reshape(n_lead, S, 6))
         ground = subset[0] if isinstance(subset, tuple) else subset
-        offsets = self._p_object_offsets if ground is None else self._p_object_offsets[ground]
+        offsets = self._p_object_offsets if ground is None else np.ascontiguousarray(self._p_object_offsets[ground])
         contact = self.surface_contact
         spheres = contact.p_finger_centres @ Tf[:3, :3].T + Tf[:3, 3]
         friction = T_world_finger is not None and cfg.C_ff > 0
         step = Tf[:3, 3] - np.asarray(T_world_finger, dtype=float)[:3, 3] if friction else np.zeros(3)
+        if self._surface_constants is None:  # made once: the kernel is called thousands of times per track
+            self._surface_constants = {f: surface_kernels.pack_surface_constants(cfg, friction=f) for f in (False, True)}
         out = np.empty((n_lead, S))
-        surface_kernels.energies(np.ascontiguousarray(T[:, :3, :3]), np.ascontiguousarray(T[:, :3, 3]),
-                                 np.ascontiguousarray(T_prev[:, :3, :3]), np.ascontiguousarray(T_prev[:, :3, 3]), q,
-                                 self.p_object_centroid, np.ascontiguousarray(offsets), self._second_moment,
-                                 np.ascontiguousarray(spheres), step, *contact.grid_arguments(),
-                                 surface_kernels.pack_surface_constants(cfg, friction=friction), out)
+        surface_kernels.energies(T, T_prev, q, self.p_object_centroid, offsets, self._second_moment, spheres, step,
+                                 *contact.grid_arguments(), self._surface_constants[friction], out)
         return out.reshape(lead + (S,))
 
     def _rms_acceleration_energy(self, T: np.ndarray, T_prev: np.ndarray, q: np.ndarray) -> np.ndarray:

@@ -41,7 +41,8 @@ class SurfaceGrid:
 
     Attributes:
         origin: array, shape (3,), the grid's lower corner. dims: array, shape (3,), int64, cells per axis.
-        lower: array, shape (C,), a lower bound of any point's distance to the samples, per cell.
+        lower: array, shape (C,), a lower bound of any point's distance to the samples, per cell. box: array,
+            shape (2, 3), the samples' bounding box.
         starts: array, shape (C + 1,), int64: cell c's candidates are ``members[starts[c]:starts[c + 1]]``.
         members: array, shape (M,), int64, sample indices. reach: array, shape (M,), their distance to their
             cell's centre, ascending within each cell.
@@ -69,27 +70,11 @@ class SurfaceGrid:
         counts = np.zeros(len(centres), dtype=np.int64)
         counts[active] = [len(f) for f in found]
         self.starts = np.concatenate([[0], np.cumsum(counts)])
-        self.members = np.fromiter((i for f in found for i in f), dtype=np.int64, count=int(self.starts[-1]))
-        self.reach = np.empty(len(self.members))
-        _sort_cells(p, centres, self.starts, self.members, self.reach)
-
-
-@njit(cache=True)
-def _sort_cells(p, centres, starts, members, reach):
-    """Sort each cell's members by their distance to its centre (in place), writing those distances."""
-    for c in range(len(starts) - 1):
-        a, b = starts[c], starts[c + 1]
-        if b - a == 0:
-            continue
-        d = np.empty(b - a)
-        for m in range(a, b):
-            s = members[m]
-            dx, dy, dz = p[s, 0] - centres[c, 0], p[s, 1] - centres[c, 1], p[s, 2] - centres[c, 2]
-            d[m - a] = math.sqrt(dx * dx + dy * dy + dz * dz)
-        order = np.argsort(d, kind="mergesort")
-        chosen = members[a:b][order]
-        members[a:b] = chosen
-        reach[a:b] = d[order]
+        members = np.fromiter((i for f in found for i in f), dtype=np.int64, count=int(self.starts[-1]))
+        cell_of = np.repeat(np.arange(len(centres)), counts)
+        reach = np.sqrt(np.sum((p[members] - centres[cell_of]) ** 2, axis=1))
+        order = np.lexsort((reach, cell_of))  # by cell, then by distance to the cell's centre
+        self.members, self.reach = members[order], reach[order]
 
 
 @njit(cache=True)
@@ -230,12 +215,12 @@ def pack_surface_constants(config, *, friction: bool) -> np.ndarray:
 
 
 @njit(cache=True)
-def energies(R_now, t_now, R_prev, t_prev, q, p_centroid, offsets, second_moment, spheres, finger_step, radii,
-             bound, origin, cell, dims, lower, box, starts, members, reach, p_surface, n_surface, k, out) -> None:
+def energies(T_now, T_prev, q, p_centroid, offsets, second_moment, spheres, finger_step, radii, bound, origin, cell,
+             dims, lower, box, starts, members, reach, p_surface, n_surface, k, out) -> None:
     """E(q) (eq. 13) of every pose's candidates, the finger's contact measured on the surface.
 
     Args:
-        R_now, t_now: array, shape (M, 3, 3) and (M, 3), the object now. R_prev, t_prev: one step ago.
+        T_now: array, shape (M, 4, 4), the object now. T_prev: one step ago.
         q: array, shape (M, S, 6), each pose's candidate motions about its particles' centroid.
         p_centroid: array, shape (3,), the particles' centroid, object frame.
         offsets: array, shape (G, 3), the particles that can touch the table, less the centroid, object frame.
@@ -254,18 +239,20 @@ def energies(R_now, t_now, R_prev, t_prev, q, p_centroid, offsets, second_moment
     partial = np.empty(S)
     keep = np.empty(spheres.shape[0], dtype=np.int64)
     D = np.empty((offsets.shape[0], 3))
-    for m in range(R_now.shape[0]):
-        R = R_now[m]
-        c0 = R[0, 0] * p_centroid[0] + R[0, 1] * p_centroid[1] + R[0, 2] * p_centroid[2] + t_now[m, 0]
-        c1 = R[1, 0] * p_centroid[0] + R[1, 1] * p_centroid[1] + R[1, 2] * p_centroid[2] + t_now[m, 1]
-        c2 = R[2, 0] * p_centroid[0] + R[2, 1] * p_centroid[1] + R[2, 2] * p_centroid[2] + t_now[m, 2]
-        P = R_prev[m]
-        e0 = c0 - (P[0, 0] * p_centroid[0] + P[0, 1] * p_centroid[1] + P[0, 2] * p_centroid[2] + t_prev[m, 0])
-        e1 = c1 - (P[1, 0] * p_centroid[0] + P[1, 1] * p_centroid[1] + P[1, 2] * p_centroid[2] + t_prev[m, 1])
-        e2 = c2 - (P[2, 0] * p_centroid[0] + P[2, 1] * p_centroid[1] + P[2, 2] * p_centroid[2] + t_prev[m, 2])
+    for m in range(T_now.shape[0]):
+        R = T_now[m, :3, :3]
+        t = T_now[m, :3, 3]
+        c0 = R[0, 0] * p_centroid[0] + R[0, 1] * p_centroid[1] + R[0, 2] * p_centroid[2] + t[0]
+        c1 = R[1, 0] * p_centroid[0] + R[1, 1] * p_centroid[1] + R[1, 2] * p_centroid[2] + t[1]
+        c2 = R[2, 0] * p_centroid[0] + R[2, 1] * p_centroid[1] + R[2, 2] * p_centroid[2] + t[2]
+        P = T_prev[m, :3, :3]
+        t_prev = T_prev[m, :3, 3]
+        e0 = c0 - (P[0, 0] * p_centroid[0] + P[0, 1] * p_centroid[1] + P[0, 2] * p_centroid[2] + t_prev[0])
+        e1 = c1 - (P[1, 0] * p_centroid[0] + P[1, 1] * p_centroid[1] + P[1, 2] * p_centroid[2] + t_prev[1])
+        e2 = c2 - (P[2, 0] * p_centroid[0] + P[2, 1] * p_centroid[1] + P[2, 2] * p_centroid[2] + t_prev[2])
         # A = R_prev Rᵀ (orientation now → one step ago), Σ_w = R Σ Rᵀ
-        A = P @ R.T
-        Sigma = R @ second_moment @ R.T
+        A = np.ascontiguousarray(P) @ np.ascontiguousarray(R).T
+        Sigma = np.ascontiguousarray(R) @ second_moment @ np.ascontiguousarray(R).T
         for i in range(offsets.shape[0]):
             for a in range(3):
                 D[i, a] = R[a, 0] * offsets[i, 0] + R[a, 1] * offsets[i, 1] + R[a, 2] * offsets[i, 2]
@@ -314,7 +301,7 @@ def energies(R_now, t_now, R_prev, t_prev, q, p_centroid, offsets, second_moment
             for i in range(3):
                 for j in range(3):
                     Rn[i, j] = Rq[i, 0] * R[0, j] + Rq[i, 1] * R[1, j] + Rq[i, 2] * R[2, j]
-            ux, uy, uz = t_now[m, 0] - c0, t_now[m, 1] - c1, t_now[m, 2] - c2
+            ux, uy, uz = t[0] - c0, t[1] - c1, t[2] - c2
             tn[0] = Rq[0, 0] * ux + Rq[0, 1] * uy + Rq[0, 2] * uz + c0 + tx
             tn[1] = Rq[1, 0] * ux + Rq[1, 1] * uy + Rq[1, 2] * uz + c1 + ty
             tn[2] = Rq[2, 0] * ux + Rq[2, 1] * uy + Rq[2, 2] * uz + c2 + tz
@@ -331,11 +318,11 @@ def energies(R_now, t_now, R_prev, t_prev, q, p_centroid, offsets, second_moment
                 sx, sy, sz = p_surface[si, 0], p_surface[si, 1], p_surface[si, 2]
                 # the contact point's slide relative to the finger, less its part along the normal
                 r0 = (Rn[0, 0] * sx + Rn[0, 1] * sy + Rn[0, 2] * sz + tn[0]) - (
-                    R[0, 0] * sx + R[0, 1] * sy + R[0, 2] * sz + t_now[m, 0]) - finger_step[0]
+                    R[0, 0] * sx + R[0, 1] * sy + R[0, 2] * sz + t[0]) - finger_step[0]
                 r1 = (Rn[1, 0] * sx + Rn[1, 1] * sy + Rn[1, 2] * sz + tn[1]) - (
-                    R[1, 0] * sx + R[1, 1] * sy + R[1, 2] * sz + t_now[m, 1]) - finger_step[1]
+                    R[1, 0] * sx + R[1, 1] * sy + R[1, 2] * sz + t[1]) - finger_step[1]
                 r2 = (Rn[2, 0] * sx + Rn[2, 1] * sy + Rn[2, 2] * sz + tn[2]) - (
-                    R[2, 0] * sx + R[2, 1] * sy + R[2, 2] * sz + t_now[m, 2]) - finger_step[2]
+                    R[2, 0] * sx + R[2, 1] * sy + R[2, 2] * sz + t[2]) - finger_step[2]
                 nx, ny, nz = n_surface[si, 0], n_surface[si, 1], n_surface[si, 2]
                 w0 = Rn[0, 0] * nx + Rn[0, 1] * ny + Rn[0, 2] * nz
                 w1 = Rn[1, 0] * nx + Rn[1, 1] * ny + Rn[1, 2] * nz
@@ -348,7 +335,11 @@ def energies(R_now, t_now, R_prev, t_prev, q, p_centroid, offsets, second_moment
 
 @njit(cache=True)
 def _rodrigues(rx: float, ry: float, rz: float, R: np.ndarray) -> None:
-    """R(r) into R (3, 3), as predictors.se3.rotation_from_rotvec (its small-angle branch included)."""
+    """R(r) into R (3, 3), as predictors.se3.rotation_from_rotvec (its small-angle branch included).
+
+    The same formula as predictors.physics.kernels._rotation, written again on purpose: numba's on-disk
+    cache recompiles a kernel when its own file changes, not when a function it calls from another file
+    does, so an import would let an edit there leave this file's cached kernels stale."""
     theta2 = rx * rx + ry * ry + rz * rz
     if theta2 < 1e-8:
         a = 1.0 - theta2 / 6.0
