@@ -66,7 +66,8 @@ def test_the_grid_finds_the_k_d_trees_nearest_samples():
 def test_the_compiled_energy_is_numpys_to_rounding():
     rng = np.random.default_rng(1)
     config = dataclasses.replace(load_physics_config(), finger_model="surface", C_ff=2.0, finger_contact=0.005)
-    for name, mesh in MESHES.items():
+    for name in ("cylinder",):  # its grid is the contact test's (one per process and surface sample)
+        mesh = MESHES[name]
         expert = PhysicsExpert(mesh, FINGER, config=config, n_particles=64)
         # the object resting on the table, the finger touching its +x face
         T0 = np.eye(4)
