@@ -37,7 +37,6 @@ class LocalConfig:
     smoothing_stages: int = 6
     iterations: int = 20
     tie: float = 1e-8
-    basin_starts: bool = False
 
     def smoothing(self) -> tuple[float, ...]:
         """The smoothing widths, metres, largest first."""

@@ -20,8 +20,6 @@ import numpy as np
 
 from predictors.errors import BadInput
 from predictors.physics import kernels
-from predictors.physics.energy import finger_depth
-from predictors.se3 import rotation_from_rotvec
 
 if TYPE_CHECKING:
     from predictors.physics.expert import PhysicsExpert
@@ -95,8 +93,6 @@ class LocalSolver:
         starts = [np.zeros(6), q_start]
         if len(near_finger) and np.any(step):
             starts.append(np.concatenate([step, np.zeros(3)]))
-            if ex.config.local.basin_starts:
-                starts.extend(self._basin_starts(D[ground], D[near_finger], c, step, T_f_next))
         x = np.empty(6)
         E, n = kernels.solve(np.array(starts), q_start - half, q_start + half, self._scale, self._smoothing,
                              ex.config.local.iterations, ex.config.local.tie, np.ascontiguousarray(D[ground]),
@@ -110,54 +106,7 @@ class LocalSolver:
             self._last = (key, x.copy(), float(E))
         return x, float(E)
 
-    def _basin_starts(self, D_ground: np.ndarray, D_finger: np.ndarray, c: np.ndarray, step: np.ndarray,
-                      T_world_finger_next: np.ndarray) -> list[np.ndarray]:
-        """Starts in the basins a start near the last motion misses: toppling over the support's leading edge
-        and turning away from the finger either way, each sized so that the particle nearest the finger
-        moves with the finger's horizontal step.
-
-        Args:
-            D_ground: array, shape (G, 3), the particles near the table as offsets from the centroid c.
-            D_finger: array, shape (F, 3), the particles near the finger likewise (F > 0).
-            c: array, shape (3,), the centroid now.
-            step: array, shape (3,), the finger's translation from t to t+1.
-            T_world_finger_next: array, shape (4, 4).
-
-        Returns:
-            Motions, each array, shape (6,) (translation, rotation vector about c).
-        """
-        s = np.array([step[0], step[1], 0.0])
-        length = float(np.linalg.norm(s))
-        if length <= 0.0 or len(D_finger) == 0:
-            return []
-        s /= length
-        p_world = D_finger + c
-        depth = finger_depth(p_world, T_world_finger_next, self.expert.finger,
-                             margin=self.expert.config.finger_margin)[0]
-        d_contact = D_finger[int(np.argmax(depth))]  # the particle nearest the finger, offset from c
-        starts = []
-        support = D_ground[D_ground[:, 2] + c[2] < self.expert.config.ground_contact] if len(D_ground) else D_ground
-        if len(support):
-            pivot = support[int(np.argmax(support @ s))]  # the support's leading point along the push
-            lever = float(d_contact[2] - pivot[2])
-            if lever > 1e-3:  # toppling: about the horizontal axis through the pivot across the push
-                starts.append(_about_point(np.cross([0.0, 0.0, 1.0], s) * (length / lever), pivot))
-        arm = float(np.linalg.norm(np.cross([0.0, 0.0, 1.0], d_contact)[:2]))
-        if arm > 1e-3:  # turning away about the vertical through the centroid, following the finger's step
-            for sign in (1.0, -1.0):
-                q = _about_point(np.array([0.0, 0.0, sign * length / arm]), np.zeros(3))
-                q[:3] += step
-                starts.append(q)
-        return starts
-
     def _reach(self, q_start: np.ndarray, half: np.ndarray) -> float:
         """How far a motion in the box q_start ± half can move any particle, metres."""
         return float(np.linalg.norm(np.abs(q_start[:3]) + half[:3])
                      + np.linalg.norm(np.abs(q_start[3:]) + half[3:]) * self.expert.radius)
-
-
-def _about_point(rotvec: np.ndarray, d_pivot: np.ndarray) -> np.ndarray:
-    """The motion about the centroid that turns by ``rotvec`` about a pivot at offset ``d_pivot`` from it,
-    array, shape (6,): the centroid moves to pivot + R (−pivot)."""
-    R = rotation_from_rotvec(rotvec)
-    return np.concatenate([d_pivot - R @ d_pivot, rotvec])
