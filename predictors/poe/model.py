@@ -50,6 +50,7 @@ class PoESettings:
     rotation_window: float = 0.06
     seeds: int = 8
     environment_weight: float = 0.1
+    experts: tuple[str, ...] = EXPERTS  # the learned experts that enter the product (with physics: no global)
 
     def replace(self, **changes: Any) -> "PoESettings":
         return PoESettings(**{**asdict(self), **changes})
@@ -64,9 +65,14 @@ def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -
     where = Path(path) if path is not None else config_path("predictors", "poe.yaml")
     raw = read_yaml_mapping(where, what="product-of-experts configuration", empty_ok=True)
     raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
+    experts = raw.pop("experts", EXPERTS)
+    if not isinstance(experts, (list, tuple)) or not all(isinstance(e, str) for e in experts) \
+            or not set(experts) <= set(EXPERTS) or len(set(experts)) != len(experts):
+        raise BadInput(where, f"experts must be a list of distinct names among {', '.join(EXPERTS)}, got {experts!r}")
     # every number must be positive, but the environment expert's weight may be 0 (leave it out)
-    positive = frozenset(f.name for f in fields(PoESettings) if f.name != "environment_weight")
-    return dataclass_from_mapping(PoESettings, raw, where, positive=positive)
+    positive = frozenset(f.name for f in fields(PoESettings) if f.name not in ("environment_weight", "experts"))
+    settings = dataclass_from_mapping(PoESettings, raw, where, positive=positive, exclude=frozenset({"experts"}))
+    return settings.replace(experts=tuple(experts))
 
 
 @dataclass
@@ -114,7 +120,8 @@ class PoEModel:
             raise BadInput(path, f"model format must be {MODEL_FORMAT!r}, got {fmt or 'none'!r} "
                                  "(retrain it with pushtrack learn)")
         try:
-            settings = PoESettings(**json.loads(str(arrays["settings"])))
+            raw = json.loads(str(arrays["settings"]))
+            settings = PoESettings(**{**raw, "experts": tuple(raw.get("experts", EXPERTS))})
             experts = {name: ConditionalMotionKDE.from_arrays(arrays, name) for name in EXPERTS}
             return cls(experts=experts, objects=[str(o) for o in arrays["objects"]], world=str(arrays["world"]),
                        n_trials=int(arrays["n_trials"]), settings=settings)

@@ -107,8 +107,10 @@ class StepExperts:
         Returns:
             array, shape (S,).
         """
-        p, quat = body_motions_of_candidates(q, p_world_centre, self.frames, self.quat_frames)
         total = np.zeros(len(q))
+        if not self.slots:  # no learned expert has a say (physics alone, or no contact for the environment's)
+            return total
+        p, quat = body_motions_of_candidates(q, p_world_centre, self.frames, self.quat_frames)
         for (p_nb, quat_nb, log_c, lin, ang, cols), weight in zip(self._gathered, self.weights):
             if weight == 0.0:
                 continue
@@ -156,27 +158,28 @@ class PoEPredictor:
         """
         experts, s = self.model.experts, self.settings
         frames, slots, weights = [], [], []
-        if not self.with_physics:
+        if not self.with_physics and "global" in s.experts:
             c = global_conditions(T_world_object, p_finger, p_finger_next)
             slots.append((experts["global"], *experts["global"].neighbours(c), slice(0, 1)))
             weights.append(1.0)
             frames.append(T_world_object)
-        lf = local_frames(mesh, T_world_object[None], p_finger[None], contact_radius(finger))
-        c = local_conditions(lf, p_finger[None], p_finger_next[None])[0]
-        n = len(frames)
-        slots.append((experts["local"], *experts["local"].neighbours(c), slice(n, n + 1)))
-        weights.append(1.0)
-        frames.append(lf.T_world_Bl[0])
+        if "local" in s.experts:
+            lf = local_frames(mesh, T_world_object[None], p_finger[None], contact_radius(finger))
+            c = local_conditions(lf, p_finger[None], p_finger_next[None])[0]
+            n = len(frames)
+            slots.append((experts["local"], *experts["local"].neighbours(c), slice(n, n + 1)))
+            weights.append(1.0)
+            frames.append(lf.T_world_Bl[0])
         T_world_patch = T_world_object @ T_object_patch
         cond = environment_conditions(T_world_patch)
         contact = cond[:, 0] <= s.contact_distance
-        if contact.any() and s.environment_weight > 0:
+        if contact.any() and s.environment_weight > 0 and "environment" in s.experts:
             n = len(frames)
             idx, log_w = experts["environment"].neighbours(cond[contact])
             slots.append((experts["environment"], idx, log_w, slice(n, n + int(contact.sum()))))
             weights.append(s.environment_weight)
             frames.extend(T_world_patch[contact])
-        return StepExperts(np.stack(frames), slots, weights)
+        return StepExperts(np.stack(frames) if frames else np.zeros((0, 4, 4)), slots, weights)
 
     def rollout(self, trial: Trial, *, rng: np.random.Generator, draw: bool = False,
                 physics: PhysicsExpert | None = None) -> np.ndarray:
@@ -220,7 +223,11 @@ class PoEPredictor:
 
     def _seeds(self, step: StepExperts, c: np.ndarray) -> np.ndarray:
         """Candidates from the heaviest neighbours of the first expert (global, or local with physics)."""
+        if not step.slots:
+            return np.zeros((0, 6))
         kde, index, log_w, cols = step.slots[0]
+        if index.ndim == 2:  # the environment's patches: the first patch's neighbours
+            index, log_w = index[0], log_w[0]
         top = np.argsort(log_w)[::-1][: self.settings.seeds]
         return candidates_from_body_motions(kde.p[index[top]], kde.quat[index[top]], step.frames[cols.start], c)
 
