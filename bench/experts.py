@@ -65,8 +65,13 @@ def _log_haar(r: np.ndarray) -> np.ndarray:
     return np.log(value) - 2.0 * math.log(2.0 * math.pi)
 
 
-def _log_normaliser(f, centres: np.ndarray, *, samples: int, rng: np.random.Generator) -> float:
-    """log ∫ exp(f) dt dHaar by importance sampling from Gaussians about ``centres`` at the SCALES."""
+TEMPERATURES = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)  # the Boltzmann factor's temperature, judged by likelihood
+
+
+def _importance_samples(centres: np.ndarray, *, samples: int, rng: np.random.Generator
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Draws q from Gaussians about ``centres`` at the SCALES, and log(Haar density / proposal density) of each:
+    log ∫ exp(f) dt dHaar ≈ logsumexp(f(q) + that) − log ``samples``."""
     sig = np.array([[s_t] * 3 + [s_r] * 3 for s_t, s_r in SCALES])  # (C, 6)
     comp_centre = np.repeat(centres, len(SCALES), axis=0)
     comp_sigma = np.tile(sig, (len(centres), 1))
@@ -77,7 +82,10 @@ def _log_normaliser(f, centres: np.ndarray, *, samples: int, rng: np.random.Gene
     log_g = (-0.5 * (z**2).sum(-1) - np.log(comp_sigma).sum(-1)[None] - 3.0 * math.log(2.0 * math.pi))
     m = log_g.max(axis=1, keepdims=True)
     log_g = (m[:, 0] + np.log(np.exp(log_g - m).sum(axis=1))) - math.log(len(comp_centre))
-    w = f(q) + _log_haar(q[:, 3:]) - log_g
+    return q, _log_haar(q[:, 3:]) - log_g
+
+
+def _log_mean_exp(w: np.ndarray, samples: int) -> float:
     wm = w.max()
     return float(wm + math.log(np.exp(w - wm).sum() / samples))
 
@@ -90,17 +98,19 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
     from predictors.de import search_window
     from predictors.formats.trial import load_trial
     from predictors.metrics import metric_points
-    from predictors.physics import PhysicsExpert
+    from predictors.physics import PhysicsExpert, load_physics_config
     from predictors.poe import PoEPredictor
     from predictors.poe.predictor import maximise
-    from predictors.se3 import apply_motion_about_centre, inertial_motion_from_poses, motion_from_poses, rotation_angle
+    from predictors.se3 import (apply_motion_about_centre, inertial_motion_from_poses, invert_transform, motion_from_poses,
+                                rotation_angle)
     from predictors.sweep import unpacked
 
     with unpacked(trial_data) as path:
         trial = load_trial(path)
         truth = trial.ground_truth()
     rng = np.random.default_rng(list(entropy))
-    physics = PhysicsExpert(trial.mesh, trial.finger, rng=rng, n_particles=settings.n_particles)
+    physics = PhysicsExpert(trial.mesh, trial.finger, rng=rng, n_particles=settings.n_particles,
+                            config=load_physics_config().replace(finger_margin=settings.physics_finger_margin))
     c_obj = physics.p_object_centroid
     points = metric_points(trial.mesh)
     Tf = trial.T_world_finger
@@ -137,7 +147,7 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
             step = None
             if predictor is not None:
                 step = predictor.experts_at(T, Tf[t, :3, 3], Tf[t + 1, :3, 3], mesh=trial.mesh, finger=trial.finger,
-                                            T_object_patch=T_object_patch)
+                                            T_object_patch=T_object_patch, T_in_prev=T @ invert_transform(T_prev))
 
             def f(q, step=step, with_b=with_b):
                 value = step.log_density(q, c) if step is not None else np.zeros(len(q))
@@ -157,8 +167,20 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
             if step is not None:
                 for slot in range(1, len(step.slots)):
                     centres = np.vstack([centres, _slot_seeds(predictor, step, slot, c)])
-            log_z = _log_normaliser(f, centres, samples=samples, rng=rng)
-            out[name]["ll"].append(float(f(q_true[None])[0]) - log_z)
+            q_is, base = _importance_samples(centres, samples=samples, rng=rng)
+            if with_b:  # the learned part and the energy apart, for the likelihood against the temperature
+                learned = step.log_density(np.vstack([q_true[None], q_is]), c) if step is not None \
+                    else np.zeros(len(q_is) + 1)
+                energy = physics.log_density(T, T_prev, Tf[t + 1], np.vstack([q_true[None], q_is]))
+                out[name].setdefault("ll_temperature", []).append(
+                    [float(learned[0] + energy[0] / tau) - _log_mean_exp(learned[1:] + energy[1:] / tau + base, samples)
+                     for tau in TEMPERATURES])
+                log_z = _log_mean_exp(learned[1:] + energy[1:] / settings.temperature + base, samples)
+                f_true = float(learned[0] + energy[0] / settings.temperature)
+            else:
+                log_z = _log_mean_exp(f(q_is) + base, samples)
+                f_true = float(f(q_true[None])[0])
+            out[name]["ll"].append(f_true - log_z)
             out[name]["log_z"].append(log_z)
             for m, v in zip(("err_t", "err_r", "E1"), errors(T, q_hat, q_true, T_next)):
                 out[name][m].append(v)
@@ -173,7 +195,8 @@ def _slot_seeds(predictor, step, slot: int, c: np.ndarray) -> np.ndarray:
     from predictors.poe.predictor import StepExperts
 
     kde, index, log_w, cols = step.slots[slot]
-    sub = StepExperts(step.frames[cols], [(kde, index, log_w, slice(0, cols.stop - cols.start))])
+    previous = None if step.previous is None else (step.previous[0][cols], step.previous[1][cols])
+    sub = StepExperts(step.frames[cols], [(kde, index, log_w, slice(0, cols.stop - cols.start))], previous=previous)
     return predictor._seeds(sub, c)
 
 
@@ -188,8 +211,26 @@ def rollout(trial_data, predictor, entropy: tuple[int, ...]) -> dict:
         truth = trial.ground_truth()
     start = time.process_time()
     T = predictor.predict(trial, rng=np.random.default_rng(list(entropy))).T_world_object
+    cpu = time.process_time() - start
     s = score_trial(T, truth, metric_points(trial.mesh))
-    return {"trial": trial.name, "E_av": s.E_av, "E_f": s.E_f, "cpu": time.process_time() - start}
+    return {"trial": trial.name, "E_av": s.E_av, "E_f": s.E_f, "cpu": cpu,
+            "penetration_mm": _finger_penetration(trial, T), "true_penetration_mm": _finger_penetration(trial, truth)}
+
+
+def _finger_penetration(trial, T_world_object: np.ndarray) -> float:
+    """How deep the fingertip sphere sinks into the object along a trajectory: the mean over the steps of
+    max(0, radius − its centre's signed distance outside the mesh), in mm (the contact experts know
+    non-penetration only from their data; the Boltzmann expert enforces it)."""
+    import trimesh
+
+    from predictors.poe.model import contact_radius
+    from predictors.se3 import invert_transform
+
+    T_object_world = invert_transform(T_world_object)
+    p = np.einsum("nij,nj->ni", T_object_world[:, :3, :3], trial.T_world_finger[:, :3, 3]) + T_object_world[:, :3, 3]
+    inside = trimesh.proximity.signed_distance(trial.mesh, p)  # positive inside
+    depth = np.maximum(0.0, contact_radius(trial.finger) + inside)
+    return 1e3 * float(depth.mean())
 
 
 def features(trial_data, settings):
@@ -256,14 +297,20 @@ def main() -> int:
     parser.add_argument("--every", type=int, default=5, help="judge every this-many-th step of a held-out trial")
     parser.add_argument("--rollout-size", type=int, default=40)
     parser.add_argument("--no-rollout", action="store_true")
+    parser.add_argument("--no-one-step", action="store_true")
     parser.add_argument("--samples", type=int, default=2048, help="importance samples per normaliser")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a configs/predictors/poe.yaml setting (YAML value)")
+    parser.add_argument("--configs", default=",".join(ROLLOUT),
+                        help="the configurations to judge, of " + ", ".join(ROLLOUT) + " (physics: open loop only)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
+    chosen = tuple(c for c in ROLLOUT if c in args.configs.split(","))
+    if args.no_one_step:
+        sizes = [args.rollout_size]
 
     from predictors.formats.trial import trial_dirs
     from predictors.poe import PoEPredictor, load_poe_settings
@@ -302,60 +349,79 @@ def main() -> int:
               f"held out: {len(test_paths)} trials ({test_paths[0].name} … {test_paths[-1].name}), every "
               f"{args.every}th step; settings overrides: {overrides or 'none'}", flush=True)
         report = {"sizes": sizes, "settings": overrides, "one_step": {}, "rollout": None}
-        learned = tuple(n for n in CONFIGS if n != "boltzmann")
+        learned = tuple(n for n in CONFIGS if n != "boltzmann" and n in chosen)
+        judged = tuple(n for n in CONFIGS if n in chosen)
         pieces = [Piece(f"boltzmann {p.name}", one_step, (s, models[fit_sizes[0]], settings, ("boltzmann",),
                                                           (args.seed, 1, i), args.every, args.samples))
-                  for i, (p, s) in enumerate(zip(test_paths, test))]
+                  for i, (p, s) in enumerate(zip(test_paths, test)) if "boltzmann" in chosen]
+        n_b = len(pieces)
         for n in sizes:
             model = sweep.share(models[n])
             pieces += [Piece(f"N={n} {p.name}", one_step, (s, model, settings, learned, (args.seed, 2, n, i),
                                                            args.every, args.samples))
                        for i, (p, s) in enumerate(zip(test_paths, test))]
-        results = sweep.run(pieces)
-        boltzmann = results[:len(test)]
-        for k, n in enumerate(sizes):
-            part = results[len(test) * (k + 1): len(test) * (k + 2)]
-            for r, b in zip(part, boltzmann):
-                r["configs"]["boltzmann"] = b["configs"]["boltzmann"]
-            report["one_step"][n] = {"moving": summarise(part, CONFIGS, True),
-                                     "resting": summarise(part, CONFIGS, False), "per_trial": part}
-        last = results[len(test)]
-        moving_t = [v for r in results[len(test): 2 * len(test)] for v, m in zip(r["true"]["t_mm"], r["moving"]) if m]
-        moving_r = [v for r in results[len(test): 2 * len(test)] for v, m in zip(r["true"]["r_deg"], r["moving"]) if m]
-        print(f"true motion on the moving steps: translation {np.mean(moving_t):.3f} mm, rotation "
-              f"{np.mean(moving_r):.3f} deg per step (mean)")
-        del last
-        for n in sizes:
-            print_one_step(f"**{n} training trials, moving steps**", report["one_step"][n]["moving"])
-        print_one_step(f"**{sizes[-1]} training trials, resting steps**", report["one_step"][sizes[-1]]["resting"])
-        print("\n**Against the training-set size (moving steps): log-likelihood [nats] / one-step E_t [mm]**\n")
-        print("| expert | " + " | ".join(f"N = {n}" for n in sizes) + " |")
-        print("| --- | " + " | ".join("---:" for _ in sizes) + " |")
-        for name in CONFIGS:
-            cells = [report["one_step"][n]["moving"][name] for n in sizes]
-            print(f"| {name} | " + " | ".join(f"{c['ll']:.2f} / {c['E1']:.3f}" for c in cells) + " |")
+        if not args.no_one_step:
+            results = sweep.run(pieces)
+            boltzmann = results[:n_b]
+            for k, n in enumerate(sizes):
+                part = results[n_b + len(test) * k: n_b + len(test) * (k + 1)]
+                for r, b in zip(part, boltzmann):
+                    r["configs"]["boltzmann"] = b["configs"]["boltzmann"]
+                report["one_step"][n] = {"moving": summarise(part, judged, True),
+                                         "resting": summarise(part, judged, False), "per_trial": part}
+            first = results[n_b: n_b + len(test)]
+            moving_t = [v for r in first for v, m in zip(r["true"]["t_mm"], r["moving"]) if m]
+            moving_r = [v for r in first for v, m in zip(r["true"]["r_deg"], r["moving"]) if m]
+            print(f"true motion on the moving steps: translation {np.mean(moving_t):.3f} mm, rotation "
+                  f"{np.mean(moving_r):.3f} deg per step (mean)")
+            for n in sizes:
+                print_one_step(f"**{n} training trials, moving steps**", report["one_step"][n]["moving"])
+            print_one_step(f"**{sizes[-1]} training trials, resting steps**", report["one_step"][sizes[-1]]["resting"])
+            print("\n**Against the training-set size (moving steps): log-likelihood [nats] / one-step E_t [mm]**\n")
+            print("| expert | " + " | ".join(f"N = {n}" for n in sizes) + " |")
+            print("| --- | " + " | ".join("---:" for _ in sizes) + " |")
+            for name in judged:
+                cells = [report["one_step"][n]["moving"][name] for n in sizes]
+                print(f"| {name} | " + " | ".join(f"{c['ll']:.2f} / {c['E1']:.3f}" for c in cells) + " |")
+            print("\n**Log-likelihood [nats] against the Boltzmann factor's temperature (moving steps; kT × it)**\n")
+            print("| expert | N | " + " | ".join(f"{tau:g}" for tau in TEMPERATURES) + " |")
+            print("| --- | ---: | " + " | ".join("---:" for _ in TEMPERATURES) + " |")
+            for n in sizes:
+                part = report["one_step"][n]["per_trial"]
+                for name in ("boltzmann", "product+boltzmann"):
+                    if name not in judged:
+                        continue
+                    rows_t = [v for r in part for v, m in zip(r["configs"][name].get("ll_temperature", []),
+                                                              r["moving"]) if m]
+                    if rows_t:
+                        means = np.nanmean(np.asarray(rows_t, dtype=float), axis=0)
+                        print(f"| {name} | {n} | " + " | ".join(f"{v:.2f}" for v in means) + " |")
         if not args.no_rollout:
             model = sweep.share(models[args.rollout_size])
             predictors = {name: PoEPredictor(models[args.rollout_size], settings=_settings_for(settings, name),
                                              with_physics=name in ("boltzmann", "product+boltzmann"))
-                          for name in CONFIGS}
-            predictors["physics"] = PhysicsPredictor(n_particles=128)
+                          for name in CONFIGS if name in chosen}
+            if "physics" in chosen:
+                predictors["physics"] = PhysicsPredictor(n_particles=128)
             shared_p = {k: sweep.share(v) for k, v in predictors.items()}
             pieces = [Piece(f"rollout {name} {p.name}", rollout, (s, shared_p[name], (args.seed, 3, i)))
-                      for name in ROLLOUT for i, (p, s) in enumerate(zip(test_paths, test))]
+                      for name in predictors for i, (p, s) in enumerate(zip(test_paths, test))]
             rows = sweep.run(pieces)
             del model
             report["rollout"] = {}
             print(f"\n**Open loop, {args.rollout_size} training trials, {len(test)} held-out trials**\n")
-            print("| predictor | E_av | E_f | CPU s/trial |")
-            print("| --- | ---: | ---: | ---: |")
-            for k, name in enumerate(ROLLOUT):
+            print("| predictor | E_av | E_f | finger depth [mm] | CPU s/trial |")
+            print("| --- | ---: | ---: | ---: | ---: |")
+            for k, name in enumerate(predictors):
                 part = rows[k * len(test):(k + 1) * len(test)]
                 av = _mean([r["E_av"] for r in part if r["E_av"] is not None])
                 ef = _mean([r["E_f"] for r in part if r["E_f"] is not None])
                 cpu = _mean([r["cpu"] for r in part])
-                report["rollout"][name] = {"E_av": av, "E_f": ef, "per_trial": part}
-                print(f"| {name} | {av:.3f} | {ef:.3f} | {cpu:.2f} |")
+                depth = _mean([r["penetration_mm"] for r in part])
+                report["rollout"][name] = {"E_av": av, "E_f": ef, "finger_depth_mm": depth, "per_trial": part}
+                print(f"| {name} | {av:.3f} | {ef:.3f} | {depth:.2f} | {cpu:.2f} |")
+            truth_depth = _mean([r["true_penetration_mm"] for r in rows[:len(test)]])
+            print(f"| (ground truth) | 0 | 0 | {truth_depth:.2f} | — |")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1, default=float))
     return 0

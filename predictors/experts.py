@@ -27,7 +27,7 @@ import trimesh
 
 from predictors.geometry import points_on_surface
 from predictors.se3 import (body_from_inertial_motion, inertial_motion_from_poses, invert_transform, pq_from_transform,
-                            rotation_angle)
+                            quaternion_products, rotation_angle)
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -81,9 +81,64 @@ def global_conditions(T_world_object: np.ndarray, p_world_finger: np.ndarray,
 GLOBAL_SCALE_FLOOR = np.array([1e-3] * 3 + [2e-4] * 3 + [0.02] * 3 + [1e-3])
 LOCAL_SCALE_FLOOR = np.array([2e-4] * 3 + [1e-3] * 3 + [0.02] * 3)
 ENV_SCALE_FLOOR = np.array([1e-3, 0.02, 0.02, 0.02])
+PREVIOUS_SCALE_FLOOR = np.array([2e-4] * 3 + [2e-3] * 3)  # the previous motion's translation (m), rotation (rad)
 # conditioning dimensions that share one kernel width (each gets its own by leave-one-out)
 DIM_GROUPS = {"global": [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9]], "local": [[0, 1, 2], [3, 4, 5], [6, 7, 8]],
               "environment": [[0], [1, 2, 3]]}
+
+
+def expert_layout(name: str, *, previous_motion: bool = False, per_dimension: bool = False,
+                  lever: bool = False) -> tuple[np.ndarray, list[list[int]]]:
+    """An expert's conditioning: the spreads' floors, array, shape (d,), and the dimensions sharing a width.
+
+    Args:
+        name: "global", "local" or "environment".
+        lever: the local expert's conditioning holds the object's centre in B^l (:func:`local_conditions`).
+        previous_motion: the conditioning ends with the previous motion (:func:`previous_motion_conditions`).
+        per_dimension: every dimension gets its own width (else the groups of :data:`DIM_GROUPS`).
+    """
+    floor = {"global": GLOBAL_SCALE_FLOOR, "local": LOCAL_SCALE_FLOOR, "environment": ENV_SCALE_FLOOR}[name]
+    groups = [list(g) for g in DIM_GROUPS[name]]
+    if lever and name == "local":
+        floor = np.concatenate([floor, [1e-3] * 3])
+        groups.append([9, 10, 11])
+    if previous_motion:
+        d = len(floor)
+        floor = np.concatenate([floor, PREVIOUS_SCALE_FLOOR])
+        groups += [[d, d + 1, d + 2], [d + 3, d + 4, d + 5]]
+    if per_dimension:
+        groups = [[i] for g in groups for i in g]
+    return floor, groups
+
+
+def previous_motion_conditions(T_world_X: np.ndarray, T_in_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The previous motion as frames X at t see it (eq. 1's T^{B_{t-1}, B_t}, by eq. 3), as conditioning.
+
+    Args:
+        T_world_X: array, shape (..., 4, 4), the frames at t.
+        T_in_prev: array, shape (..., 4, 4), the object's inertial motion from t − 1 to t.
+
+    Returns:
+        conditions: array, shape (..., 6), its translation and rotation vector in X. quat: array, shape (..., 4),
+        its quaternion (for :func:`residual_motions`).
+    """
+    p, quat = body_motions(T_world_X, T_in_prev)
+    quat = np.where(quat[..., 3:4] < 0, -quat, quat)
+    half = np.arctan2(np.linalg.norm(quat[..., :3], axis=-1), quat[..., 3])
+    scale = np.where(half > 1e-9, 2.0 * half / np.maximum(np.sin(half), 1e-300), 2.0)
+    return np.concatenate([p, quat[..., :3] * scale[..., None]], axis=-1), quat
+
+
+def residual_motions(p: np.ndarray, quat: np.ndarray, p_prev: np.ndarray, quat_prev: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Motions relative to the previous motion, ``(p − p_prev, quat_prev⁻¹ ⊗ quat)``, arrays (..., 3), (..., 4).
+
+    Both maps preserve the measure (a shift, a left multiplication), so a density over these residuals is the
+    same density over the motions: the kernel then sits on the change of motion, which a slow push barely
+    changes from one step to the next.
+    """
+    inv = quat_prev * np.array([-1.0, -1.0, -1.0, 1.0])
+    return p - p_prev, quaternion_products(inv, quat)
 
 
 @dataclass
@@ -127,20 +182,28 @@ def local_frames(mesh: trimesh.Trimesh, T_world_object: np.ndarray, p_world_fing
     return LocalFrames(T_world_Bl, T_world_Al)
 
 
-def local_conditions(frames: LocalFrames, p_world_finger: np.ndarray, p_world_finger_next: np.ndarray) -> np.ndarray:
+def local_conditions(frames: LocalFrames, p_world_finger: np.ndarray, p_world_finger_next: np.ndarray, *,
+                     p_world_centre: np.ndarray | None = None) -> np.ndarray:
     """Conditioning variables of the local contact expert (eq. 6).
 
     Args:
         frames: from :func:`local_frames`, N of them.
         p_world_finger, p_world_finger_next: array, shape (N, 3).
+        p_world_centre: array, shape (N, 3), the object's centre of mass: when given, its position in B^l
+            joins the conditioning (where on the face the contact lies, the push's lever arm).
 
     Returns:
-        array, shape (N, 9): finger motion in A^l (eq. 7a, 3), B^l's origin in A^l (3), B^l's z in A^l (3).
+        array, shape (N, 9), or (N, 12) with the centre: finger motion in A^l (eq. 7a, 3), B^l's origin in A^l
+        (3), B^l's z in A^l (3) [, the centre in B^l (3)].
     """
     R_A = frames.T_world_Al[:, :3, :3]
     T_Al_Bl = invert_transform(frames.T_world_Al) @ frames.T_world_Bl  # eq. 8
     motion = np.einsum("nji,nj->ni", R_A, p_world_finger_next - p_world_finger)
-    return np.concatenate([motion, T_Al_Bl[:, :3, 3], T_Al_Bl[:, :3, 2]], axis=-1)
+    parts = [motion, T_Al_Bl[:, :3, 3], T_Al_Bl[:, :3, 2]]
+    if p_world_centre is not None:
+        R_B, o_B = frames.T_world_Bl[:, :3, :3], frames.T_world_Bl[:, :3, 3]
+        parts.append(np.einsum("nji,nj->ni", R_B, p_world_centre - o_B))
+    return np.concatenate(parts, axis=-1)
 
 
 def surface_patches(mesh: trimesh.Trimesh, count: int, *, rng: np.random.Generator,
@@ -220,7 +283,8 @@ class TrainingData:
 
 def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_finger: np.ndarray, *,
                   tip_radius: float, T_object_patch: np.ndarray, contact_distance: float,
-                  rest_threshold: float = 2e-4) -> TrainingData:
+                  rest_threshold: float = 2e-4, previous_motion: bool = False, residual: bool = False,
+                  lever: bool = False) -> TrainingData:
     """The experts' samples from one recorded trial (its finger.txt and object.txt).
 
     Args:
@@ -234,18 +298,37 @@ def training_data(mesh: trimesh.Trimesh, T_world_object: np.ndarray, T_world_fin
             object within 0.1 m of its origin moved more than this. It does not see the finger, so from
             resting steps it would learn only "objects are mostly at rest" -- a bias towards standing still
             counted once per patch -- rather than which motions the ground allows (section II-C).
+        previous_motion: each expert is also conditioned on the object's previous motion in its own frame
+            (eq. 1's T^{B_{t-1}, B_t}; the object is at rest before the first step).
+        residual: each expert's motions are taken relative to that previous motion
+            (:func:`residual_motions`).
+        lever: the local expert is also conditioned on the centre of mass in B^l (:func:`local_conditions`).
     """
     T_t, T_next = T_world_object[:-1], T_world_object[1:]
     p_f, p_f_next = T_world_finger[:-1, :3, 3], T_world_finger[1:, :3, 3]
     T_in = inertial_motion_from_poses(T_t, T_next)
-    g = (global_conditions(T_t, p_f, p_f_next), *body_motions(T_t, T_in))
+    T_in_prev = np.concatenate([np.eye(4)[None], T_in[:-1]])
     frames = local_frames(mesh, T_t, p_f, tip_radius)
-    loc = (local_conditions(frames, p_f, p_f_next), *body_motions(frames.T_world_Bl, T_in))
     T_world_patch = T_t[:, None] @ T_object_patch[None]
     cond = environment_conditions(T_world_patch)
+
+    def sample(conditions: np.ndarray, T_world_X: np.ndarray, T_in_X: np.ndarray, T_in_prev_X: np.ndarray):
+        p, quat = body_motions(T_world_X, T_in_X)
+        if previous_motion or residual:
+            c_prev, quat_prev = previous_motion_conditions(T_world_X, T_in_prev_X)
+            if previous_motion:
+                conditions = np.concatenate([conditions, c_prev], axis=-1)
+            if residual:
+                p, quat = residual_motions(p, quat, c_prev[..., :3], quat_prev)
+        return conditions, p, quat
+
+    g = sample(global_conditions(T_t, p_f, p_f_next), T_t, T_in, T_in_prev)
+    centre = T_t[:, :3, :3] @ np.asarray(mesh.center_mass) + T_t[:, :3, 3] if lever else None
+    loc = sample(local_conditions(frames, p_f, p_f_next, p_world_centre=centre), frames.T_world_Bl, T_in, T_in_prev)
     moving = (np.linalg.norm(T_next[:, :3, 3] - T_t[:, :3, 3], axis=1)
               + 0.1 * rotation_angle(T_in)) > rest_threshold
     contact = (cond[..., 0] <= contact_distance) & moving[:, None]
-    p_env, quat_env = body_motions(T_world_patch, np.broadcast_to(T_in[:, None], T_world_patch.shape))
-    env = (cond[contact], p_env[contact], quat_env[contact])
+    env = sample(cond, T_world_patch, np.broadcast_to(T_in[:, None], T_world_patch.shape),
+                 np.broadcast_to(T_in_prev[:, None], T_world_patch.shape))
+    env = tuple(a[contact] for a in env)
     return TrainingData(g, loc, env)

@@ -141,3 +141,60 @@ def test_experiment_folds_larger_than_trials_is_bad_input(tmp_path: Path):
     assert not (tmp_path / "x").exists()
     r = _cli("experiment", "fig9", "--objects", "nosuchthing", "--trials", "3", "--folds", "2", "--out", str(tmp_path / "y"))
     assert r.returncode == 2
+
+
+def test_residual_motions_keep_the_kernel_distance_and_invert():
+    """The residual of a motion after the previous one is a shift and a left multiplication: two motions'
+    residuals after the same previous motion are as far apart as the motions (the density is unchanged)."""
+    from predictors.experts import previous_motion_conditions, residual_motions
+    from predictors.se3 import quaternion_products, quaternions_from_rotvecs
+
+    rng = np.random.default_rng(4)
+    p = rng.normal(scale=1e-3, size=(2, 3))
+    quat = quaternions_from_rotvecs(rng.normal(scale=0.02, size=(2, 3)))
+    p_prev, quat_prev = rng.normal(scale=1e-3, size=3), quaternions_from_rotvecs(rng.normal(scale=0.02, size=3))
+    r_p, r_quat = residual_motions(p, quat, p_prev, quat_prev)
+    assert np.allclose(r_p[0] - r_p[1], p[0] - p[1])
+    assert np.isclose(abs(r_quat[0] @ r_quat[1]), abs(quat[0] @ quat[1]))
+    assert np.allclose(quaternion_products(quat_prev, r_quat), quat) or np.allclose(
+        quaternion_products(quat_prev, r_quat), -quat)
+    T_world_X = transform_from_exp(rng.normal(size=(3, 6)))
+    c, q_prev = previous_motion_conditions(T_world_X, np.broadcast_to(np.eye(4), (3, 4, 4)))
+    assert np.allclose(c, 0.0) and np.allclose(np.abs(q_prev[:, 3]), 1.0)
+    rotvec = np.array([0.01, -0.02, 0.005])
+    T_in = motion_about_centre(np.concatenate([[0.001, 0.0, 0.0], rotvec]), np.zeros(3))
+    c, _ = previous_motion_conditions(np.eye(4)[None], T_in[None])
+    assert np.allclose(c[0, 3:], rotvec, atol=1e-12)
+
+
+def test_previous_motion_residual_and_lever_settings_train_and_predict(small_set: Path):
+    """With the previous motion in the conditioning, residual kernels and the lever arm, the experts gain the
+    dimensions they should and still follow a push they were trained on."""
+    from predictors.metrics import metric_points, score_trial
+
+    trials = [load_trial(p) for p in sorted(small_set.iterdir())]
+    settings = load_poe_settings(previous_motion=True, residual=True, local_lever=True,
+                                 per_dimension_bandwidths=True)
+    model = train(trials, rng=np.random.default_rng(0), settings=settings)
+    assert model.experts["global"].conditions.shape[1] == 10 + 6
+    assert model.experts["local"].conditions.shape[1] == 9 + 3 + 6
+    assert model.experts["environment"].conditions.shape[1] == 4 + 6
+    assert len(set(model.experts["local"].bandwidths.h)) > 6  # a width per dimension
+    prediction = PoEPredictor(model).predict(trials[0], rng=np.random.default_rng(3))
+    score = score_trial(prediction.T_world_object, trials[0].ground_truth(), metric_points(trials[0].mesh))
+    assert score.moved and score.E_av < 0.9
+
+
+def test_experts_setting_chooses_the_factors(model: PoEModel, small_set: Path):
+    trial = load_trial(sorted(small_set.iterdir())[0])
+    predictor = PoEPredictor(model, settings=model.settings.replace(experts=("local",)))
+    T = trial.ground_truth()[30]
+    step = predictor.experts_at(T, trial.T_world_finger[30, :3, 3], trial.T_world_finger[31, :3, 3],
+                                mesh=trial.mesh, finger=trial.finger, T_object_patch=predictor.patches(trial.mesh))
+    assert [slot[0] for slot in step.slots] == [model.experts["local"]]
+    empty = PoEPredictor(model, settings=model.settings.replace(experts=()))
+    step = empty.experts_at(T, trial.T_world_finger[30, :3, 3], trial.T_world_finger[31, :3, 3],
+                            mesh=trial.mesh, finger=trial.finger, T_object_patch=predictor.patches(trial.mesh))
+    assert step.slots == [] and np.array_equal(step.log_density(np.zeros((4, 6)), np.zeros(3)), np.zeros(4))
+    with pytest.raises(BadInput, match="experts must be a list of distinct names"):
+        load_poe_settings(experts=["global", "physics"])

@@ -19,7 +19,7 @@ import trimesh
 
 from predictors.physics import PhysicsExpert
 from predictors.poe import PoEModel, PoEPredictor
-from predictors.se3 import average_transforms
+from predictors.se3 import average_transforms, invert_transform
 from predictors.formats.trial import FingerGeometry
 from tracker.motion import Particles, PhysicsMotion
 
@@ -50,8 +50,10 @@ class ProductMotion(PhysicsMotion):
                 rng: np.random.Generator, spread: float = 1.0,
                 q_centre: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         T_mean = average_transforms(particles.T_world_object, particles.weight)
+        T_mean_prev = average_transforms(particles.T_world_object_prev, particles.weight)
         self._step = self.predictor.experts_at(T_mean, T_world_finger[:3, 3], T_world_finger_next[:3, 3],
-                                               mesh=self.mesh, finger=self.finger, T_object_patch=self.T_object_patch)
+                                               mesh=self.mesh, finger=self.finger, T_object_patch=self.T_object_patch,
+                                               T_in_prev=T_mean @ invert_transform(T_mean_prev))
         self._c_mean = T_mean[:3, :3] @ self.p_object_centre + T_mean[:3, 3]
         return super().propose(particles, T_world_finger, T_world_finger_next, rng=rng, spread=spread,
                                q_centre=q_centre)

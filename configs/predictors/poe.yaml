@@ -31,3 +31,11 @@ environment_weight: 0.1 # exponent of each environment-contact factor in the pro
                         #   weight 1:   learned-only 1.02, with physics 0.41
                         #   weight 0.1: learned-only 0.59, with physics 0.23
                         #   weight 0:   learned-only 0.51, with physics 0.27  (see docs/poe.md)
+# Switches added with the one-step diagnosis (bench/experts.py, docs/poe.md "Diagnosis"); each is off, or at its
+# old value, by default until the ablation there says otherwise.
+previous_motion: false  # condition every expert on the object's previous motion in its frame (eq. 1, T^{B_t-1,B_t})
+residual: false         # kernels on the motion relative to the previous one (a change of variables, same density)
+per_dimension_bandwidths: false  # a conditioning kernel width per dimension (else one per group: a position...)
+local_lever: false      # the local contact expert also sees the centre of mass in its contact frame B^l
+physics_finger_margin: 0.003  # m: the Boltzmann expert's finger inflation inside the product (physics.yaml: 0.003)
+experts: [global, local, environment]  # the learned experts that enter the product (with physics: no global)

@@ -12,8 +12,7 @@ import numpy as np
 import trimesh
 
 from predictors.errors import BadInput
-from predictors.experts import (DIM_GROUPS, ENV_SCALE_FLOOR, GLOBAL_SCALE_FLOOR, LOCAL_SCALE_FLOOR, TrainingData,
-                                surface_patches, training_data)
+from predictors.experts import TrainingData, expert_layout, surface_patches, training_data
 from predictors.formats.trial import FingerGeometry, Trial
 from predictors.io import atomic_savez, config_path, dataclass_from_mapping, read_npz, read_yaml_mapping
 from predictors.kde import BandwidthBounds, ConditionalMotionKDE
@@ -50,6 +49,11 @@ class PoESettings:
     rotation_window: float = 0.06
     seeds: int = 8
     environment_weight: float = 0.1
+    previous_motion: bool = False  # condition every expert on the previous motion too (eq. 1)
+    residual: bool = False  # kernels on the motion relative to the previous one (predictors.experts.residual_motions)
+    per_dimension_bandwidths: bool = False  # a conditioning width per dimension, not per group of them
+    local_lever: bool = False  # the local expert also sees the centre of mass in its contact frame
+    physics_finger_margin: float = 0.003  # m: the Boltzmann expert's finger inflation inside the product
     experts: tuple[str, ...] = EXPERTS  # the learned experts that enter the product (with physics: no global)
 
     def replace(self, **changes: Any) -> "PoESettings":
@@ -69,8 +73,10 @@ def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -
     if not isinstance(experts, (list, tuple)) or not all(isinstance(e, str) for e in experts) \
             or not set(experts) <= set(EXPERTS) or len(set(experts)) != len(experts):
         raise BadInput(where, f"experts must be a list of distinct names among {', '.join(EXPERTS)}, got {experts!r}")
-    # every number must be positive, but the environment expert's weight may be 0 (leave it out)
-    positive = frozenset(f.name for f in fields(PoESettings) if f.name not in ("environment_weight", "experts"))
+    # every number must be positive, but the environment expert's weight may be 0 (leave it out), and so may the
+    # finger's inflation
+    may_be_zero = ("environment_weight", "physics_finger_margin", "experts")
+    positive = frozenset(f.name for f in fields(PoESettings) if f.name not in may_be_zero)
     settings = dataclass_from_mapping(PoESettings, raw, where, positive=positive, exclude=frozenset({"experts"}))
     return settings.replace(experts=tuple(experts))
 
@@ -133,7 +139,8 @@ def trial_training_data(trial: Trial, settings: PoESettings) -> TrainingData:
     """The experts' samples from one recorded trial: its finger.txt and its whole object.txt."""
     return training_data(trial.mesh, trial.ground_truth(), trial.T_world_finger,
                          tip_radius=contact_radius(trial.finger), T_object_patch=object_patches(trial.mesh, settings),
-                         contact_distance=settings.contact_distance)
+                         contact_distance=settings.contact_distance, previous_motion=settings.previous_motion,
+                         residual=settings.residual, lever=settings.local_lever)
 
 
 def object_patches(mesh: trimesh.Trimesh, settings: PoESettings) -> np.ndarray:
@@ -169,8 +176,9 @@ def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESetting
              for name in ("global_", "local", "environment")}
     bounds = BandwidthBounds(sigma_p_min=settings.sigma_p_min, ang_max=settings.ang_max, h_min=settings.h_min)
     experts = {}
-    for name, key, floor in (("global", "global_", GLOBAL_SCALE_FLOOR), ("local", "local", LOCAL_SCALE_FLOOR),
-                             ("environment", "environment", ENV_SCALE_FLOOR)):
+    for name, key in (("global", "global_"), ("local", "local"), ("environment", "environment")):
+        floor, dim_groups = expert_layout(name, previous_motion=settings.previous_motion,
+                                          per_dimension=settings.per_dimension_bandwidths, lever=settings.local_lever)
         (c, p, quat), g = getattr(joined, key), group[key]
         if len(c) == 0:  # no patch ever touched the ground: a flat density that never prefers anything
             c, p, quat, g = np.zeros((1, len(floor))), np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0, 1.0]]), np.zeros(1)
@@ -179,7 +187,7 @@ def train(trials: list[Trial], *, rng: np.random.Generator, settings: PoESetting
             c, p, quat, g = c[keep], p[keep], quat[keep], g[keep]
         experts[name] = ConditionalMotionKDE.fit(c, p, quat, rng=rng, scale_floor=floor, bounds=bounds,
                                                  fit_samples=settings.fit_samples, k=settings.neighbours, groups=g,
-                                                 dim_groups=DIM_GROUPS[name])
+                                                 dim_groups=dim_groups)
     worlds = sorted({str(t.meta.get("world", "unknown")) for t in trials})
     objects = sorted({str(t.meta["object"].get("name", "unknown")) for t in trials})
     return PoEModel(experts=experts, objects=objects, world="+".join(worlds), n_trials=len(trials), settings=settings)

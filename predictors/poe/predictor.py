@@ -18,15 +18,16 @@ import numpy as np
 import trimesh
 
 from predictors.de import Stalled, initial_population, minimise, search_window
-from predictors.experts import environment_conditions, global_conditions, local_conditions, local_frames
+from predictors.experts import (environment_conditions, global_conditions, local_conditions, local_frames,
+                                previous_motion_conditions, residual_motions)
 from predictors.formats.trial import FingerGeometry, Trial
 from predictors.kde import ConditionalMotionKDE
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.poe.model import PoEModel, PoESettings, contact_radius, object_patches
 from predictors.predictor import Prediction
 from predictors.sampling import logsumexp
-from predictors.se3 import (apply_motion_about_centre, exp_from_transform, inertial_from_body_motion, pq_from_transform,
-                            quaternion_products, quaternions_from_rotvecs, rotation_from_rotvec, transform_from_pq)
+from predictors.se3 import (apply_motion_about_centre, exp_from_transform, inertial_from_body_motion, invert_transform,
+                            pq_from_transform, quaternion_products, quaternions_from_rotvecs, rotation_from_rotvec, transform_from_pq)
 
 
 def body_motions_of_candidates(q: np.ndarray, p_world_centre: np.ndarray, T_world_X: np.ndarray,
@@ -84,10 +85,11 @@ class StepExperts:
     """
 
     def __init__(self, frames: np.ndarray, slots: list[tuple[ConditionalMotionKDE, np.ndarray, np.ndarray, slice]],
-                 weights: list[float] | None = None) -> None:
+                 weights: list[float] | None = None, previous: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.frames = frames
         self.slots = slots
         self.weights = [1.0] * len(slots) if weights is None else list(weights)
+        self.previous = previous  # residual kernels: the previous motion in each frame, (F, 3) and (F, 4)
         _, self.quat_frames = pq_from_transform(frames)
         # the neighbours' motions, gathered once per step rather than once per candidate batch
         self._gathered = []
@@ -111,6 +113,8 @@ class StepExperts:
         if not self.slots:  # no learned expert has a say (physics alone, or no contact for the environment's)
             return total
         p, quat = body_motions_of_candidates(q, p_world_centre, self.frames, self.quat_frames)
+        if self.previous is not None:
+            p, quat = residual_motions(p, quat, self.previous[0][None], self.previous[1][None])
         for (p_nb, quat_nb, log_c, lin, ang, cols), weight in zip(self._gathered, self.weights):
             if weight == 0.0:
                 continue
@@ -145,7 +149,8 @@ class PoEPredictor:
         return object_patches(mesh, self.settings)
 
     def experts_at(self, T_world_object: np.ndarray, p_finger: np.ndarray, p_finger_next: np.ndarray, *,
-                   mesh: trimesh.Trimesh, finger: FingerGeometry, T_object_patch: np.ndarray) -> StepExperts:
+                   mesh: trimesh.Trimesh, finger: FingerGeometry, T_object_patch: np.ndarray,
+                   T_in_prev: np.ndarray | None = None) -> StepExperts:
         """The experts' density of candidate motions at one pose (eq. 11, or eq. 20 without its Boltzmann
         factor): ``experts_at(...).log_density(q, p_world_centre)``.
 
@@ -155,31 +160,44 @@ class PoEPredictor:
             mesh: the object's mesh.
             finger: the finger's geometry.
             T_object_patch: array, shape (K, 4, 4), from :meth:`patches`.
+            T_in_prev: array, shape (4, 4), the object's inertial motion from t − 1 to t (identity when None), for
+                models trained with ``previous_motion`` or ``residual``.
         """
-        experts, s = self.model.experts, self.settings
-        frames, slots, weights = [], [], []
+        experts, s, trained = self.model.experts, self.settings, self.model.settings
+        T_in_prev = np.eye(4) if T_in_prev is None else np.asarray(T_in_prev, dtype=float)
+        uses_previous = trained.previous_motion or trained.residual
+        frames, slots, weights, previous = [], [], [], []
+
+        def add(name: str, T_world_X: np.ndarray, c: np.ndarray, weight: float) -> None:
+            # T_world_X (F, 4, 4) and c (F, d): one factor per frame
+            if uses_previous:
+                c_prev, quat_prev = previous_motion_conditions(T_world_X, np.broadcast_to(T_in_prev, T_world_X.shape))
+                if trained.previous_motion:
+                    c = np.concatenate([c, c_prev], axis=-1)
+                previous.append((c_prev[:, :3], quat_prev))
+            n = len(frames)
+            idx, log_w = experts[name].neighbours(c if len(c) > 1 else c[0])
+            slots.append((experts[name], idx, log_w, slice(n, n + len(T_world_X))))
+            weights.append(weight)
+            frames.extend(T_world_X)
+
         if not self.with_physics and "global" in s.experts:
-            c = global_conditions(T_world_object, p_finger, p_finger_next)
-            slots.append((experts["global"], *experts["global"].neighbours(c), slice(0, 1)))
-            weights.append(1.0)
-            frames.append(T_world_object)
+            add("global", T_world_object[None], global_conditions(T_world_object, p_finger, p_finger_next)[None], 1.0)
         if "local" in s.experts:
             lf = local_frames(mesh, T_world_object[None], p_finger[None], contact_radius(finger))
-            c = local_conditions(lf, p_finger[None], p_finger_next[None])[0]
-            n = len(frames)
-            slots.append((experts["local"], *experts["local"].neighbours(c), slice(n, n + 1)))
-            weights.append(1.0)
-            frames.append(lf.T_world_Bl[0])
+            centre = (T_world_object[:3, :3] @ np.asarray(mesh.center_mass) + T_world_object[:3, 3])[None] \
+                if trained.local_lever else None
+            add("local", lf.T_world_Bl, local_conditions(lf, p_finger[None], p_finger_next[None], p_world_centre=centre),
+                1.0)
         T_world_patch = T_world_object @ T_object_patch
         cond = environment_conditions(T_world_patch)
         contact = cond[:, 0] <= s.contact_distance
         if contact.any() and s.environment_weight > 0 and "environment" in s.experts:
-            n = len(frames)
-            idx, log_w = experts["environment"].neighbours(cond[contact])
-            slots.append((experts["environment"], idx, log_w, slice(n, n + int(contact.sum()))))
-            weights.append(s.environment_weight)
-            frames.extend(T_world_patch[contact])
-        return StepExperts(np.stack(frames) if frames else np.zeros((0, 4, 4)), slots, weights)
+            add("environment", T_world_patch[contact], cond[contact], s.environment_weight)
+        residual = None
+        if trained.residual and previous:
+            residual = (np.concatenate([p for p, _ in previous]), np.concatenate([q for _, q in previous]))
+        return StepExperts(np.stack(frames) if frames else np.zeros((0, 4, 4)), slots, weights, residual)
 
     def rollout(self, trial: Trial, *, rng: np.random.Generator, draw: bool = False,
                 physics: PhysicsExpert | None = None) -> np.ndarray:
@@ -200,7 +218,7 @@ class PoEPredictor:
             T, T_prev = out[t], out[t - 1] if t > 0 else out[0]
             c = T[:3, :3] @ p_object_centre + T[:3, 3]
             step = self.experts_at(T, Tf[t, :3, 3], Tf[t + 1, :3, 3], mesh=trial.mesh, finger=trial.finger,
-                                   T_object_patch=T_object_patch)
+                                   T_object_patch=T_object_patch, T_in_prev=T @ invert_transform(T_prev))
 
             def f(q: np.ndarray) -> np.ndarray:
                 value = step.log_density(q, c)
@@ -229,13 +247,17 @@ class PoEPredictor:
         if index.ndim == 2:  # the environment's patches: the first patch's neighbours
             index, log_w = index[0], log_w[0]
         top = np.argsort(log_w)[::-1][: self.settings.seeds]
-        return candidates_from_body_motions(kde.p[index[top]], kde.quat[index[top]], step.frames[cols.start], c)
+        p, quat = kde.p[index[top]], kde.quat[index[top]]
+        if step.previous is not None:  # residual kernels: the neighbours' changes of motion, after this one's
+            p_prev, quat_prev = step.previous[0][cols.start], step.previous[1][cols.start]
+            p, quat = p + p_prev, quaternion_products(quat_prev[None], quat)
+        return candidates_from_body_motions(p, quat, step.frames[cols.start], c)
 
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
         physics = None
         if self.with_physics:
-            physics = PhysicsExpert(trial.mesh, trial.finger, config=self.physics_config, rng=rng,
-                                    n_particles=self.settings.n_particles)
+            physics = PhysicsExpert(trial.mesh, trial.finger, rng=rng, n_particles=self.settings.n_particles,
+                                    config=self.physics_config.replace(finger_margin=self.settings.physics_finger_margin))
         T = self.rollout(trial, rng=rng, physics=physics)
         drawn = None
         if samples > 0:
