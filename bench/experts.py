@@ -95,12 +95,11 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
     """A piece: judge the configurations ``names`` on every ``every``-th step of one held-out trial."""
     from scipy.spatial.transform import Rotation
 
-    from predictors.de import search_window
     from predictors.formats.trial import load_trial
     from predictors.metrics import metric_points
     from predictors.physics import PhysicsExpert, load_physics_config
     from predictors.poe import PoEPredictor
-    from predictors.poe.predictor import maximise
+    from predictors.poe.predictor import StepExperts
     from predictors.se3 import (apply_motion_about_centre, inertial_motion_from_poses, invert_transform, motion_from_poses,
                                 rotation_angle)
     from predictors.sweep import unpacked
@@ -123,7 +122,7 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
     moving_all = (np.linalg.norm(truth[1:, :3, 3] - truth[:-1, :3, 3], axis=1) + 0.1 * rotation_angle(T_in)) > 2e-4
     steps = list(range(1, len(truth) - 1, every))
     out = {name: {k: [] for k in ("ll", "log_z", "err_t", "err_r", "E1")} for name in names}
-    base = {k: {m: [] for m in ("err_t", "err_r", "E1")} for k in ("zero", "previous")}
+    base = {k: {m: [] for m in ("err_t", "err_r", "E1")} for k in ("zero", "previous", "physics")}
 
     def errors(T, q_hat, q_true, T_next):
         R_err = Rotation.from_rotvec(q_hat[3:]).inv() * Rotation.from_rotvec(q_true[3:])
@@ -136,9 +135,8 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
         T, T_prev, T_next = truth[t], truth[t - 1], truth[t + 1]
         q_true, q_prev = q_true_all[t], q_true_all[t - 1]
         c = T[:3, :3] @ c_obj + T[:3, 3]
-        half = search_window(Tf[t, :3, 3], Tf[t + 1, :3, 3], translation=settings.translation_window,
-                             rotation=settings.rotation_window)
-        for key, q_b in (("zero", np.zeros(6)), ("previous", q_prev)):
+        q_phys = physics.most_likely_motion(T, T_prev, Tf[t + 1], rng=rng, q_start=q_prev, T_world_finger=Tf[t])
+        for key, q_b in (("zero", np.zeros(6)), ("previous", q_prev), ("physics", q_phys)):
             for m, v in zip(("err_t", "err_r", "E1"), errors(T, q_b, q_true, T_next)):
                 base[key][m].append(v)
         for name in names:
@@ -149,19 +147,18 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
                 step = predictor.experts_at(T, Tf[t, :3, 3], Tf[t + 1, :3, 3], mesh=trial.mesh, finger=trial.finger,
                                             T_object_patch=T_object_patch, T_in_prev=T @ invert_transform(T_prev))
 
-            def f(q, step=step, with_b=with_b):
-                value = step.log_density(q, c) if step is not None else np.zeros(len(q))
-                if with_b:
-                    value = value + physics.log_density(T, T_prev, Tf[t + 1], q) / settings.temperature
-                return value
-
-            flat = step is None or not step.slots
-            if flat and not with_b:  # e.g. no patch touches the ground: the expert has no opinion here
+            if step is None:
+                step = StepExperts(np.zeros((0, 4, 4)), [])
+            judge = predictor if predictor is not None else PoEPredictor(model, settings=settings)
+            kwargs = dict(physics=physics if with_b else None, T_world_object=T, T_world_object_prev=T_prev,
+                          T_world_finger=Tf[t], T_world_finger_next=Tf[t + 1])
+            f = judge.objective(step, c, **kwargs)
+            if not step.slots and not with_b:  # e.g. no patch touches the ground: the expert has no opinion here
                 for k in out[name]:
                     out[name][k].append(np.nan)
                 continue
-            seeds = predictor._seeds(step, c) if step is not None else np.zeros((0, 6))
-            X, fx = maximise(f, q_prev, half, seeds, rng=rng, settings=settings)
+            seeds = judge._seeds(step, c)
+            X, fx = judge.search(step, c, q_prev=q_prev, rng=rng, **kwargs)
             q_hat = X[int(np.argmax(fx))]
             centres = np.vstack([q_true, q_hat, np.zeros(6), q_prev, seeds])
             if step is not None:
@@ -171,7 +168,8 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
             if with_b:  # the learned part and the energy apart, for the likelihood against the temperature
                 learned = step.log_density(np.vstack([q_true[None], q_is]), c) if step is not None \
                     else np.zeros(len(q_is) + 1)
-                energy = physics.log_density(T, T_prev, Tf[t + 1], np.vstack([q_true[None], q_is]))
+                energy = physics.log_density(T, T_prev, Tf[t + 1], np.vstack([q_true[None], q_is]),
+                                             T_world_finger=Tf[t] if judge.settings.finger_friction else None)
                 out[name].setdefault("ll_temperature", []).append(
                     [float(learned[0] + energy[0] / tau) - _log_mean_exp(learned[1:] + energy[1:] / tau + base, samples)
                      for tau in TEMPERATURES])
@@ -269,9 +267,9 @@ def summarise(results: list[dict], names: tuple[str, ...], moving: bool) -> dict
         pick = lambda k: [v for r in results for v, m in zip(r["configs"][name][k], r["moving"]) if m == moving]  # noqa: E731
         rows[name] = {k: _mean(pick(k)) for k in ("ll", "log_z", "err_t", "err_r", "E1")}
         rows[name]["n"] = int(np.isfinite(np.asarray(pick("ll"), dtype=float)).sum())
-    for key in ("zero", "previous"):
+    for key in ("zero", "previous", "physics"):
         pick = lambda k: [v for r in results for v, m in zip(r["baselines"][key][k], r["moving"]) if m == moving]  # noqa: E731
-        rows[key + " motion"] = {"ll": float("nan"), "log_z": float("nan"),
+        rows[{"zero": "zero motion", "previous": "previous motion", "physics": "physics (its solver)"}[key]] = {"ll": float("nan"), "log_z": float("nan"),
                                  **{k: _mean(pick(k)) for k in ("err_t", "err_r", "E1")},
                                  "n": len(pick("E1"))}
     return rows

@@ -198,3 +198,30 @@ def test_experts_setting_chooses_the_factors(model: PoEModel, small_set: Path):
     assert step.slots == [] and np.array_equal(step.log_density(np.zeros((4, 6)), np.zeros(3)), np.zeros(4))
     with pytest.raises(BadInput, match="experts must be a list of distinct names"):
         load_poe_settings(experts=["global", "physics"])
+
+
+def test_physics_seed_makes_the_product_no_worse_than_the_boltzmann_minimum(model: PoEModel, small_set: Path):
+    """With ``physics_seed`` the Boltzmann expert's own minimum is a candidate of the step's search, and the
+    DE keeps the best it saw: with no learned expert the product's maximum is then at least as likely as it."""
+    from predictors.physics import PhysicsExpert
+
+    trial = load_trial(sorted(small_set.iterdir())[0])
+    truth, Tf = trial.ground_truth(), trial.T_world_finger
+    t = 40
+    physics = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(0), n_particles=64)
+    c = physics.centroid(truth[t])
+    q_prev = physics.motion_from_poses(truth[t - 1], truth[t])
+    for seeded in (False, True):
+        predictor = PoEPredictor(model, settings=model.settings.replace(experts=(), physics_seed=seeded,
+                                                                        finger_friction=True))
+        step = predictor.experts_at(truth[t], Tf[t, :3, 3], Tf[t + 1, :3, 3], mesh=trial.mesh, finger=trial.finger,
+                                    T_object_patch=predictor.patches(trial.mesh))
+        kwargs = dict(physics=physics, T_world_object=truth[t], T_world_object_prev=truth[t - 1],
+                      T_world_finger=Tf[t], T_world_finger_next=Tf[t + 1])
+        X, fx = predictor.search(step, c, q_prev=q_prev, rng=np.random.default_rng(1), **kwargs)
+        f = predictor.objective(step, c, **kwargs)
+        assert np.allclose(f(X), fx)
+        if seeded:
+            q_phys = physics.most_likely_motion(truth[t], truth[t - 1], Tf[t + 1], q_start=q_prev,
+                                                T_world_finger=Tf[t])
+            assert fx.max() >= f(q_phys[None])[0] - 1e-9

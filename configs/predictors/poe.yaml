@@ -10,10 +10,11 @@ sigma_p_min: 5.0e-4     # m: smallest position bandwidth; with ang_max the fines
                         # alone would shrink the kernels to the data's resolution and the rollout, which
                         # leaves the training states, would find no support.
 ang_max: 2000           # largest quaternion concentration (angle sigma about 2/sqrt(ang) = 0.045 rad)
-temperature: 0.2        # eq. 20: the Boltzmann expert's log density is -E / (kT * temperature). The product
-                        # was set up (environment_weight below, validation numbers) when physics.yaml had
-                        # kT = 0.002; physics.yaml's kT became 0.01 for the spread of physics-only samples,
-                        # and 0.2 keeps the product's weight of physics, 1 / (kT * temperature) = 500, as it was.
+temperature: 1.0        # eq. 20: the Boltzmann expert's log density is -E / (kT * temperature). 0.2 (weight of
+                        # physics 1 / (kT * temperature) = 500) let the Boltzmann factor drown the experts once the
+                        # product's search found the physics minimum (physics_seed): on 4 dev trials (seed 600, 40
+                        # training trials) E_av 0.211 at 0.2, 0.176 at 1, 0.239 at 5, 0.336 at 25, physics 0.212
+                        # (docs/poe.md, "Diagnosis")
 n_particles: 128        # particles of the Boltzmann expert inside the product
 population: 24          # differential evolution per step
 generations: 25
@@ -38,4 +39,7 @@ residual: false         # kernels on the motion relative to the previous one (a 
 per_dimension_bandwidths: false  # a conditioning kernel width per dimension (else one per group: a position...)
 local_lever: false      # the local contact expert also sees the centre of mass in its contact frame B^l
 physics_finger_margin: 0.003  # m: the Boltzmann expert's finger inflation inside the product (physics.yaml: 0.003)
+physics_seed: true      # the Boltzmann expert's own minimum (its deterministic solver) seeds each step's DE: the DE
+                        # alone lost it (dev, 40 training trials, temperature 0.2: E_av 0.365 unseeded, 0.211 seeded)
+finger_friction: true   # the Boltzmann factor counts friction with the finger as physics alone does (0.211 -> 0.210)
 experts: [global, local, environment]  # the learned experts that enter the product (with physics: no global)

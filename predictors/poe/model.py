@@ -54,6 +54,8 @@ class PoESettings:
     per_dimension_bandwidths: bool = False  # a conditioning width per dimension, not per group of them
     local_lever: bool = False  # the local expert also sees the centre of mass in its contact frame
     physics_finger_margin: float = 0.003  # m: the Boltzmann expert's finger inflation inside the product
+    physics_seed: bool = False  # the Boltzmann expert's own minimum (its deterministic solver) joins the DE's seeds
+    finger_friction: bool = False  # the Boltzmann factor counts friction with the finger, as physics alone does
     experts: tuple[str, ...] = EXPERTS  # the learned experts that enter the product (with physics: no global)
 
     def replace(self, **changes: Any) -> "PoESettings":

@@ -220,16 +220,8 @@ class PoEPredictor:
             step = self.experts_at(T, Tf[t, :3, 3], Tf[t + 1, :3, 3], mesh=trial.mesh, finger=trial.finger,
                                    T_object_patch=T_object_patch, T_in_prev=T @ invert_transform(T_prev))
 
-            def f(q: np.ndarray) -> np.ndarray:
-                value = step.log_density(q, c)
-                if physics is not None:
-                    value = value + physics.log_density(T, T_prev, Tf[t + 1], q) / s.temperature
-                return value
-
-            seeds = self._seeds(step, c)
-            half = search_window(Tf[t, :3, 3], Tf[t + 1, :3, 3], translation=s.translation_window,
-                                 rotation=s.rotation_window)
-            X, fx = maximise(f, q_prev, half, seeds, rng=rng, settings=s)
+            X, fx = self.search(step, c, physics=physics, T_world_object=T, T_world_object_prev=T_prev,
+                                T_world_finger=Tf[t], T_world_finger_next=Tf[t + 1], q_prev=q_prev, rng=rng)
             if draw:
                 w = np.exp(fx - fx.max())
                 i = int(rng.choice(len(fx), p=w / w.sum()))
@@ -238,6 +230,53 @@ class PoEPredictor:
             q_prev = X[i]
             out[t + 1] = apply_motion_about_centre(T, q_prev, p_object_centre)
         return out
+
+    def objective(self, step: StepExperts, c: np.ndarray, *, physics: PhysicsExpert | None,
+                  T_world_object: np.ndarray, T_world_object_prev: np.ndarray, T_world_finger: np.ndarray,
+                  T_world_finger_next: np.ndarray) -> Any:
+        """The log density that one step maximises (eq. 11, or eq. 20 with ``physics``): maps candidates,
+        array, shape (S, 6), to array, shape (S,)."""
+        s = self.settings
+        To = T_world_finger if s.finger_friction else None
+
+        def f(q: np.ndarray) -> np.ndarray:
+            value = step.log_density(q, c)
+            if physics is not None:
+                value = value + physics.log_density(T_world_object, T_world_object_prev, T_world_finger_next, q,
+                                                    T_world_finger=To) / s.temperature
+            return value
+
+        return f
+
+    def search(self, step: StepExperts, c: np.ndarray, *, physics: PhysicsExpert | None, T_world_object: np.ndarray,
+               T_world_object_prev: np.ndarray, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
+               q_prev: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """One step's maximisation of :meth:`objective` by differential evolution, seeded with the experts'
+        heaviest neighbours (and, with ``physics_seed``, the Boltzmann expert's own minimum).
+
+        Args:
+            step: from :meth:`experts_at`. c: array, shape (3,), the object's centre of mass in the world.
+            T_world_object, T_world_object_prev, T_world_finger, T_world_finger_next: array, shape (4, 4).
+            q_prev: array, shape (6,), the previous motion (the search box's centre).
+
+        Returns:
+            The final population, array, shape (P, 6), and its log densities, array, shape (P,).
+        """
+        s = self.settings
+        f = self.objective(step, c, physics=physics, T_world_object=T_world_object,
+                           T_world_object_prev=T_world_object_prev, T_world_finger=T_world_finger,
+                           T_world_finger_next=T_world_finger_next)
+        seeds = self._seeds(step, c)
+        if physics is not None and s.physics_seed:
+            # eq. 20's product is the Boltzmann density reweighted by the experts: its own minimum (found by the
+            # deterministic solver far more exactly than 24 x 25 DE evaluations can) is where the product's
+            # mode lies when the experts are flat, and the DE keeps the best it has seen
+            q_phys = physics.most_likely_motion(T_world_object, T_world_object_prev, T_world_finger_next, rng=rng,
+                                                q_start=q_prev, T_world_finger=T_world_finger)
+            seeds = np.vstack([q_phys[None], seeds])
+        half = search_window(T_world_finger[:3, 3], T_world_finger_next[:3, 3], translation=s.translation_window,
+                             rotation=s.rotation_window)
+        return maximise(f, q_prev, half, seeds, rng=rng, settings=s)
 
     def _seeds(self, step: StepExperts, c: np.ndarray) -> np.ndarray:
         """Candidates from the heaviest neighbours of the first expert (global, or local with physics)."""
