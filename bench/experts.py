@@ -164,19 +164,19 @@ def one_step(trial_data, model, settings, names: tuple[str, ...], entropy: tuple
             if step is not None:
                 for slot in range(1, len(step.slots)):
                     centres = np.vstack([centres, _slot_seeds(predictor, step, slot, c)])
-            q_is, base = _importance_samples(centres, samples=samples, rng=rng)
+            q_is, log_ratio = _importance_samples(centres, samples=samples, rng=rng)
             if with_b:  # the learned part and the energy apart, for the likelihood against the temperature
                 learned = step.log_density(np.vstack([q_true[None], q_is]), c) if step is not None \
                     else np.zeros(len(q_is) + 1)
                 energy = physics.log_density(T, T_prev, Tf[t + 1], np.vstack([q_true[None], q_is]),
                                              T_world_finger=Tf[t] if judge.settings.finger_friction else None)
                 out[name].setdefault("ll_temperature", []).append(
-                    [float(learned[0] + energy[0] / tau) - _log_mean_exp(learned[1:] + energy[1:] / tau + base, samples)
+                    [float(learned[0] + energy[0] / tau) - _log_mean_exp(learned[1:] + energy[1:] / tau + log_ratio, samples)
                      for tau in TEMPERATURES])
-                log_z = _log_mean_exp(learned[1:] + energy[1:] / settings.temperature + base, samples)
+                log_z = _log_mean_exp(learned[1:] + energy[1:] / settings.temperature + log_ratio, samples)
                 f_true = float(learned[0] + energy[0] / settings.temperature)
             else:
-                log_z = _log_mean_exp(f(q_is) + base, samples)
+                log_z = _log_mean_exp(f(q_is) + log_ratio, samples)
                 f_true = float(f(q_true[None])[0])
             out[name]["ll"].append(f_true - log_z)
             out[name]["log_z"].append(log_z)
