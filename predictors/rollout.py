@@ -13,6 +13,7 @@ import numpy as np
 
 from predictors.formats.trial import Trial
 from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
+from predictors.physics.config import check_fitted_object
 from predictors.predictor import Prediction
 from predictors.sampling import importance_resample, log_mixture, mixture_candidates
 
@@ -97,6 +98,7 @@ class PhysicsPredictor:
         self.n_particles = n_particles
 
     def expert(self, trial: Trial, *, rng: np.random.Generator) -> PhysicsExpert:
+        check_fitted_object(self.config, trial.meta["object"].get("name", ""), trial.path / "meta.json")
         return PhysicsExpert(trial.mesh, trial.finger, config=self.config, rng=rng, n_particles=self.n_particles)
 
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:

@@ -14,7 +14,7 @@ import importlib
 import sys
 
 # subcommand → module in tracker.commands; each module has add_parser(subparsers) and run(args)
-COMMANDS = ["record", "import", "predict", "evaluate", "learn", "experiment", "track", "bootstrap", "view", "demo"]
+COMMANDS = ["record", "import", "predict", "evaluate", "fit", "learn", "experiment", "track", "bootstrap", "view", "demo"]
 # commands whose module name differs from the command (``import`` is a Python keyword)
 MODULES = {"import": "import_"}
 

@@ -49,15 +49,21 @@ def kernel_args(expert: PhysicsExpert, T, T_prev, T_f, T_f_next, *, friction: bo
     c = expert.centroid(T)
     k = kernels.pack_constants(expert.config, expert.finger, finger_friction=friction)
     step = T_f_next[:3, 3] - T_f[:3, 3]
+    W, m = expert.support(T, np.arange(expert.n_particles))
     return (D, D, c, c - expert.centroid(T_prev), T_prev[:3, :3] @ R_now.T, R_now @ expert._second_moment @ R_now.T,
-            np.ascontiguousarray(T_f_next[:3, :3]), np.ascontiguousarray(T_f_next[:3, 3]), step, k)
+            np.ascontiguousarray(T_f_next[:3, :3]), np.ascontiguousarray(T_f_next[:3, 3]), step, k, W, m)
+
+
+# a fitted file's centre of mass and support pressure (predictors/physics/fit.py)
+OFF_CENTRE = dict(com_offset=(0.004, -0.003, -0.01), support_rim=0.4)
 
 
 @pytest.mark.parametrize("finger", [KATANA, PROBE], ids=["sphere_rod", "cylinder"])
 @pytest.mark.parametrize("acceleration", ["rms", "sum"])
 @pytest.mark.parametrize("tangential", [True, False])
-def test_the_compiled_energy_is_the_numpy_energy(finger, acceleration, tangential):
-    config = load_physics_config().replace(acceleration=acceleration, friction_tangential=tangential)
+@pytest.mark.parametrize("support", [{}, OFF_CENTRE], ids=["uniform", "off-centre"])
+def test_the_compiled_energy_is_the_numpy_energy(finger, acceleration, tangential, support):
+    config = load_physics_config().replace(acceleration=acceleration, friction_tangential=tangential, **support)
     expert = PhysicsExpert(BOX, finger, config=config, n_particles=96)
     T, T_prev, T_f, T_f_next = pushed_step(finger)
     T_prev = T_prev.copy()
@@ -72,8 +78,9 @@ def test_the_compiled_energy_is_the_numpy_energy(finger, acceleration, tangentia
 
 
 @pytest.mark.parametrize("finger", [KATANA, PROBE], ids=["sphere_rod", "cylinder"])
-def test_the_smoothed_energys_gradient_is_its_derivative(finger):
-    expert = PhysicsExpert(BOX, finger, n_particles=96)
+@pytest.mark.parametrize("support", [{}, OFF_CENTRE], ids=["uniform", "off-centre"])
+def test_the_smoothed_energys_gradient_is_its_derivative(finger, support):
+    expert = PhysicsExpert(BOX, finger, n_particles=96, config=load_physics_config().replace(**support))
     args = kernel_args(expert, *pushed_step(finger))
     rng = np.random.default_rng(1)
     grad, H = np.empty(6), np.empty((6, 6))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -9,6 +10,20 @@ from typing import Any
 
 from predictors.errors import BadInput
 from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
+
+
+FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file written by pushtrack fit
+
+
+def check_fitted_object(config: "PhysicsConfig", object_name: str, where: str | os.PathLike) -> None:
+    """Refuse a fitted configuration on another object than the one it was fitted on.
+
+    Raises:
+        BadInput: naming ``where`` (the trial's meta.json).
+    """
+    if config.fitted_object is not None and config.fitted_object != object_name:
+        raise BadInput(where, f"is a push of {object_name!r}, but the physics configuration was fitted on"
+                              f" {config.fitted_object!r} (its centre of mass and support pressure are that object's)")
 
 
 @dataclass(frozen=True)
@@ -81,6 +96,11 @@ class PhysicsConfig:
     local: LocalConfig = field(default_factory=LocalConfig)
     de: DEConfig = field(default_factory=DEConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    # the centre of mass and the table's support (docs/physics.md, "Fitting the constants"): None is the
+    # particles' centroid with a uniform support; else metres from the mesh's volume centroid, object frame
+    com_offset: tuple[float, float, float] | None = None
+    support_rim: float = 0.0  # the support pressure's radial slope (predictors.physics.energy.support_weights)
+    fitted_object: str | None = None  # a fitted file's object (its ``fitted.object``): used on that object only
 
     def replace(self, **changes: Any) -> "PhysicsConfig":
         """A copy with some top-level fields changed."""
@@ -111,10 +131,29 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
                 raw[key] = {**raw[key], **value}
             else:
                 raw[key] = value
+    com_offset = raw.pop("com_offset", None)
+    if com_offset is not None:
+        if (not isinstance(com_offset, list) or len(com_offset) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                           for v in com_offset)):
+            raise BadInput(where, f"com_offset must be null or a list of 3 numbers (metres), got {com_offset!r}")
+        com_offset = tuple(float(v) for v in com_offset)
+    rim = raw.pop("support_rim", 0.0)
+    if isinstance(rim, bool) or not isinstance(rim, (int, float)) or not -1.0 <= rim <= 1.0:
+        raise BadInput(where, f"support_rim must be a number in [-1, 1], got {rim!r}")
+    fitted = raw.pop("fitted", None)
+    if fitted is not None:
+        if not isinstance(fitted, dict) or fitted.get("format") != FIT_FORMAT:
+            found = fitted.get("format") if isinstance(fitted, dict) else fitted
+            raise BadInput(where, f"is a fitted file of another format ({found!r}; this version reads {FIT_FORMAT!r}):"
+                                  " fit it again with pushtrack fit")
+        if not isinstance(fitted.get("object"), str):
+            raise BadInput(where, "fitted.object must name the object it was fitted on")
     de = dataclass_from_mapping(DEConfig, raw.pop("de", None), where, prefix="de.")
     local = dataclass_from_mapping(LocalConfig, raw.pop("local", None), where, prefix="local.")
     sampling = dataclass_from_mapping(SamplingConfig, raw.pop("sampling", None), where, prefix="sampling.")
-    config = dataclass_from_mapping(PhysicsConfig, raw, where)
+    config = dataclass_from_mapping(PhysicsConfig, raw, where,
+                                    exclude=frozenset({"com_offset", "support_rim", "fitted_object"}))
     if config.kT <= 0:
         raise BadInput(where, "kT must be positive")
     if config.acceleration not in ("sum", "rms"):
@@ -132,4 +171,5 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
                               f"got {config.solver!r}")
     if not 0.0 < local.smoothing_end <= local.smoothing_start:
         raise BadInput(where, "local.smoothing_end must be positive and at most local.smoothing_start")
-    return config.replace(de=de, local=local, sampling=sampling)
+    return config.replace(de=de, local=local, sampling=sampling, com_offset=com_offset, support_rim=float(rim),
+                          fitted_object=None if fitted is None else fitted["object"])

@@ -47,7 +47,7 @@ def gravity_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_g: float,
 
 
 def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float, contact_distance: float,
-                    tangential: bool = True) -> np.ndarray:
+                    tangential: bool = True, weights: np.ndarray | None = None) -> np.ndarray:
     """E_f (eq. 16) averaged over V_f: the sliding of the particles in contact with the table (z = 0).
 
     V_f holds the particles within ``contact_distance`` of the table now *or* after the motion (so a motion
@@ -59,6 +59,8 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
         C_f: the constant.
         contact_distance: metres.
         tangential: count only the horizontal part of each displacement (Coulomb friction).
+        weights: array, shape (..., N), each particle's share of the support pressure
+            (:func:`support_weights`); the mean over V_f is then weighted by it. Uniform when None.
 
     Returns:
         array, shape (...); 0 when no particle touches the table.
@@ -68,8 +70,63 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
         d = d[..., :2]
     slide = np.sqrt(np.einsum("...i,...i->...", d, d))
     contact = (p_world_next[..., 2] < contact_distance) | (p_world[..., 2] < contact_distance)
-    n = contact.sum(axis=-1)
-    return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
+    if weights is None:
+        n = contact.sum(axis=-1)
+        return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
+    w = np.where(contact, weights, 0.0)
+    total = w.sum(axis=-1)
+    return C_f * (w * slide).sum(axis=-1) / np.where(total > 0.0, total, 1.0)
+
+
+SUPPORT_REGULARISER = 1e-6  # m^2: added to the contact patch's covariance, so a line or point contact stays solvable
+
+
+def support_weights(p_world: np.ndarray, p_world_com: np.ndarray | None, *, contact_distance: float,
+                    rim: float) -> np.ndarray:
+    """Each particle's share of the table's support pressure: the fitted family of docs/physics.md.
+
+    Over the particles now within ``contact_distance`` of the table (the contact patch), with horizontal
+    positions x_i: first a radial profile a_i = max(0, 1 + rim · (|x_i − x̄|² / mean |x − x̄|² − 1)) about the
+    patch's centroid x̄ (``rim`` > 0 presses the rim harder, < 0 the centre, 0 uniform); then, when the
+    centre of mass is given, a linear pressure field w_i = a_i · max(0, 1 + gᵀ (x_i − μ)) whose centre of
+    pressure Σ w_i x_i / Σ w_i lies under the centre of mass (g = S⁻¹ (m − μ), μ and S the a-weighted mean
+    and covariance of the patch): the moment balance of a resting rigid object. Exact unless the clipping at
+    0 bites (a centre of mass beyond the patch: the object would topple). No particle in contact: all 1.
+
+    Args:
+        p_world: array, shape (..., N, 3), the particles now.
+        p_world_com: array, shape (..., 3), the centre of mass now; None: no linear field.
+        contact_distance: metres.
+        rim: the radial profile's slope.
+
+    Returns:
+        array, shape (..., N), not normalised.
+    """
+    p = np.asarray(p_world, dtype=float)
+    x = p[..., :2]
+    patch = p[..., 2] < contact_distance  # (..., N)
+    count = patch.sum(axis=-1)
+    has = count > 0
+    safe = np.maximum(count, 1)[..., None]
+    centre = np.where(patch[..., None], x, 0.0).sum(axis=-2) / safe  # (..., 2)
+    r2 = np.einsum("...i,...i->...", x - centre[..., None, :], x - centre[..., None, :])
+    spread = np.where(patch, r2, 0.0).sum(axis=-1) / safe[..., 0]
+    if rim != 0.0:
+        a = np.maximum(1.0 + rim * (r2 / np.maximum(spread, 1e-12)[..., None] - 1.0), 0.0)
+        a = np.where((spread > 1e-12)[..., None], a, 1.0)
+    else:
+        a = np.ones(p.shape[:-1])
+    w = a
+    if p_world_com is not None:
+        wa = np.where(patch, a, 0.0)
+        total = np.maximum(wa.sum(axis=-1), 1e-300)[..., None]
+        mu = (wa[..., None] * x).sum(axis=-2) / total  # (..., 2)
+        dx = x - mu[..., None, :]
+        S = np.einsum("...n,...ni,...nj->...ij", wa, dx, dx) / total[..., None] + SUPPORT_REGULARISER * np.eye(2)
+        target = np.asarray(p_world_com, dtype=float)[..., :2] - mu
+        g = np.linalg.solve(S, target[..., None])[..., 0]  # (..., 2)
+        w = a * np.maximum(1.0 + np.einsum("...ni,...i->...n", dx, g), 0.0)
+    return np.where(has[..., None], w, 1.0)
 
 
 def finger_depth(p_world: np.ndarray, T_world_finger: np.ndarray, finger: FingerGeometry, *,

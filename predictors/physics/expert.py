@@ -21,7 +21,8 @@ from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry
 from predictors.physics.config import PhysicsConfig, load_physics_config
 from predictors.physics.energy import (acceleration_energy, finger_depth, finger_friction_energy,
-                                       finger_penetration, friction_energy, gravity_energy, penetration_energy)
+                                       finger_penetration, friction_energy, gravity_energy, penetration_energy,
+                                       support_weights)
 from predictors.physics.finger_contact import FingerContact, finger_contact_energy
 from predictors.physics.particles import object_particles
 from predictors.se3 import apply_motion_about_centre, motion_about_centre, motion_from_poses, rotation_from_rotvec
@@ -64,6 +65,10 @@ class PhysicsExpert:
         self._p_object_offsets = self.p_object_particles - self.p_object_centroid
         self.radius = float(np.linalg.norm(self._p_object_offsets, axis=1).max())
         self._second_moment = self._p_object_offsets.T @ self._p_object_offsets / len(self._p_object_offsets)
+        # the centre of mass off the particles' centroid (``com_offset``; None: at the centroid, eq. 15 / N)
+        self.p_object_com = None if self.config.com_offset is None else (
+            np.asarray(mesh.center_mass, dtype=float) + np.asarray(self.config.com_offset, dtype=float))
+        self.uniform_support = self.p_object_com is None and self.config.support_rim == 0.0
         self.surface_contact = FingerContact(mesh, finger) if self.config.finger_model == "surface" else None
         self._local = None  # the deterministic solver (predictors/physics/solver.py), made on first use
 
@@ -148,6 +153,10 @@ class PhysicsExpert:
         R = rotation_from_rotvec(q[..., 3:])  # (..., S, 3, 3)
         Rt = np.swapaxes(R, -1, -2)
         R_now_t = np.swapaxes(T[..., :3, :3], -1, -2)
+        m_com = None
+        if self.p_object_com is not None:  # eq. 15 at the centre of mass: it rises by (R m)_z − m_z besides t_z
+            m_com = (T[..., :3, :3] @ (self.p_object_com - self.p_object_centroid))[..., None, :]  # (..., 1, 3)
+            E = E + cfg.C_g * cfg.gravity * (np.einsum("...j,...j->...", R[..., 2, :], m_com) - m_com[..., 2])
 
         def moved(index: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
             offsets = self._p_object_offsets if index is None else self._p_object_offsets[index]
@@ -159,8 +168,12 @@ class PhysicsExpert:
         ground = moved(ground_idx)
         if ground is not None:
             p_now, p_next = ground
+            weights = None
+            if not self.uniform_support:
+                weights = support_weights(p_now, None if m_com is None else c[..., 0, :] + m_com,
+                                          contact_distance=cfg.ground_contact, rim=cfg.support_rim)
             E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
-                                    tangential=cfg.friction_tangential)
+                                    tangential=cfg.friction_tangential, weights=weights)
             E = E + penetration_energy(cfg.ground_margin - p_next[..., 2], C_r=cfg.C_r)  # eq. 17, the table
         if self.surface_contact is not None:  # configs: finger_model surface (predictors/finger_contact.py)
             T_next = motion_about_centre(q, c[..., 0, :]) @ T[..., None, :, :]  # (..., S, 4, 4)
@@ -179,6 +192,31 @@ class PhysicsExpert:
                                                margin=cfg.finger_margin, depth_normal=(depth, normal))
             E = E + penetration_energy(depth, C_r=cfg.C_r)  # eq. 17, the finger
         return E
+
+    def support(self, T_world_object: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The table's support weights of some particles and the centre of mass's offset, at one pose.
+
+        Args:
+            T_world_object: array, shape (4, 4).
+            index: the particles (all that can be in contact with the table must be among them).
+
+        Returns:
+            W: array, shape (len(index),), (:func:`predictors.physics.energy.support_weights`; ones when
+            uniform). m: array, shape (3,), the centre of mass minus the centroid, world orientation (zeros
+            without ``com_offset``).
+        """
+        T = np.asarray(T_world_object, dtype=float)
+        if self.p_object_com is None:
+            m = np.zeros(3)
+        else:
+            m = T[:3, :3] @ (self.p_object_com - self.p_object_centroid)
+        if self.uniform_support:
+            return np.ones(len(index)), m
+        p = self.particles(T)[index]
+        c = self.centroid(T)
+        W = support_weights(p, None if self.p_object_com is None else c + m,
+                            contact_distance=self.config.ground_contact, rim=self.config.support_rim)
+        return np.ascontiguousarray(W, dtype=float), m
 
     def _rms_acceleration_energy(self, T: np.ndarray, T_prev: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``C_a · sqrt(mean_i |q v_i − 2 v_i + v_i,prev|²)``: eq. 14 per particle, so that a change of

@@ -239,7 +239,8 @@ def _length_terms(u0: float, u1: float, u2: float, eps: float, weight: float, P:
 @njit(cache=True)
 def evaluate(q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.ndarray, e0: np.ndarray,
              A: np.ndarray, Sigma: np.ndarray, R_finger: np.ndarray, o_finger: np.ndarray,
-             finger_step: np.ndarray, k: np.ndarray, eps: float, derivatives: bool, grad: np.ndarray,
+             finger_step: np.ndarray, k: np.ndarray, W_ground: np.ndarray, m_com: np.ndarray, eps: float,
+             derivatives: bool, grad: np.ndarray,
              H: np.ndarray, work) -> float:
     """E(q) (eq. 13), smoothed by ``eps`` (0: exact), and with ``derivatives`` its gradient and a
     Gauss-Newton Hessian in q (written into grad (6,) and H (6, 6)).
@@ -255,6 +256,10 @@ def evaluate(q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
         R_finger, o_finger: array, shape (3, 3) and (3,), the finger at t+1.
         finger_step: array, shape (3,), the finger's translation from t to t+1.
         k: array, shape (16,), the constants (:func:`pack_constants`).
+        W_ground: array, shape (G,), D_ground's particles' shares of the table's support pressure
+            (predictors.physics.energy.support_weights; ones: uniform, eq. 16 / |V_f|).
+        m_com: array, shape (3,), the centre of mass minus the centroid, world orientation (zeros: the
+            centroid is the centre of mass, eq. 15 / N).
         work: :func:`scratch` (F).
 
     Returns:
@@ -323,15 +328,22 @@ def evaluate(q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
     E += k[C_GG] * tz
     if derivatives:
         grad[2] += k[C_GG]
+    if m_com[0] != 0.0 or m_com[1] != 0.0 or m_com[2] != 0.0:  # the centre of mass off the centroid by m_com:
+        # it rises by (R m)_z − m_z besides tz; d/dω of (ω × a)_z is (a_y, −a_x, 0) (Gauss-Newton: no curvature)
+        az = R[2, 0] * m_com[0] + R[2, 1] * m_com[1] + R[2, 2] * m_com[2]
+        E += k[C_GG] * (az - m_com[2])
+        if derivatives:
+            grad[3] += k[C_GG] * (R[1, 0] * m_com[0] + R[1, 1] * m_com[1] + R[1, 2] * m_com[2])
+            grad[4] -= k[C_GG] * (R[0, 0] * m_com[0] + R[0, 1] * m_com[1] + R[0, 2] * m_com[2])
     # the table: friction over V_f (eq. 16 / |V_f|) and penetration (eq. 17). V_f is counted first, because
     # each member's friction is divided by its size.
-    n_contact = 0
+    support = 0.0  # the support weights' sum over V_f (their count when uniform)
     for i in range(D_ground.shape[0]):
         dx, dy, dz = D_ground[i, 0], D_ground[i, 1], D_ground[i, 2]
         z_next = R[2, 0] * dx + R[2, 1] * dy + R[2, 2] * dz + c[2] + tz
         if z_next < k[GROUND_CONTACT] or dz + c[2] < k[GROUND_CONTACT]:
-            n_contact += 1
-    w_friction = k[C_F] / max(n_contact, 1)
+            support += W_ground[i]
+    c_friction = k[C_F] / (support if support > 0.0 else 1.0)
     for i in range(3):
         for j in range(3):
             P[i, j] = 0.0
@@ -352,6 +364,7 @@ def evaluate(q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
             if derivatives:  # ∂d/∂p = −e_z
                 _accumulate_rank1(a, 0.0, 0.0, -1.0, k[C_R] * h1, k[C_R] * h2, grad, H)
         if z_next < k[GROUND_CONTACT] or z_now < k[GROUND_CONTACT]:
+            w_friction = c_friction * W_ground[i]
             mx, my, mz = a[0] - dx + tx, a[1] - dy + ty, a[2] - dz + tz
             if k[TANGENTIAL] > 0.5:
                 # the horizontal slide's length: along u and across it, two rank-one curvatures
@@ -550,7 +563,8 @@ def _cholesky_solve(H: np.ndarray, g: np.ndarray, out: np.ndarray) -> bool:
 def minimise(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray, eps_schedule: np.ndarray,
              max_iterations: int, D_ground: np.ndarray, D_finger: np.ndarray, c: np.ndarray, e0: np.ndarray,
              A: np.ndarray, Sigma: np.ndarray, R_finger: np.ndarray, o_finger: np.ndarray,
-             finger_step: np.ndarray, k: np.ndarray, x_out: np.ndarray) -> tuple[float, int]:
+             finger_step: np.ndarray, k: np.ndarray, W_ground: np.ndarray, m_com: np.ndarray,
+             x_out: np.ndarray) -> tuple[float, int]:
     """Minimise the energy from one start, within the box [lo, hi].
 
     For each smoothing width in turn (largest first), damped Newton (Levenberg-Marquardt) steps on the
@@ -588,7 +602,8 @@ def minimise(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray, 
     evaluations = 0
     for stage in range(eps_schedule.shape[0]):
         eps = eps_schedule[stage]
-        E = evaluate(x, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, eps, True, g, H, work)
+        E = evaluate(x, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, W_ground, m_com, eps,
+                     True, g, H, work)
         evaluations += 1
         top = 0.0
         for i in range(6):
@@ -634,8 +649,8 @@ def minimise(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray, 
             for _ in range(max_halvings):
                 for i in range(6):
                     xn[i] = min(max(x[i] + alpha * d[i], lo[i]), hi[i])
-                En = evaluate(xn, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, eps,
-                              False, g_dummy, H_dummy, work)
+                En = evaluate(xn, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, W_ground,
+                              m_com, eps, False, g_dummy, H_dummy, work)
                 evaluations += 1
                 if En < E + 1e-4 * alpha * min(slope, 0.0):
                     accepted = True
@@ -652,21 +667,23 @@ def minimise(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray, 
             for i in range(6):
                 moved = max(moved, abs(xn[i] - x[i]) * scale[i])
                 x[i] = xn[i]
-            E = evaluate(x, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, eps, True, g, H, work)
+            E = evaluate(x, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, W_ground, m_com,
+                         eps, True, g, H, work)
             evaluations += 1
             lam = max(lam * 0.25, 1e-12)
             if moved < 0.1 * eps:
                 break
     for i in range(6):
         x_out[i] = x[i]
-    E = evaluate(x, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, 0.0, False, g, H, work)
+    E = evaluate(x, D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, W_ground, m_com, 0.0,
+                 False, g, H, work)
     return E, evaluations + 1
 
 
 @njit(cache=True)
 def energies(Q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.ndarray, e0: np.ndarray,
              A: np.ndarray, Sigma: np.ndarray, R_finger: np.ndarray, o_finger: np.ndarray,
-             finger_step: np.ndarray, k: np.ndarray) -> np.ndarray:
+             finger_step: np.ndarray, k: np.ndarray, W_ground: np.ndarray, m_com: np.ndarray) -> np.ndarray:
     """The exact E(q) (eq. 13) of each candidate, array, shape (S,), for Q of shape (S, 6) (the other
     arguments as :func:`evaluate`)."""
     out = np.empty(Q.shape[0])
@@ -674,8 +691,8 @@ def energies(Q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
     H = np.empty((6, 6))
     work = scratch(D_finger.shape[0])
     for s in range(Q.shape[0]):
-        out[s] = evaluate(Q[s], D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, 0.0,
-                          False, grad, H, work)
+        out[s] = evaluate(Q[s], D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, W_ground,
+                          m_com, 0.0, False, grad, H, work)
     return out
 
 
@@ -683,7 +700,8 @@ def energies(Q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
 def solve(starts: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray, eps_schedule: np.ndarray,
           max_iterations: int, tie: float, D_ground: np.ndarray, D_finger: np.ndarray, c: np.ndarray,
           e0: np.ndarray, A: np.ndarray, Sigma: np.ndarray, R_finger: np.ndarray, o_finger: np.ndarray,
-          finger_step: np.ndarray, k: np.ndarray, x_out: np.ndarray) -> tuple[float, int]:
+          finger_step: np.ndarray, k: np.ndarray, W_ground: np.ndarray, m_com: np.ndarray,
+          x_out: np.ndarray) -> tuple[float, int]:
     """The lowest exact energy over the starts themselves and :func:`minimise` from each.
 
     A candidate replaces the best so far only if it is lower by more than ``tie``, so that between equal
@@ -705,8 +723,8 @@ def solve(starts: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray,
     best = np.inf
     evaluations = 0
     for s in range(starts.shape[0]):
-        E = evaluate(starts[s], D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, 0.0,
-                     False, grad, H, work)
+        E = evaluate(starts[s], D_ground, D_finger, c, e0, A, Sigma, R_finger, o_finger, finger_step, k, W_ground,
+                     m_com, 0.0, False, grad, H, work)
         evaluations += 1
         if E < best - tie or s == 0:
             best = E
@@ -714,7 +732,7 @@ def solve(starts: np.ndarray, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray,
                 x_out[i] = starts[s, i]
     for s in range(starts.shape[0]):
         E, n = minimise(starts[s], lo, hi, scale, eps_schedule, max_iterations, D_ground, D_finger, c, e0, A, Sigma,
-                        R_finger, o_finger, finger_step, k, x)
+                        R_finger, o_finger, finger_step, k, W_ground, m_com, x)
         evaluations += n
         if E < best - tie:
             best = E

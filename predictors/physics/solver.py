@@ -93,13 +93,15 @@ class LocalSolver:
         starts = [np.zeros(6), q_start]
         if len(near_finger) and np.any(step):
             starts.append(np.concatenate([step, np.zeros(3)]))
+        W_ground, m_com = ex.support(T, ground)
         x = np.empty(6)
         E, n = kernels.solve(np.array(starts), q_start - half, q_start + half, self._scale, self._smoothing,
                              ex.config.local.iterations, ex.config.local.tie, np.ascontiguousarray(D[ground]),
                              np.ascontiguousarray(D[near_finger]) if len(near_finger) else self._no_particles,
                              c, c - ex.centroid(T_prev), T_prev[:3, :3] @ R_now.T,
                              R_now @ ex._second_moment @ R_now.T, np.ascontiguousarray(T_f_next[:3, :3]),
-                             np.ascontiguousarray(T_f_next[:3, 3]), step, self._constants[friction], x)
+                             np.ascontiguousarray(T_f_next[:3, 3]), step, self._constants[friction], W_ground,
+                             m_com, x)
         self.evaluations += n
         self.solves += 1
         if key is not None:

@@ -1,0 +1,440 @@
+"""Fitting the minimum-energy expert's constants to recorded pushes (``pushtrack fit``, docs/physics.md).
+
+Two stages:
+
+1. **The most likely trajectory.** C_f, C_ff, C_a (eq. 14-16 and the finger's friction), the centre of mass's
+   offset from the mesh's volume centroid (eq. 15 at the centre of mass, and the centre of the table's
+   support pressure under it) and the support pressure's radial slope (``support_rim``,
+   :func:`predictors.physics.energy.support_weights`) minimise the open-loop error of the deterministic most
+   likely rollout (eq. 12 at every step, from the initial pose and the finger motion alone), averaged over
+   the training trials that moved: E_av (eq. 23) when the trial knows the object's pose at every step,
+   E_f (eq. 24) when it knows the first and the last only. Nelder-Mead (scipy) in coordinates scaled to
+   [0, 1] (log-scaled for the constants), from the starting configuration, within a budget of evaluations.
+   Nothing is drawn: the objective is a deterministic function of the constants.
+2. **The temperature.** kT does not move the most likely trajectory; it sets the spread of ``--samples``.
+   It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
+   position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
+   final position's distance from the samples' median to the region's radius, then kT scaled by the 90th
+   percentile of z to the power 1/p (p, how the radius grows with kT, measured between the passes), a few
+   passes with the same draws (common random numbers).
+
+The rollouts of one evaluation run in ``jobs`` worker processes (each rollout is deterministic, so the
+result does not depend on how they are shared out).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from predictors.errors import BadInput
+from predictors.formats.trial import Trial, load_trial
+from predictors.metrics import errors_and_ranges, metric_points, score_trial, MIN_RANGE
+from predictors.physics.config import FIT_FORMAT as FORMAT, PhysicsConfig
+from predictors.physics.expert import PhysicsExpert
+from predictors.physics.particles import object_particles
+from predictors.rollout import rollout_most_likely, rollout_samples
+
+COVERAGE = 0.9  # the central region's probability
+COM_BOUND = 0.6  # the centre of mass is searched within this share of the mesh's half extents about its centroid
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One fitted constant: its range and whether it is searched on a log scale."""
+
+    name: str
+    lo: float
+    hi: float
+    log: bool
+
+    def to_unit(self, value: float) -> float:
+        if self.log:
+            return (math.log(value) - math.log(self.lo)) / (math.log(self.hi) - math.log(self.lo))
+        return (value - self.lo) / (self.hi - self.lo)
+
+    def from_unit(self, u: float) -> float:
+        u = min(max(float(u), 0.0), 1.0)
+        if self.log:
+            return math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
+        return self.lo + u * (self.hi - self.lo)
+
+
+def parameters(mesh_extents: np.ndarray) -> tuple[Parameter, ...]:
+    """The fitted constants of the first stage and their ranges (the centre of mass's from the mesh's extents,
+    array, shape (3,), metres)."""
+    half = COM_BOUND * np.asarray(mesh_extents, dtype=float) / 2.0
+    return (Parameter("C_f", 0.4, 40.0, True), Parameter("C_ff", 0.02, 20.0, True),
+            Parameter("C_a", 0.05, 20.0, True),
+            Parameter("com_x", -half[0], half[0], False), Parameter("com_y", -half[1], half[1], False),
+            Parameter("com_z", -half[2], half[2], False), Parameter("support_rim", -1.0, 1.0, False))
+
+
+def config_with(base: PhysicsConfig, values: dict[str, float]) -> PhysicsConfig:
+    """The base configuration with the first stage's values (``com_x``.. become ``com_offset``)."""
+    changes = {k: float(v) for k, v in values.items() if not k.startswith("com_")}
+    if any(k.startswith("com_") for k in values):
+        changes["com_offset"] = (float(values["com_x"]), float(values["com_y"]), float(values["com_z"]))
+    return base.replace(**changes)
+
+
+def start_values(base: PhysicsConfig) -> dict[str, float]:
+    """Where the first stage starts: the base configuration (the centre of mass at the volume centroid)."""
+    com = base.com_offset if base.com_offset is not None else (0.0, 0.0, 0.0)
+    return {"C_f": base.C_f, "C_ff": base.C_ff, "C_a": base.C_a, "com_x": com[0], "com_y": com[1],
+            "com_z": com[2], "support_rim": base.support_rim}
+
+
+# -- the training trials -------------------------------------------------------------------------------------
+
+
+@dataclass
+class FitTrial:
+    """One training trial as the fit uses it.
+
+    Attributes:
+        path: its directory.
+        steps: array, shape (K,), the steps whose object pose is known (0 first).
+        T_world_object_known: array, shape (K, 4, 4), the poses there.
+        complete: whether every step is known (E_av) or not (E_f from the endpoints).
+        moved: whether the object moved ``MIN_RANGE`` by any known step.
+    """
+
+    path: Path
+    trial: Trial
+    steps: np.ndarray
+    T_world_object_known: np.ndarray
+    complete: bool
+    moved: bool
+    p_object_metric: np.ndarray = field(repr=False)
+
+
+def object_name(trial: Trial) -> str:
+    """The trial's object name (meta.json ``object.name``; the mesh's file name when it has none)."""
+    name = trial.meta["object"].get("name")
+    return str(name) if name else str(trial.meta["object"]["mesh"])
+
+
+def known_ground_truth(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
+    """The steps whose pose the trial knows and those poses (every step for our own recordings)."""
+    if hasattr(trial, "known_ground_truth"):
+        return trial.known_ground_truth()
+    T = trial.ground_truth()
+    return np.arange(len(T)), T
+
+
+def load_fit_trials(paths: Sequence[Path]) -> list[FitTrial]:
+    """Read the training trials and check them: ground truth present, one object, at least one moved.
+
+    Raises:
+        BadInput: a trial without object.txt, trials of different objects, or none that moved.
+    """
+    out: list[FitTrial] = []
+    points: dict[str, np.ndarray] = {}
+    first = None
+    for path in paths:
+        trial = load_trial(path)
+        if not trial.has_ground_truth:
+            raise BadInput(trial.path / "object.txt", "no such file (fitting needs the recorded object motion)")
+        name = object_name(trial)
+        if first is None:
+            first = (name, trial.path)
+        elif name != first[0]:
+            raise BadInput(trial.path / "meta.json", f"is a push of {name!r}, {first[1]} of {first[0]!r}: fit one"
+                                                     " object at a time (its centre of mass and support are its own)")
+        steps, T = known_ground_truth(trial)
+        if name not in points:
+            points[name] = metric_points(trial.mesh)
+        p = points[name]
+        _, R = errors_and_ranges(T, T, p)  # the range of each known pose from the first
+        complete = len(steps) == trial.steps + 1
+        out.append(FitTrial(path=trial.path, trial=trial, steps=np.asarray(steps), T_world_object_known=T,
+                            complete=complete, moved=bool((R[1:] >= MIN_RANGE).any()), p_object_metric=p))
+    if not out:
+        raise BadInput("SET", "no trials given")
+    if not any(t.moved for t in out):
+        where = paths[0].parent if len(paths) > 1 else paths[0]
+        raise BadInput(where, f"none of its {len(out)} trials moves the object {MIN_RANGE * 1000:.0f} mm:"
+                              " nothing to fit")
+    return out
+
+
+def trial_error(config: PhysicsConfig, ft: FitTrial, p_object_particles: np.ndarray) -> tuple[float, np.ndarray]:
+    """The open-loop error of one trial's most likely rollout: E_av (eq. 23) if every step is known, else E_f
+    (eq. 24) from the endpoints; and the predicted final pose, array, shape (4, 4)."""
+    trial = ft.trial
+    expert = PhysicsExpert(trial.mesh, trial.finger, config=config, p_object_particles=p_object_particles)
+    T, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger, rng=None)
+    if ft.complete:
+        score = score_trial(T, ft.T_world_object_known, ft.p_object_metric)
+        return float(score.E_av), T[-1]
+    E, R = errors_and_ranges(np.stack([ft.T_world_object_known[0], T[-1]]), ft.T_world_object_known[[0, -1]],
+                             ft.p_object_metric)
+    return float(E[-1] / max(R[-1], MIN_RANGE)), T[-1]
+
+
+def trial_samples(config: PhysicsConfig, ft: FitTrial, p_object_particles: np.ndarray, samples: int,
+                  seed: Sequence[int]) -> np.ndarray:
+    """K trajectories' final horizontal positions (the object frame's origin), array, shape (K, 2)."""
+    trial = ft.trial
+    expert = PhysicsExpert(trial.mesh, trial.finger, config=config, p_object_particles=p_object_particles)
+    T, qs = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger, rng=None)
+    drawn = rollout_samples(expert, trial.T_world_object_initial, trial.T_world_finger, qs, samples=samples,
+                            rng=np.random.default_rng(list(seed)))
+    return drawn[:, -1, :2, 3]
+
+
+def central_region(p_samples: np.ndarray, *, coverage: float = COVERAGE) -> tuple[np.ndarray, float]:
+    """The samples' central region: the disc about their coordinate-wise median whose radius is the
+    ``ceil(coverage · K)``-th smallest distance of a sample from it (it holds that many of the K samples).
+
+    Args:
+        p_samples: array, shape (K, 2).
+
+    Returns:
+        centre: array, shape (2,). radius: metres.
+    """
+    centre = np.median(p_samples, axis=0)
+    d = np.sort(np.linalg.norm(p_samples - centre, axis=1))
+    return centre, float(d[min(len(d), math.ceil(coverage * len(d))) - 1])
+
+
+# -- the worker processes -----------------------------------------------------------------------------------
+
+_WORKER: dict[str, Any] = {}
+
+
+def _particles(ft: FitTrial, config: PhysicsConfig) -> np.ndarray:
+    key = (object_name(ft.trial), config.n_particles, config.surface_fraction)
+    cache = _WORKER.setdefault("particles", {})
+    if key not in cache:
+        cache[key] = object_particles(ft.trial.mesh, config.n_particles, surface_fraction=config.surface_fraction,
+                                      placement="even", rng=None)
+    return cache[key]
+
+
+def _init_worker(paths: list[str]) -> None:
+    _WORKER["trials"] = load_fit_trials([Path(p) for p in paths])
+
+
+def _error_task(args: tuple[int, PhysicsConfig]) -> tuple[float, np.ndarray]:
+    i, config = args
+    ft = _WORKER["trials"][i]
+    return trial_error(config, ft, _particles(ft, config))
+
+
+def _samples_task(args: tuple[int, PhysicsConfig, int, tuple[int, ...]]) -> np.ndarray:
+    i, config, samples, seed = args
+    ft = _WORKER["trials"][i]
+    return trial_samples(config, ft, _particles(ft, config), samples, seed)
+
+
+class Rollouts:
+    """Runs the training trials' rollouts, here (``jobs`` = 1) or in ``jobs`` worker processes."""
+
+    def __init__(self, trials: list[FitTrial], *, jobs: int) -> None:
+        self.trials = trials
+        self.jobs = max(1, int(jobs))
+        self._pool = None
+        if self.jobs > 1:
+            self._pool = ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_init_worker,
+                                             initargs=([str(t.path) for t in trials],))
+        else:
+            _WORKER["trials"] = trials
+
+    def map(self, fn: Callable, tasks: list) -> list:
+        if self._pool is None:
+            return [fn(t) for t in tasks]
+        return list(self._pool.map(fn, tasks))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __enter__(self) -> "Rollouts":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- the fit ----------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class FitResult:
+    """What :func:`fit` found.
+
+    Attributes:
+        config: the fitted configuration.
+        values: the first stage's constants.
+        start_value, value: the objective at the start and at the end.
+        evaluations: how many times the objective was evaluated.
+        kT_passes: (kT, training coverage) of each pass of the second stage.
+        coverage: the training coverage at the chosen kT.
+        per_trial: each moved trial's error at the end (its path, the error).
+    """
+
+    config: PhysicsConfig
+    values: dict[str, float]
+    start_value: float
+    value: float
+    evaluations: int
+    kT_passes: list[tuple[float, float]]
+    coverage: float | None
+    per_trial: list[tuple[str, float]]
+    kT_trials: int = 0
+
+
+def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 150, samples: int = 16,
+        kT_trials: int = 20, kT_passes: int = 3, seed: int = 0, jobs: int = 1,
+        log: Callable[[str], None] | None = None) -> FitResult:
+    """Fit the constants (both stages, see the module's docstring).
+
+    Args:
+        trials: the training trials (:func:`load_fit_trials`), of one object.
+        base: the starting configuration; every constant not fitted keeps its value.
+        evaluations: the first stage's budget of objective evaluations.
+        samples: K, trajectories per trial in the second stage (0: kT is not fitted).
+        kT_trials: the second stage uses at most this many moved trials (evenly spaced in the given order).
+        kT_passes: passes of the second stage.
+        seed: the second stage's draws.
+        jobs: worker processes.
+        log: receives a line of progress now and then (stderr by default).
+
+    Returns:
+        The result.
+    """
+    say = log or (lambda line: print(line, file=sys.stderr, flush=True))
+    moved = [i for i, t in enumerate(trials) if t.moved]
+    mesh = trials[0].trial.mesh
+    params = parameters(mesh.bounding_box.extents)
+    start = start_values(base)
+    for p in params:  # a start outside a range widens it (a base configuration of one's own)
+        if not p.lo <= start[p.name] <= p.hi:
+            raise BadInput("--physics-config", f"{p.name} = {start[p.name]} lies outside the fit's range"
+                                               f" [{p.lo:g}, {p.hi:g}]")
+    history: list[float] = []
+    best: dict[str, Any] = {"value": math.inf}
+
+    with Rollouts(trials, jobs=jobs) as pool:
+        def objective(u: np.ndarray) -> float:
+            values = {p.name: p.from_unit(x) for p, x in zip(params, u)}
+            config = config_with(base, values)
+            errors = [e for e, _ in pool.map(_error_task, [(i, config) for i in moved])]
+            value = float(np.mean(errors))
+            history.append(value)
+            if value < best["value"]:
+                best.update(value=value, values=values, errors=errors)
+            if len(history) == 1 or len(history) % 10 == 0 or len(history) == evaluations:
+                say(f"fit: evaluation {len(history)}/{evaluations}: {value:.4f} (best {best['value']:.4f}, start"
+                    f" {history[0]:.4f})")
+            return value
+
+        u0 = np.array([p.to_unit(start[p.name]) for p in params])
+        if evaluations > 1:
+            # the first simplex: a step of 0.1 along each coordinate, into the range
+            simplex = [u0] + [u0 + np.where(np.arange(len(u0)) == j, 0.1 if u0[j] <= 0.9 else -0.1, 0.0)
+                              for j in range(len(u0))]
+            scipy.optimize.minimize(objective, u0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * len(u0),
+                                    options={"maxfev": evaluations, "initial_simplex": np.array(simplex),
+                                             "xatol": 1e-3, "fatol": 1e-4})
+        else:
+            objective(u0)
+        config = config_with(base, best["values"])
+        passes: list[tuple[float, float]] = []
+        coverage = None
+        chosen = [moved[int(j)] for j in np.unique(np.linspace(0, len(moved) - 1, min(kT_trials, len(moved)))
+                                                              .round().astype(int))]
+        if samples > 0 and kT_passes > 0:
+            kT, exponent = config.kT, 1.0
+            truth = np.array([trials[i].T_world_object_known[-1, :2, 3] for i in chosen])
+            last = None
+            for k in range(kT_passes):
+                trial_config = config.replace(kT=kT)
+                finals = pool.map(_samples_task, [(i, trial_config, samples, (seed, i)) for i in chosen])
+                regions = [central_region(f) for f in finals]
+                r = np.array([max(radius, 1e-9) for _, radius in regions])
+                z = np.array([np.linalg.norm(t - c) for t, (c, _) in zip(truth, regions)]) / r
+                coverage = float(np.mean(z <= 1.0))
+                passes.append((kT, coverage))
+                say(f"fit: kT pass {k + 1}/{kT_passes}: kT {kT:.4g}, training coverage {coverage:.2f} of"
+                    f" {len(chosen)} trials, median region radius {np.median(r) * 1000:.1f} mm")
+                if last is not None and last[0] != kT:  # how the region's radius grows with kT
+                    ratio = np.median(r / last[1])
+                    if ratio > 1.0 + 1e-6 and kT > last[0] or ratio < 1.0 - 1e-6 and kT < last[0]:
+                        exponent = float(np.clip(math.log(ratio) / math.log(kT / last[0]), 0.2, 3.0))
+                last = (kT, r)
+                if k + 1 < kT_passes:
+                    q = float(np.quantile(z, COVERAGE))
+                    kT = float(kT * np.clip(max(q, 1e-3) ** (1.0 / exponent), 1.0 / 30.0, 30.0))
+            # the pass whose coverage came nearest the goal (the earlier on a tie)
+            kT, coverage = min(passes, key=lambda kc: abs(kc[1] - COVERAGE))
+            config = config.replace(kT=kT)
+    per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, best["errors"])]
+    return FitResult(config=config, values=best["values"], start_value=history[0], value=best["value"],
+                     evaluations=len(history), kT_passes=passes, coverage=coverage, per_trial=per_trial,
+                     kT_trials=len(chosen) if samples > 0 else 0)
+
+
+def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str, sets: Sequence[str],
+                trials: list[FitTrial], seed: int, samples: int, base_source: str) -> str:
+    """The fitted physics configuration as YAML: the base file's keys with the fitted values, and a
+    ``fitted:`` section saying what it was fitted on (read back by ``load_physics_config``).
+
+    Args:
+        base_raw: the base configuration file's mapping.
+        result: :func:`fit`'s result.
+        object_name: the object of the training trials.
+        sets: the sets (or trials) as given.
+        trials: the training trials.
+        seed, samples: the second stage's.
+        base_source: the base configuration's file.
+    """
+    import yaml
+
+    cfg = result.config
+    out = dict(base_raw)
+    out.update(C_f=cfg.C_f, C_ff=cfg.C_ff, C_a=cfg.C_a, kT=cfg.kT, com_offset=[float(v) for v in cfg.com_offset],
+               support_rim=cfg.support_rim)
+    n_complete = sum(t.complete for t in trials)
+    objective = ("mean over the moved trials of the most likely open-loop rollout's E_av (eq. 23) where every"
+                 " pose is known, E_f (eq. 24) where only the first and last are")
+    out["fitted"] = {
+        "format": FORMAT,
+        "object": object_name,
+        "sets": [str(s) for s in sets],
+        "trials": len(trials),
+        "trials_moved": sum(t.moved for t in trials),
+        "trials_every_pose": n_complete,
+        "base": base_source,
+        "objective": objective,
+        "start_value": result.start_value,
+        "value": result.value,
+        "evaluations": result.evaluations,
+        "method": "Nelder-Mead (scipy) on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base",
+        "kT": {
+            "method": ("scaled until the samples' central 90 % disc (about their median, radius the"
+                       " ceil(0.9 K)-th distance) holds the true final position in 90 % of the training trials"),
+            "samples": samples,
+            "trials": result.kT_trials,
+            "seed": seed,
+            "passes": [{"kT": kT, "coverage": c} for kT, c in result.kT_passes],
+            "training_coverage": result.coverage,
+        } if result.kT_passes else "not fitted (the base's)",
+        "per_trial": [{"trial": p, "error": e} for p, e in result.per_trial],
+    }
+    header = ("# Fitted by pushtrack fit (predictors/physics/fit.py, docs/physics.md \"Fitting the constants\").\n"
+              f"# Applies to {object_name}: its centre of mass and support pressure are that object's.\n")
+    return header + yaml.safe_dump(out, sort_keys=False, default_flow_style=None, width=110)

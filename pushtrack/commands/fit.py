@@ -1,0 +1,86 @@
+"""``pushtrack fit``: fit the minimum-energy expert's constants to recorded pushes (docs/physics.md)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "fit the physics expert's constants to recorded pushes"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "fit", help=HELP, description=(
+            "Fit the minimum-energy expert to the pushes of one object: C_f, C_ff, C_a, the centre of mass and"
+            " the table's support pressure by minimising the open-loop error of the most likely rollout (E_av"
+            " where every pose is known, E_f where only the first and last are), then kT so that the samples'"
+            " central 90 % region holds the true final position in 90 % of the trials. Writes a physics"
+            " configuration for --physics-config that records what it was fitted on; it applies to that"
+            " object only."))
+    p.add_argument("sets", nargs="+", metavar="SET", help="sets (directories of trials) or single trials")
+    p.add_argument("--out", required=True, metavar="FITTED.yaml", help="the fitted physics configuration")
+    p.add_argument("--physics-config", default=None, metavar="YAML",
+                   help="where to start and the constants not fitted (default: configs/predictors/physics.yaml)")
+    p.add_argument("--evaluations", type=int, default=150, metavar="N",
+                   help="objective evaluations of the first stage at most (default: 150)")
+    p.add_argument("--samples", type=int, default=16, metavar="K",
+                   help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
+    p.add_argument("--kt-trials", type=int, default=20, metavar="N",
+                   help="moved trials used for kT at most (default: 20)")
+    p.add_argument("--kt-passes", type=int, default=3, metavar="N", help="passes of the kT fit (default: 3)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes for the rollouts (default: one per core); 1 runs here")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the kT fit's draws (default: 0)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+    import time
+    from pathlib import Path
+
+    from predictors.errors import BadInput
+    from predictors.formats.trial import trial_dirs
+    from predictors.io import atomic_write_text, config_path, read_yaml_mapping
+    from predictors.physics import load_physics_config
+    from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
+
+    out = Path(args.out)
+    if out.is_dir():
+        raise BadInput(out, "is a directory; give a file name for the fitted configuration")
+    for flag, value, least in (("--evaluations", args.evaluations, 1), ("--samples", args.samples, 0),
+                               ("--kt-trials", args.kt_trials, 1), ("--kt-passes", args.kt_passes, 1)):
+        if value < least:
+            raise BadInput(flag, f"must be at least {least}, got {value}")
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    if jobs < 1:
+        raise BadInput("--jobs", f"must be at least 1, got {jobs}")
+    base_path = Path(args.physics_config) if args.physics_config else config_path("predictors", "physics.yaml")
+    base = load_physics_config(base_path)
+    if base.fitted_object is not None:
+        raise BadInput(base_path, "is a fitted file; start from a configuration of one's own (its fitted:"
+                                  " section says what it was fitted on)")
+    if base.solver != "local":
+        raise BadInput(base_path, "fitting needs solver: local (deterministic rollouts)")
+    base_raw = read_yaml_mapping(base_path, what="physics configuration")
+    paths = [p for s in args.sets for p in trial_dirs(s)]
+    trials = load_fit_trials(paths)
+    name = object_name(trials[0].trial)
+    start = time.perf_counter()
+    result = fit(trials, base, evaluations=args.evaluations, samples=args.samples, kT_trials=args.kt_trials,
+                 kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)))
+    text = fitted_yaml(base_raw, result, object_name=name, sets=args.sets, trials=trials, seed=args.seed,
+                       samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml"))
+    try:
+        atomic_write_text(out, text)
+    except OSError as exc:
+        raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None
+    cfg = result.config
+    com = ", ".join(f"{v * 1000:.1f}" for v in cfg.com_offset)
+    cover = "-" if result.coverage is None else f"{result.coverage:.2f}"
+    print(f"fitted {name} on {len(trials)} trials ({sum(t.moved for t in trials)} moved) in"
+          f" {time.perf_counter() - start:.1f} s: objective {result.start_value:.4f} -> {result.value:.4f}"
+          f" ({result.evaluations} evaluations)")
+    print(f"C_f {cfg.C_f:.3f}  C_ff {cfg.C_ff:.3f}  C_a {cfg.C_a:.3f}  centre of mass [{com}] mm  support_rim"
+          f" {cfg.support_rim:.2f}  kT {cfg.kT:.4g} (training coverage {cover})")
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,131 @@
+"""Fitting the physics expert (``pushtrack fit``, predictors/physics/fit.py): the support pressure and the
+centre of mass in the energy, the central region, and the command on three short committed box trials
+(tiny budgets: the fit's quality is measured by docs/physics.md's runs, not here)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from predictors.formats.trial import FingerGeometry
+from predictors.physics import PhysicsExpert, load_physics_config
+from predictors.physics.energy import support_weights
+from predictors.physics.fit import central_region
+from predictors.se3 import transform_from_rotation_translation
+from pushtrack.cli import main
+from tests.conftest import truncate_trial
+
+SAMPLE = Path(__file__).resolve().parents[1] / "recordings" / "sample"
+KATANA = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.10)
+
+
+def test_the_centre_of_pressure_lies_under_the_centre_of_mass():
+    rng = np.random.default_rng(3)
+    p = np.column_stack([rng.uniform(-0.05, 0.05, 200), rng.uniform(-0.035, 0.035, 200), rng.uniform(0.01, 0.05, 200)])
+    p[:80, 2] = 0.0005  # a patch on the table
+    com = np.array([0.006, -0.003, 0.02])  # near enough the centre that no weight is clipped at 0
+    for rim in (0.0, 0.5, -0.5):
+        w = support_weights(p, com, contact_distance=0.002, rim=rim)
+        patch = p[:80]
+        centre = (w[:80, None] * patch[:, :2]).sum(axis=0) / w[:80].sum()
+        np.testing.assert_allclose(centre, com[:2], atol=2e-5)  # the covariance's 1 mm² regulariser
+    # without a centre of mass: the radial profile alone, heavier towards the rim for rim > 0
+    w = support_weights(p, None, contact_distance=0.002, rim=0.8)
+    r = np.linalg.norm(p[:80, :2] - p[:80, :2].mean(axis=0), axis=1)
+    assert np.corrcoef(r, w[:80])[0, 1] > 0.9
+    np.testing.assert_array_equal(support_weights(p + [0, 0, 0.1], com, contact_distance=0.002, rim=0.5), 1.0)
+
+
+def test_an_offset_centre_of_mass_tips_the_box_towards_itself():
+    """Tilting a resting box about its +x or −x bottom edge raises its centre of mass less on the side it
+    leans to: eq. 15 at the centre of mass."""
+    box = trimesh.creation.box(extents=(0.10, 0.07, 0.05))
+    config = load_physics_config().replace(com_offset=(0.02, 0.0, 0.0))
+    expert = PhysicsExpert(box, KATANA, config=config, n_particles=64)
+    T = transform_from_rotation_translation(np.eye(3), [0.3, 0.0, 0.025])
+    far = transform_from_rotation_translation(np.eye(3), [0.0, 0.5, 0.3])
+    c = expert.centroid(T)
+    energies = []
+    for side in (1.0, -1.0):
+        edge = T[:3, 3] + [side * 0.05, 0.0, -0.025]  # the bottom edge itself: nothing sinks into the table
+        angle = side * 0.05  # about y: +x edge down-and-in for side +1
+        R = trimesh.transformations.rotation_matrix(angle, [0, 1, 0])[:3, :3]
+        t = (R @ (c - edge) + edge) - c  # the centroid's move when turning about the edge
+        q = np.concatenate([t, [0.0, angle, 0.0]])[None]
+        energies.append(float(expert.energy(T, T, far, q)[0]))
+    assert energies[0] < energies[1]  # leaning towards +x, where the mass is, costs less
+
+
+def test_the_central_region_holds_ninety_percent():
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(20, 2))
+    centre, radius = central_region(p)
+    assert (np.linalg.norm(p - centre, axis=1) <= radius).sum() == 18
+
+
+@pytest.fixture(scope="module")
+def short_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The three committed box trials cut to 40 steps (each is pushed 3-27 mm by then)."""
+    out = tmp_path_factory.mktemp("fit_set") / "set"
+    out.mkdir()
+    for src in sorted(SAMPLE.iterdir()):
+        truncate_trial(src, out / src.name, 40)
+    return out
+
+
+def test_fit_writes_a_physics_configuration_that_predict_reads(short_set: Path, tmp_path: Path, capsys):
+    out = tmp_path / "fitted.yaml"
+    args = ["fit", str(short_set), "--out", str(out), "--evaluations", "4", "--samples", "2", "--kt-trials", "2",
+            "--kt-passes", "1", "--jobs", "1", "--seed", "3"]
+    assert main(args) == 0
+    assert "evaluation 4/4" in capsys.readouterr().err
+    raw = yaml.safe_load(out.read_text())
+    fitted = raw["fitted"]
+    assert fitted["object"] == "box" and fitted["trials"] == 3 and fitted["evaluations"] == 4
+    assert fitted["sets"] == [str(short_set)] and fitted["value"] <= fitted["start_value"]
+    config = load_physics_config(out)
+    assert config.fitted_object == "box" and len(config.com_offset) == 3 and config.kT == raw["kT"]
+    again = tmp_path / "again.yaml"
+    assert main(args[:3] + [str(again)] + args[4:]) == 0
+    assert again.read_text() == out.read_text()  # the same seed, the same file
+    prediction = tmp_path / "p.txt"
+    assert main(["predict", str(short_set / "trial_0001"), "--predictor", "physics", "--physics-config", str(out),
+                 "--out", str(prediction)]) == 0
+    # on another object: refused, one line
+    other = truncate_trial(short_set / "trial_0001", tmp_path / "other", 5)
+    meta = json.loads((other / "meta.json").read_text())
+    meta["object"]["name"] = "cylinder"
+    (other / "meta.json").write_text(json.dumps(meta))
+    capsys.readouterr()
+    assert main(["predict", str(other), "--predictor", "physics", "--physics-config", str(out),
+                 "--out", str(prediction)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "fitted on 'box'" in err
+    # a fitted file of another format
+    raw["fitted"]["format"] = "pushtrack-physics-fit/0"
+    (tmp_path / "old.yaml").write_text(yaml.safe_dump(raw))
+    assert main(["predict", str(short_set / "trial_0001"), "--predictor", "physics", "--physics-config",
+                 str(tmp_path / "old.yaml"), "--out", str(prediction)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "another format" in err
+
+
+def test_fit_refuses_mixed_objects_and_sets_that_never_move(short_set: Path, tmp_path: Path, capsys):
+    other = truncate_trial(short_set / "trial_0001", tmp_path / "cyl" / "trial_0000", 5)
+    meta = json.loads((other / "meta.json").read_text())
+    meta["object"]["name"] = "cylinder"
+    (other / "meta.json").write_text(json.dumps(meta))
+    assert main(["fit", str(short_set), str(tmp_path / "cyl"), "--out", str(tmp_path / "f.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "fit one object at a time" in err
+    # the committed trial_0000's box has not moved by step 10
+    still = truncate_trial(short_set / "trial_0000", tmp_path / "still" / "trial_0000", 10)
+    assert main(["fit", str(still.parent), "--out", str(tmp_path / "f.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nothing to fit" in err
+    assert not (tmp_path / "f.yaml").exists()
