@@ -47,7 +47,8 @@ def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarra
 
 
 def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,
-                    q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator) -> np.ndarray:
+                    q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator,
+                    compiled: bool = False) -> np.ndarray:
     """K trajectories drawn from the Boltzmann density by per-step importance resampling.
 
     Args:
@@ -57,6 +58,8 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         q_most_likely: array, shape (T, 6), the most likely trajectory's motions (proposal centres).
         samples: K.
         rng: the random generator.
+        compiled: the energies by the compiled kernels (``solver: local``; the same to about 1e-10
+            relative, several times faster: ``pushtrack fit``'s kT) rather than numpy.
 
     Returns:
         array, shape (K, T+1, 4, 4).
@@ -76,7 +79,11 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         Q[:, 0] = q_most_likely[t]
         Q[:, 1] = q_own
         log_g = log_mixture(Q, centres, sigma, np.array([0.5, 0.5]))
-        log_p = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t])
+        if compiled:
+            log_p = -expert.local_solver().energies(T_now, T_prev, T_world_finger[t + 1], Q,
+                                                    T_world_finger=T_world_finger[t]) / expert.config.kT
+        else:
+            log_p = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t])
         q = importance_resample(Q, log_p, log_g, rng=rng)
         out[:, t + 1] = expert.apply_motion(T_now, q)
         q_own = q

@@ -129,3 +129,18 @@ def test_fit_refuses_mixed_objects_and_sets_that_never_move(short_set: Path, tmp
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nothing to fit" in err
     assert not (tmp_path / "f.yaml").exists()
+
+
+def test_compiled_sampling_draws_what_numpy_draws(short_set: Path):
+    """``rollout_samples(compiled=True)`` (the fit's kT) scores the proposals by the compiled energy: the same
+    draws as the numpy energy's, with an off-centre mass and support too."""
+    from predictors.formats.trial import load_trial
+    from predictors.rollout import rollout_most_likely, rollout_samples
+
+    trial = load_trial(short_set / "trial_0001")
+    config = load_physics_config().replace(com_offset=(0.004, 0.001, -0.01), support_rim=0.3)
+    expert = PhysicsExpert(trial.mesh, trial.finger, config=config, n_particles=96)
+    _, qs = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger, rng=None)
+    drawn = [rollout_samples(expert, trial.T_world_object_initial, trial.T_world_finger, qs, samples=3,
+                             rng=np.random.default_rng(5), compiled=compiled) for compiled in (False, True)]
+    np.testing.assert_allclose(drawn[0], drawn[1], atol=1e-9)

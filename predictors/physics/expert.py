@@ -330,6 +330,14 @@ class PhysicsExpert:
 
     # -- the most likely motion (eq. 12) --------------------------------------------------------------
 
+    def local_solver(self):
+        """The deterministic solver (predictors/physics/solver.py), made on first use."""
+        if self._local is None:
+            from predictors.physics.solver import LocalSolver
+
+            self._local = LocalSolver(self)
+        return self._local
+
     def search_window(self, T_world_finger: np.ndarray | None, T_world_finger_next: np.ndarray | None
                       ) -> np.ndarray:
         """Half-widths of the DE search box about the previous motion, array, shape (6,)."""
@@ -362,11 +370,7 @@ class PhysicsExpert:
             array, shape (6,).
         """
         if self.config.solver == "local":  # deterministic: rng unused (predictors/physics/solver.py)
-            if self._local is None:
-                from predictors.physics.solver import LocalSolver
-
-                self._local = LocalSolver(self)
-            return self._local.minimise(T_world_object, T_world_object_prev, T_world_finger_next, q_start=q_start,
+            return self.local_solver().minimise(T_world_object, T_world_object_prev, T_world_finger_next, q_start=q_start,
                                         T_world_finger=T_world_finger, window_scale=window_scale)[0]
         if rng is None:
             raise ValueError("solver: de needs a random generator")

@@ -189,7 +189,7 @@ def trial_samples(config: PhysicsConfig, ft: FitTrial, p_object_particles: np.nd
     expert = PhysicsExpert(trial.mesh, trial.finger, config=config, p_object_particles=p_object_particles)
     T, qs = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger, rng=None)
     drawn = rollout_samples(expert, trial.T_world_object_initial, trial.T_world_finger, qs, samples=samples,
-                            rng=np.random.default_rng(list(seed)))
+                            rng=np.random.default_rng(list(seed)), compiled=True)
     return drawn[:, -1, :2, 3]
 
 

@@ -85,28 +85,62 @@ class LocalSolver:
             if self._last is not None and self._last[0] == key:
                 self.reused += 1
                 return self._last[1].copy(), self._last[2]
-        R_now = T[:3, :3]
-        D = ex._p_object_offsets @ R_now.T  # offsets from the centroid, world orientation
-        c = ex.centroid(T)
-        friction = T_world_finger is not None and ex.config.C_ff > 0 and len(near_finger) > 0
         step = np.zeros(3) if T_world_finger is None else T_f_next[:3, 3] - np.asarray(T_world_finger, float)[:3, 3]
         starts = [np.zeros(6), q_start]
         if len(near_finger) and np.any(step):
             starts.append(np.concatenate([step, np.zeros(3)]))
-        W_ground, m_com = ex.support(T, ground)
         x = np.empty(6)
         E, n = kernels.solve(np.array(starts), q_start - half, q_start + half, self._scale, self._smoothing,
-                             ex.config.local.iterations, ex.config.local.tie, np.ascontiguousarray(D[ground]),
-                             np.ascontiguousarray(D[near_finger]) if len(near_finger) else self._no_particles,
-                             c, c - ex.centroid(T_prev), T_prev[:3, :3] @ R_now.T,
-                             R_now @ ex._second_moment @ R_now.T, np.ascontiguousarray(T_f_next[:3, :3]),
-                             np.ascontiguousarray(T_f_next[:3, 3]), step, self._constants[friction], W_ground,
-                             m_com, x)
+                             ex.config.local.iterations, ex.config.local.tie,
+                             *self._step_data(T, T_prev, T_f_next, T_world_finger, ground, near_finger), x)
         self.evaluations += n
         self.solves += 1
         if key is not None:
             self._last = (key, x.copy(), float(E))
         return x, float(E)
+
+    def _step_data(self, T: np.ndarray, T_prev: np.ndarray, T_f_next: np.ndarray, T_world_finger: np.ndarray | None,
+                   ground: np.ndarray, near_finger: np.ndarray) -> tuple:
+        """The kernels' arguments of one step from D_ground to m_com (predictors.physics.kernels.evaluate)."""
+        ex = self.expert
+        R_now = T[:3, :3]
+        D = ex._p_object_offsets @ R_now.T  # offsets from the centroid, world orientation
+        c = ex.centroid(T)
+        friction = T_world_finger is not None and ex.config.C_ff > 0 and len(near_finger) > 0
+        step = np.zeros(3) if T_world_finger is None else T_f_next[:3, 3] - np.asarray(T_world_finger, float)[:3, 3]
+        W_ground, m_com = ex.support(T, ground)
+        return (np.ascontiguousarray(D[ground]),
+                np.ascontiguousarray(D[near_finger]) if len(near_finger) else self._no_particles,
+                c, c - ex.centroid(T_prev), T_prev[:3, :3] @ R_now.T, R_now @ ex._second_moment @ R_now.T,
+                np.ascontiguousarray(T_f_next[:3, :3]), np.ascontiguousarray(T_f_next[:3, 3]), step,
+                self._constants[friction], W_ground, m_com)
+
+    def energies(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray, T_world_finger_next: np.ndarray,
+                 q: np.ndarray, *, T_world_finger: np.ndarray | None = None) -> np.ndarray:
+        """The exact E(q) (eq. 13) of each pose's candidates, compiled: :meth:`PhysicsExpert.energy` to rounding
+        (about 1e-10 relative), several times faster for a few poses of many candidates.
+
+        Args:
+            T_world_object: array, shape (K, 4, 4), the poses now.
+            T_world_object_prev: array, shape (K, 4, 4), one step ago.
+            T_world_finger_next: array, shape (4, 4), the finger at t+1.
+            q: array, shape (K, M, 6), each pose's candidates.
+            T_world_finger: array, shape (4, 4), the finger at t (friction with the finger), or None.
+
+        Returns:
+            array, shape (K, M).
+        """
+        ex = self.expert
+        T_f_next = np.asarray(T_world_finger_next, dtype=float)
+        out = np.empty(q.shape[:2])
+        for k in range(len(q)):
+            T = np.asarray(T_world_object[k], dtype=float)
+            Q = np.ascontiguousarray(q[k], dtype=float)
+            reach = float(np.max(np.linalg.norm(Q[:, :3], axis=1) + ex.radius * np.linalg.norm(Q[:, 3:], axis=1)))
+            ground, near_finger = ex.relevant_particles(T, T_f_next, reach=reach + 1e-4)
+            out[k] = kernels.energies(Q, *self._step_data(T, np.asarray(T_world_object_prev[k], dtype=float), T_f_next,
+                                                          T_world_finger, ground, near_finger))
+        return out
 
     def _reach(self, q_start: np.ndarray, half: np.ndarray) -> float:
         """How far a motion in the box q_start ± half can move any particle, metres."""

@@ -22,6 +22,7 @@ from predictors.experts import environment_conditions, global_conditions, local_
 from predictors.formats.trial import FingerGeometry, Trial
 from predictors.kde import ConditionalMotionKDE
 from predictors.physics import PhysicsExpert, load_physics_config
+from predictors.physics.config import check_fitted_object
 from predictors.poe.model import PoEModel, PoESettings, contact_radius, object_patches
 from predictors.predictor import Prediction
 from predictors.sampling import logsumexp
@@ -227,6 +228,7 @@ class PoEPredictor:
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
         physics = None
         if self.with_physics:
+            check_fitted_object(self.physics_config, trial.meta["object"].get("name", ""), trial.path / "meta.json")
             physics = PhysicsExpert(trial.mesh, trial.finger, config=self.physics_config, rng=rng,
                                     n_particles=self.settings.n_particles)
         T = self.rollout(trial, rng=rng, physics=physics)

@@ -1,0 +1,144 @@
+"""Fitted physics on our own worlds (docs/physics.md, "Fitting the constants"): fit on 20 trials per object
+and world, evaluate on the README's 30-trial real-world seed-100 sets, side by side with the shipped
+constants and the engine; the fitted centre of mass against configs/worlds/real.yaml (which the fit never
+reads); the samples' 90 % coverage of the true final position with the fitted and the shipped kT.
+
+Usage:  python bench/fit.py --out DIR [--objects box cylinder polyflap tallbox] [--coverage box] [--samples 16]
+
+Records DIR/train_{real,virtual}_OBJECT (seed 500, 20 trials) and DIR/eval_real_OBJECT (seed 100, 30
+trials) with `pushtrack record --no-video` unless there, fits DIR/fitted_WORLD_OBJECT.yaml with `pushtrack
+fit` unless there (the budget below), and runs `pushtrack evaluate --json` for each predictor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+OBJECTS = ("box", "cylinder", "polyflap", "tallbox")
+
+
+def run(cmd: list[str]) -> None:
+    print("$ pushtrack " + " ".join(cmd), file=sys.stderr, flush=True)
+    subprocess.run([sys.executable, "-m", "pushtrack.cli", *cmd], check=True, stdout=subprocess.DEVNULL)
+
+
+def evaluate(out: Path, trials: Path, name: str, predictor: str, config: Path | None) -> dict:
+    report = out / f"eval_{name}.json"
+    if not report.exists():
+        run(["evaluate", str(trials), "--predictor", predictor, "--json", str(report), "--quiet", "--seed", "0",
+             "--jobs", "1"] + (["--physics-config", str(config)] if config else []))
+    return json.loads(report.read_text())
+
+
+def coverage(trials: Path, config_path: Path | None, *, samples: int, seed: int) -> dict:
+    """How often the true final position lies in the samples' central 90 % disc (predictors.physics.fit)."""
+    from predictors.formats.trial import trial_dirs
+    from predictors.physics import load_physics_config
+    from predictors.physics.fit import central_region, load_fit_trials, trial_samples
+    from predictors.physics.particles import object_particles
+
+    config = load_physics_config(config_path)
+    fts = [t for t in load_fit_trials(trial_dirs(trials)) if t.moved]
+    particles = object_particles(fts[0].trial.mesh, config.n_particles, surface_fraction=config.surface_fraction,
+                                 placement="even", rng=None)
+    inside, ratio, radius = [], [], []
+    start = time.process_time()
+    for i, ft in enumerate(fts):
+        final = trial_samples(config, ft, particles, samples, (seed, i))
+        centre, r = central_region(final)
+        d = float(np.linalg.norm(ft.T_world_object_known[-1, :2, 3] - centre))
+        inside.append(d <= r)
+        ratio.append(d / max(r, 1e-9))
+        radius.append(r)
+    return {"coverage": float(np.mean(inside)), "trials": len(fts), "median_radius_mm": 1000 * float(np.median(radius)),
+            "median_ratio": float(np.median(ratio)), "kT": config.kT, "cpu_s": time.process_time() - start}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--objects", nargs="+", default=list(OBJECTS))
+    parser.add_argument("--train-trials", type=int, default=20)
+    parser.add_argument("--eval-trials", type=int, default=30)
+    parser.add_argument("--evaluations", type=int, default=60, help="pushtrack fit --evaluations")
+    parser.add_argument("--fit-samples", type=int, default=16, help="pushtrack fit --samples")
+    parser.add_argument("--kt-trials", type=int, default=10)
+    parser.add_argument("--kt-passes", type=int, default=2)
+    parser.add_argument("--coverage", nargs="*", default=["box"], help="objects whose coverage is measured")
+    parser.add_argument("--samples", type=int, default=16, help="trajectories per trial for the coverage")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for obj in args.objects:
+        for world, seed, n, prefix in (("real", 500, args.train_trials, "train_real"),
+                                       ("virtual", 500, args.train_trials, "train_virtual"),
+                                       ("real", 100, args.eval_trials, "eval_real")):
+            if not (out / f"{prefix}_{obj}").is_dir():
+                run(["record", str(out / f"{prefix}_{obj}"), "--object", obj, "--world", world, "--trials", str(n),
+                     "--seed", str(seed), "--no-video", "--jobs", "1"])
+        for world in ("real", "virtual"):
+            fitted = out / f"fitted_{world}_{obj}.yaml"
+            if not fitted.exists():
+                run(["fit", str(out / f"train_{world}_{obj}"), "--out", str(fitted), "--evaluations",
+                     str(args.evaluations), "--samples", str(args.fit_samples), "--kt-trials", str(args.kt_trials),
+                     "--kt-passes", str(args.kt_passes), "--jobs", "2", "--seed", "0"])
+        trials = out / f"eval_real_{obj}"
+        rows[obj] = {
+            "shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None),
+            "real+fitted": evaluate(out, trials, f"{obj}_real_fitted", "physics", out / f"fitted_real_{obj}.yaml"),
+            "virtual+fitted": evaluate(out, trials, f"{obj}_virtual_fitted", "physics",
+                                       out / f"fitted_virtual_{obj}.yaml"),
+            "engine": evaluate(out, trials, f"{obj}_engine", "engine", None),
+        }
+    fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
+    names = ("shipped", "real+fitted", "virtual+fitted", "engine")
+    print(f"Real-world check trials (seed 100, {args.eval_trials} per object); physics fitted on {args.train_trials}"
+          " trials per object (seed 500) of the real or the virtual world; E_av / E_f (lower is better)\n")
+    print("| object | " + " | ".join(names) + " | real+fitted vs shipped (E_av, E_f) | scored |")
+    print("| --- | " + " | ".join("---:" for _ in names) + " | ---: | ---: |")
+    for obj, r in rows.items():
+        cells = " | ".join(f"{fmt(r[n]['E_av'])} / {fmt(r[n]['E_f'])}" for n in names)
+        gain = " / ".join(f"{100 * (r['real+fitted'][k] / r['shipped'][k] - 1):+.0f} %" for k in ("E_av", "E_f"))
+        print(f"| {obj} | {cells} | {gain} | {r['shipped']['n_scored']}/{r['shipped']['n_trials']} |")
+
+    import yaml
+
+    real = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "worlds" / "real.yaml").read_text())
+    print("\nFitted constants and centre of mass (mm from the volume centroid; 'true': configs/worlds/real.yaml, never"
+          " read by the fit)\n")
+    print("| object | world | C_f | C_ff | C_a | support_rim | kT | centre of mass | true | distance (xy) | objective |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | --- |")
+    for obj in rows:
+        for world in ("real", "virtual"):
+            f = yaml.safe_load((out / f"fitted_{world}_{obj}.yaml").read_text())
+            com = np.array(f["com_offset"])
+            true = np.array(real["com_offsets"][obj]) if world == "real" else np.zeros(3)
+            d = np.linalg.norm(com - true) * 1000
+            dxy = np.linalg.norm((com - true)[:2]) * 1000
+            print(f"| {obj} | {world} | {f['C_f']:.2f} | {f['C_ff']:.2f} | {f['C_a']:.2f} | {f['support_rim']:.2f} |"
+                  f" {f['kT']:.4g} | [{', '.join(f'{v * 1000:.1f}' for v in com)}] |"
+                  f" [{', '.join(f'{v * 1000:.1f}' for v in true)}] | {d:.1f} ({dxy:.1f}) |"
+                  f" {f['fitted']['start_value']:.3f} -> {f['fitted']['value']:.3f} |")
+    if args.coverage:
+        print(f"\nCoverage of the true final position by the samples' central 90 % disc ({args.samples} samples per"
+              " trial, seed 0; the disc about their median holding ceil(0.9 K) of them)\n")
+        print("| object | constants | kT | coverage | trials | median radius (mm) | median distance / radius | CPU s |")
+        print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+        for obj in args.coverage:
+            for name, config in (("shipped", None), ("real+fitted", out / f"fitted_real_{obj}.yaml")):
+                c = coverage(out / f"eval_real_{obj}", config, samples=args.samples, seed=0)
+                print(f"| {obj} | {name} | {c['kT']:.4g} | {c['coverage']:.2f} | {c['trials']} |"
+                      f" {c['median_radius_mm']:.1f} | {c['median_ratio']:.2f} | {c['cpu_s']:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
