@@ -297,7 +297,7 @@ class FitResult:
     kT_trials: int = 0
 
 
-def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 150, samples: int = 16,
+def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, samples: int = 16,
         kT_trials: int = 20, kT_passes: int = 3, seed: int = 0, jobs: int = 1,
         log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).

@@ -20,8 +20,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--out", required=True, metavar="FITTED.yaml", help="the fitted physics configuration")
     p.add_argument("--physics-config", default=None, metavar="YAML",
                    help="where to start and the constants not fitted (default: configs/predictors/physics.yaml)")
-    p.add_argument("--evaluations", type=int, default=150, metavar="N",
-                   help="objective evaluations of the first stage at most (default: 150)")
+    p.add_argument("--evaluations", type=int, default=100, metavar="N",
+                   help="objective evaluations of the first stage at most (default: 100)")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
