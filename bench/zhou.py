@@ -120,6 +120,42 @@ def predict_push(columns: dict[str, Callable[[], object]], trial_data, seed: lis
     return out
 
 
+class FittedPerFile:
+    """``--fit``'s column: physics with the constants fitted on the training pushes of the push's own file
+    (meta.json ``source.file``)."""
+
+    name = "fitted"
+
+    def __init__(self, configs: dict) -> None:
+        from predictors.rollout import PhysicsPredictor
+
+        self.predictors = {f: PhysicsPredictor(config=c) for f, c in configs.items()}
+
+    def predict(self, trial, *, rng: np.random.Generator, samples: int = 0):
+        return self.predictors[trial.meta["source"]["file"]].predict(trial, rng=rng, samples=samples)
+
+
+def coverage_push(configs: dict, trial_data, seed: list[int], samples: int) -> dict[str, tuple[float, float]]:
+    """A piece of ``--coverage K``: K trajectories of one push per configuration (a PhysicsConfig, or one per
+    file as :class:`FittedPerFile` takes them): name -> (the true final position's distance from the samples'
+    median, the central 90 % disc's radius), metres (predictors.physics.fit.central_region)."""
+    from predictors.physics.fit import central_region, load_fit_trials, trial_samples
+    from predictors.physics.particles import object_particles
+    from predictors.sweep import unpacked
+
+    out = {}
+    with unpacked(trial_data) as path:
+        [ft] = load_fit_trials([path], require_motion=False)
+        for name, config in configs.items():
+            if isinstance(config, dict):
+                config = config[ft.trial.meta["source"]["file"]]
+            particles = object_particles(ft.trial.mesh, config.n_particles, surface_fraction=config.surface_fraction,
+                                         placement="even", rng=None)
+            centre, radius = central_region(trial_samples(config, ft, particles, samples, seed))
+            out[name] = (float(np.linalg.norm(ft.T_world_object_known[-1, :2, 3] - centre)), radius)
+    return out
+
+
 def _turn(T_from: np.ndarray, T_to: np.ndarray) -> float:
     from predictors.se3 import turn_about_vertical
 
@@ -153,6 +189,19 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, metavar="DIR", help="import into DIR/<log name>/ (default: a temporary directory)")
     parser.add_argument("--save", default=None, metavar="R.json", help="also write every push's predictions and errors")
+    parser.add_argument("--fit", action="store_true",
+                        help="per file: fit physics (pushtrack fit) on every fifth push, the first, the sixth, ..."
+                             " (after --limit), add a 'fitted physics' column and score every column on the"
+                             " other pushes only; the fitted files go to DIR/fitted_<log name>.yaml")
+    parser.add_argument("--fit-evaluations", type=int, default=100, metavar="N", help="pushtrack fit --evaluations")
+    parser.add_argument("--fit-samples", type=int, default=16, metavar="K", help="pushtrack fit --samples")
+    parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
+    parser.add_argument("--fit-kt-passes", type=int, default=3, metavar="N", help="pushtrack fit --kt-passes")
+    parser.add_argument("--fit-jobs", type=int, default=1, metavar="N", help="pushtrack fit --jobs (default: 1)")
+    parser.add_argument("--coverage", type=int, default=0, metavar="K",
+                        help="with --fit: also draw K trajectories of each scored push with the shipped and the"
+                             " fitted constants and report how often the samples' central 90 %% disc holds the"
+                             " true final position")
     args = parser.parse_args()
 
     from predictors.formats.trial import load_trial
@@ -180,14 +229,42 @@ def main() -> None:
             paths = import_zhou(log, root / f.stem, penetration=args.penetration)
             logs.append(log)
             sets.append(paths[: args.limit] if args.limit else paths)
+        fitted = {}
+        if args.fit:  # every fifth push trains, the others score (the issue's fixed 20 %)
+            from predictors.io import atomic_write_text, config_path, read_yaml_mapping
+            from predictors.physics import load_physics_config
+            from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
+
+            shipped = config_path("predictors", "physics.yaml")
+            base, base_raw = load_physics_config(shipped), read_yaml_mapping(shipped, what="physics configuration")
+            for fi, (f, paths) in enumerate(zip(files, sets)):
+                train = paths[0::5]
+                trials = load_fit_trials(train)
+                print(f"bench/zhou: fitting physics on {len(train)} pushes of {f.name}", file=sys.stderr, flush=True)
+                result = fit(trials, base, evaluations=args.fit_evaluations, samples=args.fit_samples,
+                             kT_trials=args.fit_kt_trials, kT_passes=args.fit_kt_passes, seed=args.seed,
+                             jobs=args.fit_jobs)
+                atomic_write_text(root / f"fitted_{f.stem}.yaml", fitted_yaml(
+                    base_raw, result, object_name=object_name(trials[0].trial), sets=[str(p) for p in train],
+                    trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(shipped)))
+                fitted[f.name] = result.config
+                sets[fi] = [p for k, p in enumerate(paths) if k % 5]
+            columns["fitted"] = ("fitted physics", functools.partial(FittedPerFile, fitted))
         makers = {name: make for name, (_, make) in columns.items()}
         tasks = [(str(p), [args.seed, fi, i]) for fi, paths in enumerate(sets) for i, p in enumerate(paths)]
-        bar = Progress(len(tasks), "bench/zhou")
+        bar = Progress(len(tasks) * (2 if args.fit and args.coverage > 0 else 1), "bench/zhou")
         with Sweep(jobs=None if args.scheduler else args.jobs, scheduler=args.scheduler) as sweep:
             shared = sweep.share(makers)
             pieces = [Piece(f"bench/zhou {path}", predict_push, (shared, pack_directory(path), seed))
                       for path, seed in tasks]
             results = sweep.run(pieces, on_done=lambda i, piece, result: bar.advance())
+            covered = None
+            if args.fit and args.coverage > 0:
+                configs = {"physics": base, "fitted": fitted}
+                pieces = [Piece(f"bench/zhou coverage {path}", coverage_push,
+                                (sweep.share(configs), pack_directory(path), seed, args.coverage))
+                          for path, seed in tasks]
+                covered = sweep.run(pieces, on_done=lambda i, piece, result: bar.advance())
         bar.close()
         # per column and file: (position error, yaw error, E_f or None, CPU seconds, |turn|) of each push
         scores: dict[str, list[list[tuple]]] = {name: [[] for _ in sets] for name in columns}
@@ -275,10 +352,48 @@ def main() -> None:
                       if "avg_diff_disp" in s and "avg_diff_angle" in s else "-")
             log_static = (f"{1000 * s['avg_disp_change_norm_gt']:.2f} / {deg * s['avg_angle_change_gt']:.2f}"
                           if "avg_disp_change_norm_gt" in s and "avg_angle_change_gt" in s else "-")
-            whole = args.limit is None or args.limit >= len(log)
+            whole = (args.limit is None or args.limit >= len(log)) and not args.fit
             ours_ls = cell(scores["limit_surface"][fi]) if "limit_surface" in columns and whole else "-"
             ours_static = cell(scores["static"][fi]) if "static" in columns and whole else "-"
             print(f"| {f.stem.replace('_quadratic_v10', '')} | {log_ls} | {ours_ls} | {log_static} | {ours_static} |")
+    if "fitted" in columns and "limit_surface" in columns:
+        rows = []
+        for fi in range(len(files)):
+            fit_p, fit_y = np.mean([r[:2] for r in scores["fitted"][fi]], axis=0)
+            ls_p, ls_y = np.mean([r[:2] for r in scores["limit_surface"][fi]], axis=0)
+            rows.append((fit_p <= ls_p and fit_y <= ls_y, fit_p / ls_p, fit_y / ls_y))
+        means = {name: np.mean([np.mean([r[:2] for r in scores[name][fi]], axis=0) for fi in range(len(files))],
+                               axis=0) for name in ("fitted", "limit_surface")}
+        print(f"\nFitted physics (each file's every fifth push) against the log's limit surface on the other pushes:"
+              f" at or below it in both position and yaw on {sum(r[0] for r in rows)} of {len(files)} files;"
+              f" mean over the files' means {1000 * means['fitted'][0]:.2f} mm / {deg * means['fitted'][1]:.2f} deg"
+              f" against {1000 * means['limit_surface'][0]:.2f} mm / {deg * means['limit_surface'][1]:.2f} deg"
+              f" (ratios {means['fitted'][0] / means['limit_surface'][0]:.2f} / "
+              f"{means['fitted'][1] / means['limit_surface'][1]:.2f}); per file, fitted / limit surface:"
+              " " + ", ".join(f"{f.stem.replace('_quadratic_v10', '')} {p:.2f} / {y:.2f}"
+                              for f, (_, p, y) in zip(files, rows)))
+    if fitted:
+        print("\nFitted constants per file (centre of mass: mm from the footprint's volume centroid):\n")
+        print("| file | C_f | C_ff | C_a | support_rim | centre of mass | kT |")
+        print("| --- | ---: | ---: | ---: | ---: | --- | ---: |")
+        for f in files:
+            c = fitted[f.name]
+            print(f"| {f.stem.replace('_quadratic_v10', '')} | {c.C_f:.2f} | {c.C_ff:.2f} | {c.C_a:.2f} |"
+                  f" {c.support_rim:.2f} | [{', '.join(f'{1000 * v:.1f}' for v in c.com_offset)}] | {c.kT:.4g} |")
+    if covered is not None:
+        print(f"\nCoverage: how often the true final position lies in the samples' central 90 % disc ({args.coverage}"
+              " trajectories per push; the disc about their median holding ceil(0.9 K) of them), and the median"
+              " disc radius (mm):\n")
+        print("| file | pushes | shipped kT | fitted kT |")
+        print("| --- | ---: | ---: | ---: |")
+        by_file = [[c for (path, (_, fj, _)), c in zip(tasks, covered) if fj == fi] for fi in range(len(files))]
+        for f, rows in list(zip([f.stem.replace('_quadratic_v10', '') for f in files], by_file)) + [
+                ("**all**", [c for rows in by_file for c in rows])]:
+            cells = []
+            for name in ("physics", "fitted"):
+                inside = np.mean([d <= r for d, r in (c[name] for c in rows)])
+                cells.append(f"{inside:.2f} ({1000 * np.median([c[name][1] for c in rows]):.1f})")
+            print(f"| {f} | {len(rows)} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -124,16 +124,9 @@ def object_name(trial: Trial) -> str:
     return str(name) if name else str(trial.meta["object"]["mesh"])
 
 
-def known_ground_truth(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
-    """The steps whose pose the trial knows and those poses (every step for our own recordings)."""
-    if hasattr(trial, "known_ground_truth"):
-        return trial.known_ground_truth()
-    T = trial.ground_truth()
-    return np.arange(len(T)), T
-
-
-def load_fit_trials(paths: Sequence[Path]) -> list[FitTrial]:
-    """Read the training trials and check them: ground truth present, one object, at least one moved.
+def load_fit_trials(paths: Sequence[Path], *, require_motion: bool = True) -> list[FitTrial]:
+    """Read the training trials and check them: ground truth present, one object, at least one moved (unless
+    not ``require_motion``).
 
     Raises:
         BadInput: a trial without object.txt, trials of different objects, or none that moved.
@@ -151,7 +144,7 @@ def load_fit_trials(paths: Sequence[Path]) -> list[FitTrial]:
         elif name != first[0]:
             raise BadInput(trial.path / "meta.json", f"is a push of {name!r}, {first[1]} of {first[0]!r}: fit one"
                                                      " object at a time (its centre of mass and support are its own)")
-        steps, T = known_ground_truth(trial)
+        steps, T = trial.known_ground_truth()
         if name not in points:
             points[name] = metric_points(trial.mesh)
         p = points[name]
@@ -161,7 +154,7 @@ def load_fit_trials(paths: Sequence[Path]) -> list[FitTrial]:
                             complete=complete, moved=bool((R[1:] >= MIN_RANGE).any()), p_object_metric=p))
     if not out:
         raise BadInput("SET", "no trials given")
-    if not any(t.moved for t in out):
+    if require_motion and not any(t.moved for t in out):
         where = paths[0].parent if len(paths) > 1 else paths[0]
         raise BadInput(where, f"none of its {len(out)} trials moves the object {MIN_RANGE * 1000:.0f} mm:"
                               " nothing to fit")
