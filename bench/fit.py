@@ -3,7 +3,8 @@ and world, evaluate on the README's 30-trial real-world seed-100 sets, side by s
 constants and the engine; the fitted centre of mass against configs/worlds/real.yaml (which the fit never
 reads); the samples' 90 % coverage of the true final position with the fitted and the shipped kT.
 
-Usage:  python bench/fit.py --out DIR [--objects box cylinder polyflap tallbox] [--coverage box] [--samples 16]
+Usage:  python bench/fit.py --out DIR [--objects box cylinder polyflap tallbox] [--worlds real virtual]
+                         [--coverage box] [--samples 16] [--jobs 2] [--evaluations 60] ...
 
 Records DIR/train_{real,virtual}_OBJECT (seed 500, 20 trials) and DIR/eval_real_OBJECT (seed 100, 30
 trials) with `pushtrack record --no-video` unless there, fits DIR/fitted_WORLD_OBJECT.yaml with `pushtrack
@@ -30,36 +31,36 @@ def run(cmd: list[str]) -> None:
     subprocess.run([sys.executable, "-m", "pushtrack.cli", *cmd], check=True, stdout=subprocess.DEVNULL)
 
 
-def evaluate(out: Path, trials: Path, name: str, predictor: str, config: Path | None) -> dict:
+def evaluate(out: Path, trials: Path, name: str, predictor: str, config: Path | None, jobs: int) -> dict:
     report = out / f"eval_{name}.json"
     if not report.exists():
         run(["evaluate", str(trials), "--predictor", predictor, "--json", str(report), "--quiet", "--seed", "0",
-             "--jobs", "1"] + (["--physics-config", str(config)] if config else []))
+             "--jobs", str(jobs)] + (["--physics-config", str(config)] if config else []))
     return json.loads(report.read_text())
 
 
-def coverage(trials: Path, config_path: Path | None, *, samples: int, seed: int) -> dict:
+def coverage(trials: Path, config_path: Path | None, *, samples: int, seed: int, jobs: int) -> dict:
     """How often the true final position lies in the samples' central 90 % disc (predictors.physics.fit)."""
     from predictors.formats.trial import trial_dirs
     from predictors.physics import load_physics_config
-    from predictors.physics.fit import central_region, load_fit_trials, trial_samples
-    from predictors.physics.particles import object_particles
+    from predictors.physics.fit import Rollouts, _samples_task, central_region, load_fit_trials
 
     config = load_physics_config(config_path)
-    fts = [t for t in load_fit_trials(trial_dirs(trials)) if t.moved]
-    particles = object_particles(fts[0].trial.mesh, config.n_particles, surface_fraction=config.surface_fraction,
-                                 placement="even", rng=None)
+    fts = load_fit_trials(trial_dirs(trials))
+    moved = [i for i, t in enumerate(fts) if t.moved]
+    start = time.perf_counter()
+    with Rollouts(fts, jobs=jobs) as pool:
+        finals = pool.map(_samples_task, [(i, config, samples, (seed, i)) for i in moved])
     inside, ratio, radius = [], [], []
-    start = time.process_time()
-    for i, ft in enumerate(fts):
-        final = trial_samples(config, ft, particles, samples, (seed, i))
+    for i, final in zip(moved, finals):
         centre, r = central_region(final)
-        d = float(np.linalg.norm(ft.T_world_object_known[-1, :2, 3] - centre))
+        d = float(np.linalg.norm(fts[i].T_world_object_known[-1, :2, 3] - centre))
         inside.append(d <= r)
         ratio.append(d / max(r, 1e-9))
         radius.append(r)
-    return {"coverage": float(np.mean(inside)), "trials": len(fts), "median_radius_mm": 1000 * float(np.median(radius)),
-            "median_ratio": float(np.median(ratio)), "kT": config.kT, "cpu_s": time.process_time() - start}
+    return {"coverage": float(np.mean(inside)), "trials": len(moved),
+            "median_radius_mm": 1000 * float(np.median(radius)),
+            "median_ratio": float(np.median(ratio)), "kT": config.kT, "wall_s": time.perf_counter() - start}
 
 
 def main() -> None:
@@ -74,33 +75,34 @@ def main() -> None:
     parser.add_argument("--kt-passes", type=int, default=2)
     parser.add_argument("--coverage", nargs="*", default=["box"], help="objects whose coverage is measured")
     parser.add_argument("--samples", type=int, default=16, help="trajectories per trial for the coverage")
+    parser.add_argument("--worlds", nargs="+", default=["real", "virtual"], help="the fits' training worlds")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes of each fit and evaluation")
+    parser.add_argument("--no-engine", action="store_true", help="leave the engine's column out")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = {}
     for obj in args.objects:
-        for world, seed, n, prefix in (("real", 500, args.train_trials, "train_real"),
-                                       ("virtual", 500, args.train_trials, "train_virtual"),
-                                       ("real", 100, args.eval_trials, "eval_real")):
+        for world, seed, n, prefix in [(w, 500, args.train_trials, f"train_{w}") for w in args.worlds] + [
+                ("real", 100, args.eval_trials, "eval_real")]:
             if not (out / f"{prefix}_{obj}").is_dir():
                 run(["record", str(out / f"{prefix}_{obj}"), "--object", obj, "--world", world, "--trials", str(n),
                      "--seed", str(seed), "--no-video", "--jobs", "1"])
-        for world in ("real", "virtual"):
+        for world in args.worlds:
             fitted = out / f"fitted_{world}_{obj}.yaml"
             if not fitted.exists():
                 run(["fit", str(out / f"train_{world}_{obj}"), "--out", str(fitted), "--evaluations",
                      str(args.evaluations), "--samples", str(args.fit_samples), "--kt-trials", str(args.kt_trials),
-                     "--kt-passes", str(args.kt_passes), "--jobs", "2", "--seed", "0"])
+                     "--kt-passes", str(args.kt_passes), "--jobs", str(args.jobs), "--seed", "0"])
         trials = out / f"eval_real_{obj}"
-        rows[obj] = {
-            "shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None),
-            "real+fitted": evaluate(out, trials, f"{obj}_real_fitted", "physics", out / f"fitted_real_{obj}.yaml"),
-            "virtual+fitted": evaluate(out, trials, f"{obj}_virtual_fitted", "physics",
-                                       out / f"fitted_virtual_{obj}.yaml"),
-            "engine": evaluate(out, trials, f"{obj}_engine", "engine", None),
-        }
+        rows[obj] = {"shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None, args.jobs)}
+        for world in args.worlds:
+            rows[obj][f"{world}+fitted"] = evaluate(out, trials, f"{obj}_{world}_fitted", "physics",
+                                                    out / f"fitted_{world}_{obj}.yaml", args.jobs)
+        if not args.no_engine:
+            rows[obj]["engine"] = evaluate(out, trials, f"{obj}_engine", "engine", None, args.jobs)
     fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
-    names = ("shipped", "real+fitted", "virtual+fitted", "engine")
+    names = ("shipped", *(f"{w}+fitted" for w in args.worlds), *(() if args.no_engine else ("engine",)))
     print(f"Real-world check trials (seed 100, {args.eval_trials} per object); physics fitted on {args.train_trials}"
           " trials per object (seed 500) of the real or the virtual world; E_av / E_f (lower is better)\n")
     print("| object | " + " | ".join(names) + " | real+fitted vs shipped (E_av, E_f) | scored |")
@@ -115,10 +117,11 @@ def main() -> None:
     real = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "worlds" / "real.yaml").read_text())
     print("\nFitted constants and centre of mass (mm from the volume centroid; 'true': configs/worlds/real.yaml, never"
           " read by the fit)\n")
-    print("| object | world | C_f | C_ff | C_a | support_rim | kT | centre of mass | true | distance (xy) | objective |")
+    print("| object | world | C_f | C_ff | C_a | support_rim | kT | centre of mass | true | distance (xy) |"
+          " objective |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | --- |")
     for obj in rows:
-        for world in ("real", "virtual"):
+        for world in args.worlds:
             f = yaml.safe_load((out / f"fitted_{world}_{obj}.yaml").read_text())
             com = np.array(f["com_offset"])
             true = np.array(real["com_offsets"][obj]) if world == "real" else np.zeros(3)
@@ -131,13 +134,14 @@ def main() -> None:
     if args.coverage:
         print(f"\nCoverage of the true final position by the samples' central 90 % disc ({args.samples} samples per"
               " trial, seed 0; the disc about their median holding ceil(0.9 K) of them)\n")
-        print("| object | constants | kT | coverage | trials | median radius (mm) | median distance / radius | CPU s |")
+        print("| object | constants | kT | coverage | trials | median radius (mm) | median distance / radius |"
+              " wall s |")
         print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
         for obj in args.coverage:
             for name, config in (("shipped", None), ("real+fitted", out / f"fitted_real_{obj}.yaml")):
-                c = coverage(out / f"eval_real_{obj}", config, samples=args.samples, seed=0)
+                c = coverage(out / f"eval_real_{obj}", config, samples=args.samples, seed=0, jobs=args.jobs)
                 print(f"| {obj} | {name} | {c['kT']:.4g} | {c['coverage']:.2f} | {c['trials']} |"
-                      f" {c['median_radius_mm']:.1f} | {c['median_ratio']:.2f} | {c['cpu_s']:.0f} |", flush=True)
+                      f" {c['median_radius_mm']:.1f} | {c['median_ratio']:.2f} | {c['wall_s']:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

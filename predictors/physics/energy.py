@@ -86,8 +86,8 @@ def support_weights(p_world: np.ndarray, p_world_com: np.ndarray | None, *, cont
     """Each particle's share of the table's support pressure: the fitted family of docs/physics.md.
 
     Over the particles now within ``contact_distance`` of the table (the contact patch), with horizontal
-    positions x_i: first a radial profile a_i = max(0, 1 + rim · (|x_i − x̄|² / mean |x − x̄|² − 1)) about the
-    patch's centroid x̄ (``rim`` > 0 presses the rim harder, < 0 the centre, 0 uniform); then, when the
+    positions x_i: first a radial profile a_i = max(0, 1 + rim · (|x_i − x̄|² / mean |x − x̄|² − 1)) about
+    the patch's centroid x̄ (``rim`` > 0 presses the rim harder, < 0 the centre, 0 uniform); then, when the
     centre of mass is given, a linear pressure field w_i = a_i · max(0, 1 + gᵀ (x_i − μ)) whose centre of
     pressure Σ w_i x_i / Σ w_i lies under the centre of mass (g = S⁻¹ (m − μ), μ and S the a-weighted mean
     and covariance of the patch): the moment balance of a resting rigid object. Exact unless the clipping at

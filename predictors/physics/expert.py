@@ -370,8 +370,9 @@ class PhysicsExpert:
             array, shape (6,).
         """
         if self.config.solver == "local":  # deterministic: rng unused (predictors/physics/solver.py)
-            return self.local_solver().minimise(T_world_object, T_world_object_prev, T_world_finger_next, q_start=q_start,
-                                        T_world_finger=T_world_finger, window_scale=window_scale)[0]
+            return self.local_solver().minimise(T_world_object, T_world_object_prev, T_world_finger_next,
+                                                q_start=q_start, T_world_finger=T_world_finger,
+                                                window_scale=window_scale)[0]
         if rng is None:
             raise ValueError("solver: de needs a random generator")
         q, _ = self._minimise(np.asarray(T_world_object, float), np.asarray(T_world_object_prev, float),
