@@ -13,6 +13,7 @@ import numpy as np
 
 from predictors.formats.trial import Trial
 from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
+from predictors.physics.config import check_fitted_object
 from predictors.predictor import Prediction
 from predictors.sampling import importance_resample, log_mixture, mixture_candidates
 
@@ -46,7 +47,8 @@ def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarra
 
 
 def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,
-                    q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator) -> np.ndarray:
+                    q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator,
+                    compiled: bool = False) -> np.ndarray:
     """K trajectories drawn from the Boltzmann density by per-step importance resampling.
 
     Args:
@@ -56,6 +58,8 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         q_most_likely: array, shape (T, 6), the most likely trajectory's motions (proposal centres).
         samples: K.
         rng: the random generator.
+        compiled: the energies by the compiled kernels (``solver: local``; the same to about 1e-10
+            relative, several times faster: ``pushtrack fit``'s kT) rather than numpy.
 
     Returns:
         array, shape (K, T+1, 4, 4).
@@ -75,7 +79,11 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         Q[:, 0] = q_most_likely[t]
         Q[:, 1] = q_own
         log_g = log_mixture(Q, centres, sigma, np.array([0.5, 0.5]))
-        log_p = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t])
+        if compiled:
+            log_p = -expert.local_solver().energies(T_now, T_prev, T_world_finger[t + 1], Q,
+                                                    T_world_finger=T_world_finger[t]) / expert.config.kT
+        else:
+            log_p = expert.log_density(T_now, T_prev, T_world_finger[t + 1], Q, T_world_finger=T_world_finger[t])
         q = importance_resample(Q, log_p, log_g, rng=rng)
         out[:, t + 1] = expert.apply_motion(T_now, q)
         q_own = q
@@ -97,6 +105,7 @@ class PhysicsPredictor:
         self.n_particles = n_particles
 
     def expert(self, trial: Trial, *, rng: np.random.Generator) -> PhysicsExpert:
+        check_fitted_object(self.config, trial.meta["object"].get("name", ""), trial.path / "meta.json")
         return PhysicsExpert(trial.mesh, trial.finger, config=self.config, rng=rng, n_particles=self.n_particles)
 
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
