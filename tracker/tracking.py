@@ -46,11 +46,42 @@ class Track:
         return np.where(self.informative, self.best_iou, 0.0)
 
 
+@dataclass
+class TrackStep:
+    """What :func:`track` hands to ``on_step`` after each frame: enough to draw the frame while the filter runs.
+
+    The arrays are the filter's own, valid during the call: copy what you keep.
+
+    Attributes:
+        k: the step (1..T).
+        T_world_object: array, shape (4, 4), the estimate (the weighted mean pose).
+        T_world_particles: array, shape (N, 4, 4), the particles before resampling (the estimate's).
+        weights: array, shape (N,), their normalised weights.
+        ess: the effective sample size after weighting.
+        informative: the frame carried information about the object.
+        confidence: the best particle's visible-pixel IoU where informative, else 0 (:meth:`Track.confidence`).
+        spread: metres, the particles' weighted RMS distance from the estimate.
+        object_mask: array, shape (H, W), bool, the pixels segmented as the object's, or None open-loop.
+        unknown: array, shape (H, W), bool, the pixels the arm and finger hide, or None open-loop.
+    """
+
+    k: int
+    T_world_object: np.ndarray
+    T_world_particles: np.ndarray
+    weights: np.ndarray
+    ess: float
+    informative: bool
+    confidence: float
+    spread: float
+    object_mask: np.ndarray | None = None
+    unknown: np.ndarray | None = None
+
+
 def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh: trimesh.Trimesh,
           finger: FingerGeometry, T_world_finger: np.ndarray, T_world_object_initial: np.ndarray,
           color: np.ndarray, motion: MotionModel, n_particles: int, rng: np.random.Generator,
           joints: np.ndarray | None = None, base_xyz: np.ndarray | None = None, sharpness: float | None = None,
-          log_particles: bool = False, on_step: Callable[[int], None] | None = None,
+          log_particles: bool = False, on_step: Callable[[TrackStep], None] | None = None,
           renderer: SilhouetteRenderer | None = None, settings: TrackingSettings | None = None) -> Track:
     """Run the particle filter over the frames (or open-loop when ``frames`` is None).
 
@@ -71,7 +102,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         sharpness: the likelihood's log-likelihood per unit IoU, instead of the settings'
             (``pushtrack track --sharpness``).
         log_particles: keep every step's particles.
-        on_step: called with the step index after each step.
+        on_step: called with each frame's :class:`TrackStep` once the frame is done (the live viewer's
+            hook; it runs on the filter's thread, between frames).
         renderer: draws the particles' silhouettes (default: :class:`SilhouetteRenderer`; the benchmark
             passes its pybullet baseline).
         settings: the filter's, the observation's and the crease term's settings (default:
@@ -115,7 +147,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     if log_particles:
         particles[0], weights[0] = pf.particles.T_world_object, pf.particles.weight
     for k in range(1, n):
-        log_likelihood = None
+        log_likelihood = observation = None
         if segmenter is not None:
             observation = segmenter.observe(frames[k], T_world_finger[k], None if joints is None else joints[k])
             if observation.informative:
@@ -129,7 +161,11 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
             # the particles before resampling, with their weights, are what the estimate came from
             particles[k], weights[k] = pf.last_weighted
         if on_step is not None:
-            on_step(k)
+            T_particles, w = pf.last_weighted
+            on_step(TrackStep(k, out[k], T_particles, w, float(ess[k]), bool(informative[k]),
+                              float(best_iou[k]) if informative[k] else 0.0, float(spread[k]),
+                              None if observation is None else observation.object_mask,
+                              None if observation is None else observation.unknown))
     return Track(out, ess, informative, best_iou, spread, particles, weights)
 
 
