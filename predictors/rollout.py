@@ -13,12 +13,12 @@ import numpy as np
 
 from predictors.formats.trial import Trial
 from predictors.physics import PhysicsConfig, PhysicsExpert, load_physics_config
-from predictors.predictor import Prediction
+from predictors.predictor import OnStep, Prediction, RolloutStep
 from predictors.sampling import importance_resample, log_mixture, mixture_candidates
 
 
 def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,
-                        *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                        *, rng: np.random.Generator, on_step: OnStep | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The most likely trajectory, step by step.
 
     Args:
@@ -26,6 +26,7 @@ def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarra
         T_world_object_initial: array, shape (4, 4).
         T_world_finger: array, shape (T+1, 4, 4).
         rng: the random generator.
+        on_step: called with each step's :class:`~predictors.predictor.RolloutStep`.
 
     Returns:
         T_world_object: array, shape (T+1, 4, 4). q: array, shape (T, 6), the chosen motions.
@@ -42,11 +43,14 @@ def rollout_most_likely(expert: PhysicsExpert, T_world_object_initial: np.ndarra
         qs[t] = q
         T[t + 1] = expert.apply_motion(T[t], q)
         q_prev = q
+        if on_step is not None:
+            on_step(RolloutStep(t + 1, T_world_object=T[t + 1]))
     return T, qs
 
 
 def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T_world_finger: np.ndarray,
-                    q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator) -> np.ndarray:
+                    q_most_likely: np.ndarray, *, samples: int, rng: np.random.Generator,
+                    on_step: OnStep | None = None) -> np.ndarray:
     """K trajectories drawn from the Boltzmann density by per-step importance resampling.
 
     Args:
@@ -56,6 +60,7 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         q_most_likely: array, shape (T, 6), the most likely trajectory's motions (proposal centres).
         samples: K.
         rng: the random generator.
+        on_step: called with each step's :class:`~predictors.predictor.RolloutStep` (all K samples).
 
     Returns:
         array, shape (K, T+1, 4, 4).
@@ -79,6 +84,8 @@ def rollout_samples(expert: PhysicsExpert, T_world_object_initial: np.ndarray, T
         q = importance_resample(Q, log_p, log_g, rng=rng)
         out[:, t + 1] = expert.apply_motion(T_now, q)
         q_own = q
+        if on_step is not None:
+            on_step(RolloutStep(t + 1, samples=out[:, t + 1], sample_index=np.arange(K)))
     return out
 
 
@@ -99,11 +106,13 @@ class PhysicsPredictor:
     def expert(self, trial: Trial, *, rng: np.random.Generator) -> PhysicsExpert:
         return PhysicsExpert(trial.mesh, trial.finger, config=self.config, rng=rng, n_particles=self.n_particles)
 
-    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0,
+                on_step: OnStep | None = None) -> Prediction:
         expert = self.expert(trial, rng=rng)
-        T, qs = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger, rng=rng)
+        T, qs = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger, rng=rng,
+                                    on_step=on_step)
         drawn = None
         if samples > 0:
             drawn = rollout_samples(expert, trial.T_world_object_initial, trial.T_world_finger, qs,
-                                    samples=samples, rng=rng)
+                                    samples=samples, rng=rng, on_step=on_step)
         return Prediction(T, drawn)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from predictors.errors import BadInput
-from predictors.predictor import Prediction
+from predictors.predictor import OnStep, Prediction, RolloutStep, report_copies
 from predictors.formats.trial import Trial
 from sim import katana
 from sim.objects import object_for_trial
@@ -46,7 +46,8 @@ class EnginePredictor:
         self.world = world or load_world("virtual")
         self.cfg = scene_cfg or load_scene_config()
 
-    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0,
+                on_step: OnStep | None = None) -> Prediction:
         if trial.finger.shape != "sphere_rod":
             raise BadInput(trial.path / "meta.json", "the engine baseline needs the Katana's sphere_rod finger")
         obj = object_for_trial(trial)
@@ -72,4 +73,7 @@ class EnginePredictor:
                     scene.command_joints(q_plan[i])
                     scene.step()
                 T[step] = scene.object_pose()
+                if on_step is not None:
+                    on_step(RolloutStep(step, T_world_object=T[step]))
+        report_copies(on_step, T, samples)  # one deterministic simulation: its samples are copies of it
         return Prediction(T, np.repeat(T[None], samples, axis=0) if samples > 0 else None)

@@ -23,7 +23,7 @@ from predictors.formats.trial import FingerGeometry, Trial
 from predictors.kde import ConditionalMotionKDE
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.poe.model import PoEModel, PoESettings, contact_radius, object_patches
-from predictors.predictor import Prediction
+from predictors.predictor import OnStep, Prediction, RolloutStep
 from predictors.sampling import logsumexp
 from predictors.se3 import (apply_motion_about_centre, exp_from_transform, inertial_from_body_motion, pq_from_transform,
                             quaternion_products, quaternions_from_rotvecs, rotation_from_rotvec, transform_from_pq)
@@ -179,8 +179,12 @@ class PoEPredictor:
         return StepExperts(np.stack(frames), slots, weights)
 
     def rollout(self, trial: Trial, *, rng: np.random.Generator, draw: bool = False,
-                physics: PhysicsExpert | None = None) -> np.ndarray:
+                physics: PhysicsExpert | None = None, on_step: OnStep | None = None,
+                sample: int | None = None) -> np.ndarray:
         """One open-loop trajectory: the maximum at each step, or (``draw``) a draw from the final population.
+
+        ``on_step`` gets each step's :class:`~predictors.predictor.RolloutStep`: of the most likely trajectory,
+        or of sample number ``sample``.
 
         Returns:
             array, shape (T+1, 4, 4).
@@ -216,6 +220,9 @@ class PoEPredictor:
                 i = int(np.argmax(fx))
             q_prev = X[i]
             out[t + 1] = apply_motion_about_centre(T, q_prev, p_object_centre)
+            if on_step is not None:
+                on_step(RolloutStep(t + 1, T_world_object=out[t + 1]) if sample is None else
+                        RolloutStep(t + 1, samples=out[t + 1][None], sample_index=np.array([sample])))
         return out
 
     def _seeds(self, step: StepExperts, c: np.ndarray) -> np.ndarray:
@@ -224,15 +231,17 @@ class PoEPredictor:
         top = np.argsort(log_w)[::-1][: self.settings.seeds]
         return candidates_from_body_motions(kde.p[index[top]], kde.quat[index[top]], step.frames[cols.start], c)
 
-    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0,
+                on_step: OnStep | None = None) -> Prediction:
         physics = None
         if self.with_physics:
             physics = PhysicsExpert(trial.mesh, trial.finger, config=self.physics_config, rng=rng,
                                     n_particles=self.settings.n_particles)
-        T = self.rollout(trial, rng=rng, physics=physics)
+        T = self.rollout(trial, rng=rng, physics=physics, on_step=on_step)
         drawn = None
-        if samples > 0:
-            drawn = np.stack([self.rollout(trial, rng=rng, draw=True, physics=physics) for _ in range(samples)])
+        if samples > 0:  # one whole sampled trajectory after another
+            drawn = np.stack([self.rollout(trial, rng=rng, draw=True, physics=physics, on_step=on_step, sample=i)
+                              for i in range(samples)])
         return Prediction(T, drawn)
 
 
