@@ -52,6 +52,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise BadInput("--trials", f"must be at least 1, got {args.trials}")
+    if args.view:  # before the work, not after it
+        from pushtrack.viewer.server import check_port
+
+        check_port("127.0.0.1", args.port)
     out = Path(args.out)
     obj, world, cfg = load_object(args.object), load_world("real"), load_scene_config()
     with Progress(args.trials, f"demo: record {obj.name} (real)") as bar:

@@ -17,11 +17,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "Predict the whole object trajectory of a trial open loop, from its initial pose (the first line of"
             " object.txt) and the finger motion (finger.txt) only, and write it as a TUM file of T+1 poses."
             " With --samples K, also draw K trajectories from the predictor's distribution into"
-            " P.samples.npz ('poses', shape (K, T+1, 4, 4))."))
+            " P.samples.npz ('poses', shape (K, T+1, 4, 4)). With --view, watch the rollout in the browser step"
+            " by step (docs/viewer.md)."))
     p.add_argument("trial", metavar="TRIAL", help="the trial directory")
     add_predictor_options(p)
     p.add_argument("--out", required=True, metavar="P.txt", help="the predicted trajectory (TUM)")
     p.add_argument("--samples", type=int, default=0, metavar="K", help="also draw K trajectories (default: 0)")
+    p.add_argument("--view", action="store_true",
+                   help="serve the viewer while the prediction runs, drawing the rollout (and its samples) step by"
+                        " step, and keep it up as the timeline viewer of the finished prediction until Ctrl-C")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="with --view: the address to bind (default: 127.0.0.1, this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="with --view: the port (default: 8080)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     return p
 
@@ -32,17 +39,17 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from predictors.errors import BadInput
-    from predictors.formats.samples import samples_path, write_samples
     from predictors.formats.trial import load_trial
-    from predictors.formats.tum import format_tum
-    from predictors.io import atomic_write_text
-    from pushtrack.commands.demo import motion_summary
     from pushtrack.registry import make_predictor
 
     if args.samples < 0:
         raise BadInput("--samples", f"must be 0 or more, got {args.samples}")
     if args.particles is not None and args.particles < 1:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
+    if args.view:  # before the work, not after it
+        from pushtrack.viewer.server import check_port
+
+        check_port(args.host, args.port)
     predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
                                temperature=args.temperature, n_particles=args.particles,
                                config_path=args.physics_config)
@@ -50,9 +57,34 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.is_dir():
         raise BadInput(out, "is a directory; give a file name for the prediction")
+    if args.view:
+        from pushtrack.viewer.live import LiveView
+        from pushtrack.viewer.scene import live_prediction_scene
+
+        with LiveView(live_prediction_scene(trial, samples=args.samples), command="predict", unit="step",
+                      host=args.host, port=args.port) as live:
+            return _run(args, predictor, trial, out, live)
+    return _run(args, predictor, trial, out, None)
+
+
+def _run(args, predictor, trial, out, live) -> int:
+    """Predict (with ``live``, a :class:`pushtrack.viewer.live.LiveView`, shown as it runs) and write the files."""
+    import numpy as np
+
+    from predictors.errors import BadInput
+    from predictors.formats.samples import samples_path, write_samples
+    from predictors.formats.tum import format_tum
+    from predictors.io import atomic_write_text
+    from pushtrack.commands.demo import motion_summary
+
+    options = {}
+    if live is not None:
+        live.begin("prediction")
+        options["on_step"] = live.on_rollout_step
     with Progress(1, f"predict {trial.name} ({predictor.name})") as bar:
         start = time.perf_counter()
-        prediction = predictor.predict(trial, rng=np.random.default_rng(args.seed), samples=args.samples)
+        prediction = predictor.predict(trial, rng=np.random.default_rng(args.seed), samples=args.samples,
+                                       **options)
         seconds = time.perf_counter() - start
         bar.advance()
     # checked (format_tum refuses NaN) before anything is written
@@ -69,5 +101,10 @@ def run(args: argparse.Namespace) -> int:
           f" {'seconds':>8}")
     print(f"{trial.name:<14} {predictor.name:<10} {trial.steps:>5} {travel:>10.3f} {turn:>10.1f} {tilt:>10.1f}"
           f" {seconds:>8.2f}")
-    print(f"wrote {out}" + (f" and {extra} ({args.samples} samples)" if extra is not None else ""))
+    summary = f"wrote {out}" + (f" and {extra} ({args.samples} samples)" if extra is not None else "")
+    print(summary, flush=True)
+    if live is not None:
+        live.finish(summary)
+        live.serve_until_stopped()
+        print("pushtrack predict: stopped", flush=True)
     return 0

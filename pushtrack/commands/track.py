@@ -16,7 +16,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             " the observation model compares each particle's projected silhouette with the object's pixels,"
             " found by colour in the RGB frames, leaving out the pixels the arm and finger hide (drawn from the"
             " joint angles). Writes the track in the TUM format (line 0 = the initial pose) and, beside it,"
-            " TRACK.txt.confidence.txt with the filter's confidence per step."))
+            " TRACK.txt.confidence.txt with the filter's confidence per step. With --view, watch it in the"
+            " browser while it runs (docs/viewer.md)."))
     p.add_argument("trial", metavar="TRIAL", help="a trial directory (meta.json, finger.txt, object.txt line 1, ...)")
     p.add_argument("--video", default=None, metavar="V", help="the video (default: the trial's video.mp4)")
     p.add_argument("--camera", default=None, metavar="C.json",
@@ -37,8 +38,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--sharpness", type=float, default=None,
                    help="log-likelihood per unit of silhouette IoU (default: configs/tracking.yaml's"
                         " observation.sharpness, 40)")
+    p.add_argument("--view", action="store_true",
+                   help="serve the viewer while the filter runs, updated every frame (with a pause button), and keep"
+                        " it up as the timeline viewer of the finished track until Ctrl-C")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="with --view: the address to bind (default: 127.0.0.1, this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="with --view: the port (default: 8080)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     return p
+
+
+def open_loop_physics(trial, seed: int, *, on_step=None):
+    """The open-loop prediction of the physics expert (the overlay's and the live view's green), array,
+    shape (T+1, 4, 4); its own generators, seeded with ``seed``, leave the filter's draws alone."""
+    import numpy as np
+
+    from predictors.physics import PhysicsExpert
+    from predictors.rollout import rollout_most_likely
+
+    expert = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(seed))
+    T_open, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger,
+                                    rng=np.random.default_rng(seed), on_step=on_step)
+    return T_open
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,13 +69,9 @@ def run(args: argparse.Namespace) -> int:
 
     from predictors.errors import BadInput
     from predictors.formats.camera import read_camera
-    from predictors.formats.confidence import Confidence, confidence_path, write_confidence
-    from predictors.formats.particle_log import ParticleLog, write_particle_log
     from predictors.formats.trial import load_trial
-    from predictors.formats.tum import write_tum
-    from predictors.formats.video import read_video, write_video
-    from pushtrack.progress import Progress
-    from tracker.tracking import MOTIONS, motion_model, track
+    from predictors.formats.video import read_video
+    from tracker.tracking import MOTIONS
 
     if args.particles < 1:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
@@ -62,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {args.motion!r}")
     if args.sharpness is not None and (not np.isfinite(args.sharpness) or args.sharpness <= 0):
         raise BadInput("--sharpness", f"must be a positive number, got {args.sharpness}")
+    if args.view:  # before the work, not after it
+        from pushtrack.viewer.server import check_port
+
+        check_port(args.host, args.port)
     out = Path(args.out)
     if out.is_dir():
         raise BadInput(out, "is a directory")
@@ -70,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
     camera = read_camera(args.camera) if args.camera is not None else trial.camera
     video = Path(args.video) if args.video is not None else trial.video
     frames = None
-    if not args.no_observe or args.overlay is not None:
+    if args.view and video is not None and camera is not None:
+        frames = read_video(video, n_frames=n, width=camera.width, height=camera.height)
+    elif not args.no_observe or args.overlay is not None:
         if video is None:
             raise BadInput(trial.path, "has no video: give --video V --camera C.json, or use --no-observe")
         if camera is None:
@@ -84,18 +107,50 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(trial.path / "meta.json", "object.color must be three numbers in [0, 1]")
     base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0]) if trial.joints is not None else None
     rng = np.random.default_rng(args.seed)
+    if args.view:
+        from pushtrack.viewer.live import LiveView
+        from pushtrack.viewer.scene import live_track_scene
 
-    def run_filter(observe: bool, label: str):
+        scene = live_track_scene(trial, camera=camera, frames=frames, n_particles=args.particles)
+        with LiveView(scene, command="track", host=args.host, port=args.port) as live:
+            return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live)
+    return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, None)
+
+
+def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live) -> int:
+    """Track (with ``live``, a :class:`pushtrack.viewer.live.LiveView`, shown as it runs) and write the files."""
+    import numpy as np
+
+    from predictors.formats.confidence import Confidence, confidence_path, write_confidence
+    from predictors.formats.particle_log import ParticleLog, write_particle_log
+    from predictors.formats.tum import write_tum
+    from predictors.formats.video import write_video
+    from pushtrack.progress import Progress
+    from tracker.tracking import motion_model, track
+
+    T_open = None
+    if live is not None:  # the green, drawn step by step before the filter starts
+        live.begin("open-loop prediction")
+        T_open = open_loop_physics(trial, args.seed, on_step=live.on_rollout_step)
+
+    def run_filter(observe: bool, label: str, *, shown: bool = False):
         motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial)
         with Progress(n - 1, label) as bar:
+            def on_step(step) -> None:
+                bar.advance()
+                if shown:
+                    live.on_track_step(step)
+
             return track(frames if observe else None, camera=camera, mesh=trial.mesh, finger=trial.finger,
                          T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                          color=color, motion=motion, n_particles=args.particles, rng=rng, joints=trial.joints,
                          base_xyz=base_xyz, sharpness=args.sharpness,
-                         log_particles=observe and args.particles_log is not None,
-                         on_step=lambda k: bar.advance())
+                         log_particles=observe and args.particles_log is not None, on_step=on_step)
 
-    result = run_filter(not args.no_observe, f"track {trial.name} ({args.motion}, {args.particles} particles)")
+    if live is not None:
+        live.begin("tracking")
+    result = run_filter(not args.no_observe, f"track {trial.name} ({args.motion}, {args.particles} particles)",
+                        shown=live is not None)
     T = result.T_world_object
     if not np.all(np.isfinite(T)):
         raise RuntimeError("the filter produced a non-finite pose")
@@ -116,18 +171,18 @@ def run(args: argparse.Namespace) -> int:
         from pushtrack.overlay import draw_overlay
 
         if args.no_observe:
-            T_open = T
+            T_overlay = T
         elif args.motion == "physics":
-            from predictors.physics import PhysicsExpert
-            from predictors.rollout import rollout_most_likely
-
-            expert = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(args.seed))
-            T_open, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger,
-                                            rng=np.random.default_rng(args.seed))
+            T_overlay = T_open if T_open is not None else open_loop_physics(trial, args.seed)
         else:
-            T_open = run_filter(False, "open-loop prediction").T_world_object
-        write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_open,
+            T_overlay = run_filter(False, "open-loop prediction").T_world_object
+        write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_overlay,
                                                T_world_track=None if args.no_observe else T), fps=1.0 / trial.dt)
     low = int(np.sum(confidence[1:] < 0.5))
-    print(f"wrote {out} ({n} poses); {low} of {n - 1} steps with low confidence (< 0.5)", file=sys.stdout)
+    summary = f"wrote {out} ({n} poses); {low} of {n - 1} steps with low confidence (< 0.5)"
+    print(summary, file=sys.stdout, flush=True)
+    if live is not None:
+        live.finish(summary)
+        live.serve_until_stopped()
+        print("pushtrack track: stopped", flush=True)
     return 0

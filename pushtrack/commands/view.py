@@ -13,7 +13,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "Serve a 3-D view of a trial in the browser: the table, the arm at its recorded joints, the object at"
             " the ground truth (orange), the prediction (green) and the track (blue), predicted samples, the"
             " tracker's particles and the camera with its video frame, on a timeline with E_t plotted against the"
-            " ground truth. Ctrl-C stops it."))
+            " ground truth (and, beside a track, the filter's confidence and effective sample size). Ctrl-C stops"
+            " it."))
     p.add_argument("trial", metavar="TRIAL", help="a trial directory")
     p.add_argument("--prediction", metavar="P.txt", help="a prediction (TUM, one pose per step)")
     p.add_argument("--samples", metavar="P.samples.npz",
@@ -31,12 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    from predictors.errors import BadInput
     from pushtrack.viewer.server import serve
     from pushtrack.viewer.scene import build_viewer_scene
 
-    if not 0 <= args.port <= 65535:
-        raise BadInput("--port", f"must be 0-65535, got {args.port}")
     scene = build_viewer_scene(args.trial, prediction=args.prediction, samples=args.samples, track=args.track,
                                particles=args.particles_log,
                                **({} if args.seed is None else {"seed": args.seed}))
