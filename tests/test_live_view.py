@@ -4,10 +4,9 @@ fills (the one a finished file gives), pausing and Ctrl-C, and ``track --view`` 
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
 import urllib.request
@@ -16,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests._viewer_data import SAMPLE_TRIAL, free_port, pushtrack_serving
-from tests.conftest import run_cli, truncate_trial
+from tests._viewer_data import SAMPLE_TRIAL, free_port
+from tests.conftest import truncate_trial
 from tests.test_view_cli import _listening_addresses
 from predictors.formats.camera import write_camera
 from predictors.formats.confidence import confidence_path
@@ -48,30 +47,6 @@ def _track(trial, rng, **options):
                  T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
                  color=np.asarray(trial.meta["object"]["color"]), motion=motion, n_particles=PARTICLES, rng=rng,
                  joints=trial.joints, base_xyz=trial.meta["arm"]["base_xyz"], **options)
-
-
-def test_track_hands_out_each_frame_as_it_is_done(trial):
-    trial = load_trial(trial)
-    steps = []
-
-    def keep(step) -> None:  # the arrays are the filter's: copies
-        steps.append((step.k, step.T_world_object.copy(), step.T_world_particles.copy(), step.weights.copy(),
-                      step.ess, step.confidence, step.informative, step.spread, step.object_mask.copy(),
-                      step.unknown.copy()))
-
-    result = _track(trial, np.random.default_rng(3), log_particles=True, on_step=keep)
-    assert [s[0] for s in steps] == list(range(1, STEPS + 1))
-    for k, T, particles, weights, ess, confidence, informative, spread, mask, hidden in steps:
-        np.testing.assert_array_equal(T, result.T_world_object[k])
-        np.testing.assert_array_equal(particles, result.particles[k])
-        np.testing.assert_array_equal(weights, result.weights[k])
-        assert (ess, confidence, informative, spread) == (result.ess[k], result.confidence()[k],
-                                                          result.informative[k], result.spread[k])
-        assert mask.shape == hidden.shape == (trial.camera.height, trial.camera.width) and not (mask & hidden).any()
-    assert sum(s[8].sum() > 100 for s in steps) == STEPS, "the box is in every frame of the sample's start"
-    # a callback that only looks changes nothing
-    again = _track(trial, np.random.default_rng(3), log_particles=True)
-    np.testing.assert_array_equal(again.T_world_object, result.T_world_object)
 
 
 def _reports(predictor, trial, samples: int):
@@ -123,15 +98,19 @@ def test_live_track_fills_the_scene_a_finished_file_gives(trial, tmp_path):
     trial = load_trial(trial)
     frames = _frames(trial)
     scene = live_track_scene(trial, camera=trial.camera, frames=frames, n_particles=PARTICLES)
-    shown = []
+    shown, steps = [], []
     with LiveView(scene, command="track", port=free_port(), quiet=True) as live:
         live.begin("open-loop prediction")
         T_open = open_loop_physics(trial, 0, on_step=live.on_rollout_step)
         live.begin("tracking")
 
         def on_step(step) -> None:
+            # what the filter hands out (its own arrays: copies) ...
+            steps.append((step.k, step.T_world_object.copy(), step.T_world_particles.copy(), step.weights.copy(),
+                          step.ess, step.confidence, step.informative, step.spread, step.object_mask.copy(),
+                          step.unknown.copy()))
             live.on_track_step(step)
-            viewer = live.viewer  # the step on the page is the filter's
+            viewer = live.viewer  # ... and the step on the page is the filter's
             shown.append((viewer.step, viewer.step_slider.value, np.array(viewer.objects["track"].position),
                           step.T_world_object[:3, 3].copy(), np.array(viewer.particles.points)))
 
@@ -141,6 +120,16 @@ def test_live_track_fills_the_scene_a_finished_file_gives(trial, tmp_path):
         assert not live.viewer.step_slider.disabled and not live.viewer.play.disabled
         assert not live.pause.visible
 
+    # the filter hands out each frame as it is done, equal to what its Track holds in the end
+    assert [s[0] for s in steps] == list(range(1, STEPS + 1))
+    for k, T, particles, weights, ess, confidence, informative, spread, mask, hidden in steps:
+        np.testing.assert_array_equal(T, result.T_world_object[k])
+        np.testing.assert_array_equal(particles, result.particles[k])
+        np.testing.assert_array_equal(weights, result.weights[k])
+        assert (ess, confidence, informative, spread) == (result.ess[k], result.confidence()[k],
+                                                          result.informative[k], result.spread[k])
+        assert mask.shape == hidden.shape == (trial.camera.height, trial.camera.width) and not (mask & hidden).any()
+    assert sum(s[8].sum() > 100 for s in steps) == STEPS, "the box is in every frame of the sample's start"
     for k, (step, slider, position, estimate, points) in enumerate(shown, start=1):
         assert step == slider == k
         np.testing.assert_allclose(position, estimate, atol=1e-6)
@@ -204,34 +193,39 @@ def test_pause_holds_the_run_between_steps_and_ctrl_c_stops_it(trial):
     from pushtrack.viewer.scene import live_prediction_scene
 
     trial = load_trial(trial)
-    with LiveView(live_prediction_scene(trial), command="predict", unit="step", port=free_port(), quiet=True) as live:
+    with LiveView(live_prediction_scene(trial), command="predict", unit="step", port=free_port(), quiet=True,
+                  paused=True) as live:  # --paused: nothing runs before the page's resume
         outcome = []
+
+        def on_step(step) -> None:
+            if step.step == 5:
+                live.set_paused(True)  # as the page's button does, mid-run
+            live.on_rollout_step(step)
 
         def run() -> None:
             try:
-                StaticPredictor().predict(trial, rng=np.random.default_rng(0), on_step=live.on_rollout_step)
+                live.begin("prediction")
+                StaticPredictor().predict(trial, rng=np.random.default_rng(0), on_step=on_step)
                 outcome.append("finished")
             except KeyboardInterrupt:
                 outcome.append("stopped")
 
-        live.set_paused(True)
         assert live.pause.label == "resume"
         thread = threading.Thread(target=run)
         thread.start()
-        time.sleep(1.2)
-        assert live.frames_shown == 1 and thread.is_alive(), "the run went on while paused"
-        assert "paused" in live.live_status.content and "step 1 of 20" in live.live_status.content
+        time.sleep(1.0)
+        assert live.frames_shown == 0 and thread.is_alive(), "the run started while paused"
+        assert "paused" in live.live_status.content and "step 0 of 20" in live.live_status.content
         live.set_paused(False)
-        thread.join(timeout=30)
-        assert outcome == ["finished"] and live.frames_shown == STEPS
-
-        live.set_paused(True)  # Ctrl-C while paused stops the run at once
-        thread = threading.Thread(target=run)
-        thread.start()
-        time.sleep(0.3)
-        live.stop.set()
+        deadline = time.monotonic() + 30
+        while live.frames_shown < 5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)
+        assert live.frames_shown == 5 and thread.is_alive(), "the run went on while paused"
+        assert "paused" in live.live_status.content and "step 5 of 20" in live.live_status.content
+        live.stop.set()  # Ctrl-C while paused stops the run at once
         thread.join(timeout=10)
-        assert outcome == ["finished", "stopped"]
+        assert outcome == ["stopped"]
 
 
 @pytest.mark.parametrize("command", ["track", "predict", "view"])
@@ -250,8 +244,46 @@ def test_a_port_in_use_is_exit_2_with_one_line(trial, tmp_path, capsys, command)
     assert not (tmp_path / "tr.txt").exists() and not (tmp_path / "p.txt").exists()
 
 
-@pytest.mark.slow
-def test_track_view_on_any_video_serves_localhost_and_writes_what_track_writes(trial, tmp_path):
+def _serve_in_process(args: list[str], *, port: int, written: Path, look=None) -> tuple[int, dict]:
+    """Run ``pushtrack ARGS`` (with ``--view``) in this process, as the command line does, and press Ctrl-C
+    (SIGINT) once ``written`` exists and ``look`` (called on another thread) has looked at the finished page.
+
+    Returns:
+        The exit status, and what was seen: ``"addresses"`` (where the port listened while the run went on),
+        ``"look"`` (what ``look`` returned), ``"returned early"`` (the command ended before Ctrl-C).
+    """
+    seen, returned = {}, threading.Event()
+
+    def watch() -> None:
+        deadline = time.monotonic() + 240
+        while not _listening_addresses(port) and time.monotonic() < deadline and not returned.is_set():
+            time.sleep(0.05)
+        seen["addresses"] = _listening_addresses(port)
+        while not written.exists() and time.monotonic() < deadline and not returned.is_set():
+            time.sleep(0.1)
+        time.sleep(0.5)  # the page is still up a while after the last frame
+        seen["returned early"] = returned.is_set()
+        if look is not None and not returned.is_set():
+            seen["look"] = look()
+        if not returned.is_set():
+            os.kill(os.getpid(), signal.SIGINT)  # the live view's Ctrl-C handler sets its stop flag
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        status = main(args)
+    finally:
+        returned.set()
+        watcher.join(timeout=30)
+    return status, seen
+
+
+def _page_status(port: int) -> int:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
+        return page.status
+
+
+def test_track_view_on_any_video_serves_localhost_and_writes_what_track_writes(trial, tmp_path, capsys):
     """``pushtrack track T --video V --camera C.json --view`` on a trial that has neither in its meta.json and no
     ground truth: 127.0.0.1 only, the same files as without --view, the page up until Ctrl-C."""
     bare = truncate_trial(trial, tmp_path / "bare", STEPS)  # no video, no camera
@@ -259,67 +291,36 @@ def test_track_view_on_any_video_serves_localhost_and_writes_what_track_writes(t
     (bare / "object.txt").write_text("\n".join([l for l in lines if l.startswith("#")] +
                                                [next(l for l in lines if not l.startswith("#"))]) + "\n")
     write_camera(tmp_path / "camera.json", load_trial(trial).camera)
-    common = [str(bare), "--video", str(trial / "video.mp4"), "--camera", str(tmp_path / "camera.json"),
+    common = ["track", str(bare), "--video", str(trial / "video.mp4"), "--camera", str(tmp_path / "camera.json"),
               "--particles", str(PARTICLES), "--seed", "2"]
-    plain = run_cli("track", *common, "--out", str(tmp_path / "plain.txt"))
-    assert plain.returncode == 0, plain.stderr
+    assert main([*common, "--out", str(tmp_path / "plain.txt")]) == 0
+    capsys.readouterr()
 
     port = free_port()
-    with pushtrack_serving("track", *common, "--out", str(tmp_path / "live.txt"), "--view", "--port", str(port),
-                           stderr=subprocess.DEVNULL) as (process, line):
-        assert f"serving {bare} at http://127.0.0.1:{port} while it runs" in line, line
-        assert _listening_addresses(port) == ["0100007F"], "must listen on 127.0.0.1 and nowhere else"
-        deadline = time.monotonic() + 240
-        while "now shows the finished run" not in line and time.monotonic() < deadline:
-            line = process.stdout.readline()
-        assert "now shows the finished run" in line, line
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
-            assert page.status == 200
-        assert process.poll() is None, "the page must stay up after the last frame"
-        process.send_signal(signal.SIGINT)
-        out, _ = process.communicate(timeout=20)
-        assert process.returncode == 0 and "pushtrack track: stopped" in out
+    live = tmp_path / "live.txt"
+    status, seen = _serve_in_process([*common, "--out", str(live), "--view", "--port", str(port)], port=port,
+                                     written=confidence_path(live), look=lambda: _page_status(port))
+    out = capsys.readouterr().out
+    assert status == 0 and not seen["returned early"], out
+    assert seen["addresses"] == ["0100007F"], "must listen on 127.0.0.1 and nowhere else"
+    assert seen["look"] == 200
+    assert f"serving {bare} at http://127.0.0.1:{port} while it runs" in out
+    assert "now shows the finished run" in out and "pushtrack track: stopped" in out
     for name in ("{}.txt", "{}.txt.confidence.txt"):
-        live, plain = (tmp_path / name.format(x) for x in ("live", "plain"))
-        assert live.read_text().replace("live.txt", "") == plain.read_text().replace("plain.txt", "")
+        live_text, plain_text = ((tmp_path / name.format(x)).read_text() for x in ("live", "plain"))
+        assert live_text.replace("live.txt", "") == plain_text.replace("plain.txt", "")
 
 
-@pytest.mark.slow
-def test_predict_view_writes_what_predict_writes(trial, tmp_path):
-    common = [str(trial), "--predictor", "physics", "--samples", "3", "--seed", "1"]
-    plain = run_cli("predict", *common, "--out", str(tmp_path / "plain.txt"))
-    assert plain.returncode == 0, plain.stderr
+def test_predict_view_writes_what_predict_writes(trial, tmp_path, capsys):
+    common = ["predict", str(trial), "--predictor", "physics", "--samples", "3", "--seed", "1"]
+    assert main([*common, "--out", str(tmp_path / "plain.txt")]) == 0
     port = free_port()
-    with pushtrack_serving("predict", *common, "--out", str(tmp_path / "live.txt"), "--view", "--port", str(port),
-                           stderr=subprocess.DEVNULL) as (process, line):
-        assert f"at http://127.0.0.1:{port} while it runs" in line, line
-        deadline = time.monotonic() + 240
-        while "now shows the finished run" not in line and time.monotonic() < deadline:
-            line = process.stdout.readline()
-        assert "now shows the finished run" in line, line
-        process.send_signal(signal.SIGINT)
-        out, _ = process.communicate(timeout=20)
-        assert process.returncode == 0 and "pushtrack predict: stopped" in out
-    assert (tmp_path / "live.txt").read_text() == (tmp_path / "plain.txt").read_text()
-    np.testing.assert_array_equal(read_samples(samples_path(tmp_path / "live.txt")),
-                                  read_samples(samples_path(tmp_path / "plain.txt")))
-
-
-def test_the_live_viewer_never_loads_pybullet(trial):
-    """The live view's modules and a live run of the static predictor load no pybullet (the filter may, for
-    its simulated branch: it runs on the main thread, never on viser's)."""
-    code = ("import socket, sys, numpy as np\n"
-            "from predictors.formats.trial import load_trial\n"
-            "from predictors.predictor import StaticPredictor\n"
-            "from pushtrack.viewer.live import LiveView\n"
-            "from pushtrack.viewer.scene import live_prediction_scene, live_track_scene\n"
-            f"trial = load_trial({str(trial)!r})\n"
-            "s = socket.socket(); s.bind(('127.0.0.1', 0)); port = s.getsockname()[1]; s.close()\n"
-            "live_track_scene(trial, camera=trial.camera, frames=None, n_particles=3)\n"
-            "with LiveView(live_prediction_scene(trial, samples=2), command='predict', port=port, quiet=True) as live:\n"
-            "    StaticPredictor().predict(trial, rng=np.random.default_rng(0), samples=2, on_step=live.on_rollout_step)\n"
-            "    live.finish('done')\n"
-            "print(sorted(m for m in sys.modules if 'bullet' in m))\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip().splitlines()[-1] == "[]"
+    live = tmp_path / "live.txt"
+    status, seen = _serve_in_process([*common, "--out", str(live), "--view", "--port", str(port)], port=port,
+                                     written=samples_path(live))
+    out = capsys.readouterr().out
+    assert status == 0 and not seen["returned early"], out
+    assert f"at http://127.0.0.1:{port} while it runs" in out and "now shows the finished run" in out
+    assert "pushtrack predict: stopped" in out
+    assert live.read_text() == (tmp_path / "plain.txt").read_text()
+    np.testing.assert_array_equal(read_samples(samples_path(live)), read_samples(samples_path(tmp_path / "plain.txt")))

@@ -106,14 +106,25 @@ def test_demo_view_opens_the_viewer_on_the_first_trial(tmp_path):
 
 
 def test_the_viewer_never_loads_pybullet():
-    """The viewer places the arm with numpy kinematics: pybullet cannot be called from viser's threads."""
-    code = ("import socket, sys, viser\n"
+    """The viewer places the arm with numpy kinematics: pybullet cannot be called from viser's threads. The live
+    view too (its modules, and a live run of the static predictor; the filter may load pybullet for its simulated
+    branch: it runs on the main thread, never on viser's)."""
+    code = ("import socket, sys, numpy as np, viser\n"
+            "from predictors.predictor import StaticPredictor\n"
+            "from pushtrack.viewer.live import LiveView\n"
             "from pushtrack.viewer.server import SceneViewer\n"
-            "from pushtrack.viewer.scene import build_viewer_scene\n"
+            "from pushtrack.viewer.scene import build_viewer_scene, live_prediction_scene, live_track_scene\n"
             f"scene = build_viewer_scene({str(SAMPLE_TRIAL)!r})\n"
-            "s = socket.socket(); s.bind(('127.0.0.1', 0)); port = s.getsockname()[1]; s.close()\n"
-            "server = viser.ViserServer(host='127.0.0.1', port=port, verbose=False)\n"
+            "def port():\n"
+            "    s = socket.socket(); s.bind(('127.0.0.1', 0)); p = s.getsockname()[1]; s.close(); return p\n"
+            "server = viser.ViserServer(host='127.0.0.1', port=port(), verbose=False)\n"
             "viewer = SceneViewer(server, scene); viewer.step_slider.value = 75; server.stop()\n"
+            "live_track_scene(scene.trial, camera=scene.camera, frames=list(scene.frames), n_particles=3)\n"
+            "with LiveView(live_prediction_scene(scene.trial, samples=2), command='predict', port=port(),\n"
+            "              quiet=True) as live:\n"
+            "    StaticPredictor().predict(scene.trial, rng=np.random.default_rng(0), samples=2,\n"
+            "                              on_step=live.on_rollout_step)\n"
+            "    live.finish('done')\n"
             "print(sorted(m for m in sys.modules if 'bullet' in m))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr

@@ -6,6 +6,7 @@ import argparse
 import time
 
 from pushtrack.commands._predictor_options import add_predictor_options
+from pushtrack.commands._view_options import add_view_options, check_view_options
 from pushtrack.progress import Progress
 
 HELP = "open-loop prediction of one trial"
@@ -23,12 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     add_predictor_options(p)
     p.add_argument("--out", required=True, metavar="P.txt", help="the predicted trajectory (TUM)")
     p.add_argument("--samples", type=int, default=0, metavar="K", help="also draw K trajectories (default: 0)")
-    p.add_argument("--view", action="store_true",
-                   help="serve the viewer while the prediction runs, drawing the rollout (and its samples) step by"
-                        " step, and keep it up as the timeline viewer of the finished prediction until Ctrl-C")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="with --view: the address to bind (default: 127.0.0.1, this machine only)")
-    p.add_argument("--port", type=int, default=8080, help="with --view: the port (default: 8080)")
+    add_view_options(p, run="the prediction", updated="step by step, its samples too")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     return p
 
@@ -46,10 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--samples", f"must be 0 or more, got {args.samples}")
     if args.particles is not None and args.particles < 1:
         raise BadInput("--particles", f"must be at least 1, got {args.particles}")
-    if args.view:  # before the work, not after it
-        from pushtrack.viewer.server import check_port
-
-        check_port(args.host, args.port)
+    check_view_options(args)  # before the work, not after it
     predictor = make_predictor(args.predictor, model_path=args.model, with_physics=args.with_physics,
                                temperature=args.temperature, n_particles=args.particles,
                                config_path=args.physics_config)
@@ -62,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         from pushtrack.viewer.scene import live_prediction_scene
 
         with LiveView(live_prediction_scene(trial, samples=args.samples), command="predict", unit="step",
-                      host=args.host, port=args.port) as live:
+                      host=args.host, port=args.port, paused=args.paused) as live:
             return _run(args, predictor, trial, out, live)
     return _run(args, predictor, trial, out, None)
 

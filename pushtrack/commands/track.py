@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pushtrack.commands._view_options import add_view_options, check_view_options
+
 HELP = "track the object through a video with a particle filter"
 
 
@@ -38,12 +40,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--sharpness", type=float, default=None,
                    help="log-likelihood per unit of silhouette IoU (default: configs/tracking.yaml's"
                         " observation.sharpness, 40)")
-    p.add_argument("--view", action="store_true",
-                   help="serve the viewer while the filter runs, updated every frame (with a pause button), and keep"
-                        " it up as the timeline viewer of the finished track until Ctrl-C")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="with --view: the address to bind (default: 127.0.0.1, this machine only)")
-    p.add_argument("--port", type=int, default=8080, help="with --view: the port (default: 8080)")
+    add_view_options(p, run="the filter", updated="every frame")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     return p
 
@@ -79,10 +76,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--motion", f"must be one of {', '.join(MOTIONS)}, got {args.motion!r}")
     if args.sharpness is not None and (not np.isfinite(args.sharpness) or args.sharpness <= 0):
         raise BadInput("--sharpness", f"must be a positive number, got {args.sharpness}")
-    if args.view:  # before the work, not after it
-        from pushtrack.viewer.server import check_port
-
-        check_port(args.host, args.port)
+    check_view_options(args)  # before the work, not after it
     out = Path(args.out)
     if out.is_dir():
         raise BadInput(out, "is a directory")
@@ -112,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         from pushtrack.viewer.scene import live_track_scene
 
         scene = live_track_scene(trial, camera=camera, frames=frames, n_particles=args.particles)
-        with LiveView(scene, command="track", host=args.host, port=args.port) as live:
+        with LiveView(scene, command="track", host=args.host, port=args.port, paused=args.paused) as live:
             return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live)
     return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, None)
 

@@ -33,6 +33,7 @@ class LiveView:
         host: the address to bind; 127.0.0.1 keeps it on this machine.
         port: the port.
         quiet: print nothing (the benchmark).
+        paused: start paused: the run waits for the page's resume button (or :meth:`set_paused`).
 
     Attributes:
         viewer: the :class:`~pushtrack.viewer.server.SceneViewer`.
@@ -45,7 +46,7 @@ class LiveView:
     """
 
     def __init__(self, scene: ViewerScene, *, command: str, unit: str = "frame", host: str = "127.0.0.1",
-                 port: int = 8080, quiet: bool = False) -> None:
+                 port: int = 8080, quiet: bool = False, paused: bool = False) -> None:
         self.scene, self.command, self.unit, self.host, self.quiet = scene, command, unit, host, quiet
         self.server = start_server(host=host, port=port)
         self.stop = threading.Event()
@@ -60,6 +61,7 @@ class LiveView:
                 self.live_status = gui.add_markdown("starting")
                 self.pause = gui.add_button("pause", hint="stop the run between two steps; press again to resume")
             self.pause.on_click(lambda _: self._toggle_pause())
+            self.set_paused(paused)
         except BaseException:
             self.server.stop()
             raise
@@ -96,8 +98,11 @@ class LiveView:
             self._toggle_pause()
 
     def begin(self, phase: str) -> None:
-        """A new phase of the run (``"open-loop prediction"``, ``"tracking"``, ``"samples"``)."""
-        self._phase, self._started, self._steps_in_phase = phase, time.monotonic(), 0
+        """A new phase of the run (``"open-loop prediction"``, ``"tracking"``, ``"samples"``); holds while paused."""
+        self._phase, self._k = phase, 0
+        self._write_status()  # the page says what runs before its first step (the physics kernels load first)
+        self.checkpoint()
+        self._started, self._steps_in_phase = time.monotonic(), 0
 
     def checkpoint(self) -> None:
         """Between two steps: wait while paused; Ctrl-C raises KeyboardInterrupt (the run stops)."""
@@ -118,7 +123,7 @@ class LiveView:
     def _write_status(self) -> None:
         rate = self._steps_in_phase / max(time.monotonic() - self._started, 1e-9)
         state = " · **paused**" if self.paused else ""
-        self.live_status.content = (f"{self._phase}: {self.unit} {self._k} of {self.scene.steps} ·"
+        self.live_status.content = (f"{self._phase or 'starting'}: {self.unit} {self._k} of {self.scene.steps} ·"
                                     f" {rate:.1f} {self.unit}s/s{state}")
 
     def finish(self, summary: str) -> None:

@@ -231,12 +231,10 @@ def overlay_segmentation(frame: np.ndarray, codes: np.ndarray) -> np.ndarray:
     Returns:
         array, shape (H, W, 3), uint8, a new image.
     """
-    import cv2
-
     out = frame.copy()
     for code, (color, alpha) in SEGMENT_COLORS.items():
-        tint = cv2.addWeighted(frame, 1 - alpha, np.full_like(frame, color), alpha, 0)
-        cv2.copyTo(tint, (codes == code).view(np.uint8), out)
+        mask = codes == code  # only the segmented pixels are blended: a few percent of the frame
+        out[mask] = (frame[mask] * (1.0 - alpha) + np.asarray(color, dtype=float) * alpha + 0.5).astype(np.uint8)
     return out
 
 
