@@ -6,6 +6,12 @@ Times the filter only (segmentation, motion model, rendering, likelihood, resamp
 
     python bench/track.py [TRIAL ...] [--frames 60] [--baseline-frames 4]
 
+With ``--view``, instead of the baseline: the same filter without the live view, with it (``track --view``: a
+real viser server updated every frame, no page open), and, when /usr/bin/chromium is there, with a headless
+Chromium page open on it, not updated and updated (the browser draws on the same cores), each ``--repeats``
+times in turn; the median. It also prints the time the filter's thread spends in the live view's callback per
+frame (no page open). The open-loop prediction ``track --view`` draws before the filter starts is timed apart.
+
 With no TRIAL it records one box trial (seed 7) into a temporary directory first.
 """
 
@@ -42,7 +48,8 @@ class _BaselineRenderer:
         return self.pybullet.render_batch(T, roi)
 
 
-def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baseline: bool, seed: int = 0) -> float:
+def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baseline: bool = False, seed: int = 0,
+                      on_step=None) -> float:
     rng = np.random.default_rng(seed)
     motion = motion_model("physics", trial.mesh, trial.finger, rng=rng, trial=trial)
     renderer = _BaselineRenderer(trial.mesh, trial.camera) if baseline else None
@@ -51,11 +58,118 @@ def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baselin
     track(frames[:n], camera=trial.camera, mesh=trial.mesh, finger=trial.finger, T_world_finger=trial.T_world_finger[:n],
           T_world_object_initial=trial.T_world_object_initial, color=np.asarray(trial.meta["object"]["color"]),
           motion=motion, n_particles=n_particles, rng=rng, joints=trial.joints[:n],
-          base_xyz=trial.meta["arm"]["base_xyz"], renderer=renderer)
+          base_xyz=trial.meta["arm"]["base_xyz"], renderer=renderer, on_step=on_step)
     elapsed = time.perf_counter() - start
     if baseline:
         renderer.pybullet.close()
     return n_frames / elapsed
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def live_frames_per_second(trial, frames, n_particles: int, n_frames: int, *, browser: bool,
+                           update: bool = True) -> tuple[float, float]:
+    """frames_per_second with ``track --view``'s live view updated every frame (and a page open, with ``browser``;
+    without ``update``, the page is open on the live view but the filter does not update it), and the seconds per
+    frame the filter's thread spent in the live view's callback (0 without ``update``)."""
+    import contextlib
+    import io
+
+    from pushtrack.viewer.live import LiveView
+    from pushtrack.viewer.scene import live_track_scene
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests._chromium import Chromium  # the browser tests' headless Chromium, driven over DevTools
+
+    scene = live_track_scene(trial, camera=trial.camera, frames=frames, n_particles=n_particles)
+    with contextlib.redirect_stdout(io.StringIO()), \
+            LiveView(scene, command="bench", port=_free_port(), quiet=True) as live:  # viser prints its banner
+        with contextlib.ExitStack() as stack:
+            if browser:
+                stack.enter_context(Chromium(f"http://127.0.0.1:{live.server.get_port()}/", width=1000, height=700))
+                deadline = time.monotonic() + 60
+                while not live.server.get_clients() and time.monotonic() < deadline:
+                    time.sleep(0.2)
+                if not live.server.get_clients():
+                    raise RuntimeError("the headless Chromium page did not connect")
+                time.sleep(3.0)  # the page loads the scene before the timing starts
+            live.begin("tracking")
+            spent = [0.0]
+
+            def on_step(step) -> None:
+                start = time.perf_counter()
+                live.on_track_step(step)
+                spent[0] += time.perf_counter() - start
+
+            fps = frames_per_second(trial, frames, n_particles, n_frames, on_step=on_step if update else None)
+            return fps, spent[0] / n_frames
+
+
+def open_loop_seconds(trial) -> float:
+    from pushtrack.commands.track import open_loop_physics
+
+    start = time.perf_counter()
+    open_loop_physics(trial, 0)
+    return time.perf_counter() - start
+
+
+def view_table(paths: list[Path], args: argparse.Namespace) -> None:
+    """Frames per second without the live view, with it, and with it in a browser page: medians of the repeats."""
+    import os
+    import statistics
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests._chromium import chromium_path
+
+    browser = chromium_path() is not None
+    # column → (browser, update): None is the filter without any view
+    kinds = {"without view": None, "live view, no page": (False, True)}
+    if browser:
+        kinds.update({"page open, not updated": (True, False), "live view + page": (True, True)})
+    columns = list(kinds)
+    print(f"{'trial':<14} {'particles':>9} " + " ".join(f"{c + ' (frames/s)':>31}" for c in columns)
+          + f" {'cost (no page)':>15}" + (f" {'cost (page)':>12} {'cost (all)':>11}" if browser else ""))
+    for path in paths:
+        trial = load_trial(path)
+        frames = read_video(trial.video, n_frames=len(trial.t), width=trial.camera.width, height=trial.camera.height)
+        for n_particles in args.particles:
+            runs: dict[str, list[float]] = {c: [] for c in columns}
+            in_view = []  # the share of a frame's time spent in the live view's callback, no page open
+            for _ in range(args.repeats):  # in turn, so that the machine's other work falls on every column alike
+                for c, kind in kinds.items():
+                    if kind is None:
+                        runs[c].append(frames_per_second(trial, frames, n_particles, args.frames))
+                        continue
+                    fps_c, seconds = live_frames_per_second(trial, frames, n_particles, args.frames,
+                                                            browser=kind[0], update=kind[1])
+                    runs[c].append(fps_c)
+                    if kind == (False, True):
+                        in_view.append((seconds, seconds * fps_c))
+            fps = {c: statistics.median(v) for c, v in runs.items()}
+            spread = {c: f"{fps[c]:.1f} ({min(v):.1f}-{max(v):.1f})" for c, v in runs.items()}
+            cost = f" {1 - fps[columns[1]] / fps[columns[0]]:>14.0%}"
+            if browser:
+                cost += (f" {1 - fps['live view + page'] / fps['page open, not updated']:>11.0%}"
+                         f" {1 - fps['live view + page'] / fps['without view']:>10.0%}")
+            print(f"{trial.name:<14} {n_particles:>9} " + " ".join(f"{spread[c]:>31}" for c in columns) + cost,
+                  flush=True)
+            ms, share = (statistics.median(v) for v in zip(*in_view))
+            print(f"{'':<14} {n_particles:>9} the live view's callback (no page): {1000 * ms:.1f} ms a frame, {share:.0%}"
+                  " of the frame's time on the filter's thread (median)", flush=True)
+        seconds = open_loop_seconds(trial)
+        print(f"{trial.name}: before the filter, --view draws the open-loop physics prediction, {seconds:.1f} s for"
+              f" {trial.steps} steps (not in the frames/s above)")
+    print(f"(median and range of {args.repeats} runs of {args.frames} frames each, 320x240 video; cost (no page): the"
+          " live view against none; cost (page): the live view's updates against the same page open but not"
+          " updated; cost (all): the live view in a page against no view at all. The headless Chromium draws with"
+          f" software WebGL on the same {os.cpu_count()} cores as the filter; load average {os.getloadavg()[0]:.1f}"
+          " at the end: other work on the machine slows every column)")
 
 
 def main() -> int:
@@ -64,6 +178,9 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=60, help="frames per run (ours)")
     parser.add_argument("--baseline-frames", type=int, default=4, help="frames per run (pybullet baseline)")
     parser.add_argument("--particles", type=int, nargs="+", default=[100, 200, 500])
+    parser.add_argument("--view", action="store_true",
+                        help="time the live view (track --view) against none, instead of the pybullet baseline")
+    parser.add_argument("--repeats", type=int, default=3, help="with --view: runs per column (default: 3)")
     args = parser.parse_args()
     tmp = None
     paths = [Path(p) for p in args.trials]
@@ -75,6 +192,11 @@ def main() -> int:
 
         tmp = tempfile.TemporaryDirectory(prefix="bench-track-")
         paths = record_set(tmp.name, load_object("box"), load_world("real"), load_scene_config(), trials=1, seed=7)
+    if args.view:
+        view_table(paths, args)
+        if tmp is not None:
+            tmp.cleanup()
+        return 0
     # the steps after the finger reaches the object are the costly ones: start timing at step 0 anyway
     print(f"{'trial':<24} {'object':<9} {'particles':>9} {'ours (frames/s)':>16} {'pybullet TinyRenderer (frames/s)':>33} {'speed-up':>9}")
     for path in paths:
