@@ -23,7 +23,7 @@ MODULES = {"import": "import_"}
 # the range of every integer option of this name, whichever command takes it: checked while parsing, so that
 # a value no command can use is one line and status 2 before any work (a negative --seed once crashed every
 # command in numpy's SeedSequence, after bootstrap had written its plan.json)
-INT_RANGES = {"seed": (0, None), "first_index": (0, None), "port": (0, 65535), "trials": (1, None),
+INT_RANGES = {"seed": (0, None), "first_index": (0, None), "port": (1, 65535), "trials": (1, None),
               "particles": (1, None), "rounds": (0, None), "holdout": (1, None), "folds": (2, None),
               "jobs": (1, None), "samples": (0, None)}
 

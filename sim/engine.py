@@ -16,7 +16,7 @@ import os
 import numpy as np
 
 from predictors.errors import BadInput
-from predictors.predictor import Prediction
+from predictors.predictor import OnStep, Prediction, RolloutStep, report_copies, report_trajectory
 from predictors.formats.trial import Trial
 from sim import katana
 from sim.objects import object_for_trial
@@ -57,9 +57,13 @@ class EnginePredictor:
         imported, overridden = load_imported_world(imported_config)
         self.imported = ImportedEnginePredictor(imported, overridden=overridden)
 
-    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0,
+                on_step: OnStep | None = None) -> Prediction:
         if trial.finger.shape == "cylinder":  # a real push's probe: no arm to drive
-            return self.imported.predict(trial, rng=rng, samples=samples)
+            prediction = self.imported.predict(trial, rng=rng, samples=samples)
+            report_trajectory(on_step, prediction.T_world_object)
+            report_copies(on_step, prediction.T_world_object, samples)
+            return prediction
         if trial.finger.shape != "sphere_rod":
             raise BadInput(trial.path / "meta.json", "the engine baseline needs the Katana's sphere_rod finger")
         obj = object_for_trial(trial)
@@ -85,4 +89,7 @@ class EnginePredictor:
                     scene.command_joints(q_plan[i])
                     scene.step()
                 T[step] = scene.object_pose()
+                if on_step is not None:
+                    on_step(RolloutStep(step, T_world_object=T[step]))
+        report_copies(on_step, T, samples)  # one deterministic simulation: its samples are copies of it
         return Prediction(T, np.repeat(T[None], samples, axis=0) if samples > 0 else None)

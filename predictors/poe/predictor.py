@@ -25,7 +25,7 @@ from predictors.kde import ConditionalMotionKDE
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.config import check_fitted_object
 from predictors.poe.model import PoEModel, PoESettings, contact_radius, object_patches
-from predictors.predictor import Prediction
+from predictors.predictor import OnStep, Prediction, RolloutStep
 from predictors.sampling import logsumexp
 from predictors.se3 import (apply_motion_about_centre, exp_from_transform, inertial_from_body_motion, invert_transform,
                             pq_from_transform, quaternion_products, quaternions_from_rotvecs, rotation_from_rotvec, transform_from_pq)
@@ -201,8 +201,12 @@ class PoEPredictor:
         return StepExperts(np.stack(frames) if frames else np.zeros((0, 4, 4)), slots, weights, residual)
 
     def rollout(self, trial: Trial, *, rng: np.random.Generator, draw: bool = False,
-                physics: PhysicsExpert | None = None) -> np.ndarray:
+                physics: PhysicsExpert | None = None, on_step: OnStep | None = None,
+                sample: int | None = None) -> np.ndarray:
         """One open-loop trajectory: the maximum at each step, or (``draw``) a draw from the final population.
+
+        ``on_step`` gets each step's :class:`~predictors.predictor.RolloutStep`: of the most likely trajectory,
+        or of sample number ``sample``.
 
         Returns:
             array, shape (T+1, 4, 4).
@@ -230,6 +234,9 @@ class PoEPredictor:
                 i = int(np.argmax(fx))
             q_prev = X[i]
             out[t + 1] = apply_motion_about_centre(T, q_prev, p_object_centre)
+            if on_step is not None:
+                on_step(RolloutStep(t + 1, T_world_object=out[t + 1]) if sample is None else
+                        RolloutStep(t + 1, samples=out[t + 1][None], sample_index=np.array([sample])))
         return out
 
     def objective(self, step: StepExperts, c: np.ndarray, *, physics: PhysicsExpert | None,
@@ -293,16 +300,18 @@ class PoEPredictor:
             p, quat = p + p_prev, quaternion_products(quat_prev[None], quat)
         return candidates_from_body_motions(p, quat, step.frames[cols.start], c)
 
-    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0) -> Prediction:
+    def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0,
+                on_step: OnStep | None = None) -> Prediction:
         physics = None
         if self.with_physics:
             check_fitted_object(self.physics_config, trial.meta["object"].get("name", ""), trial.path / "meta.json")
             physics = PhysicsExpert(trial.mesh, trial.finger, rng=rng, n_particles=self.settings.n_particles,
                                     config=self.physics_config.replace(finger_margin=self.settings.physics_finger_margin))
-        T = self.rollout(trial, rng=rng, physics=physics)
+        T = self.rollout(trial, rng=rng, physics=physics, on_step=on_step)
         drawn = None
-        if samples > 0:
-            drawn = np.stack([self.rollout(trial, rng=rng, draw=True, physics=physics) for _ in range(samples)])
+        if samples > 0:  # one whole sampled trajectory after another
+            drawn = np.stack([self.rollout(trial, rng=rng, draw=True, physics=physics, on_step=on_step, sample=i)
+                              for i in range(samples)])
         return Prediction(T, drawn)
 
 

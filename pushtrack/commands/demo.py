@@ -51,10 +51,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise BadInput("--trials", f"must be at least 1, got {args.trials}")
-    if args.view:
-        from pushtrack.commands._bind import check_bind
+    if args.view:  # before the work, not after it
+        from pushtrack.viewer.server import check_port
 
-        check_bind("127.0.0.1", args.port)  # before the whole demo, not after it
+        check_port("127.0.0.1", args.port)
     obj, world, cfg = load_object(args.object), load_world("real"), load_scene_config()
     with output_directory(args.out, ours=lambda d: {p.name for p in d.iterdir() if not p.name.startswith(".")}
                           <= {"trials", "tracks", "predictions"}, what="pushtrack demo's directory") as out:
