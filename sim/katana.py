@@ -28,7 +28,7 @@ LOWER = np.array([-3.0255, -0.1352, -2.2218, -2.0333, -2.9932])
 UPPER = np.array([2.8911, 2.1686, 2.0542, 1.8761, 2.8710])
 MAX_SPEED = np.array([2.21, 1.19, 1.19, 2.21, 2.21])
 
-# mass (kg), and the collision box (size) or cylinder (radius, length) of each link, katana.md
+# mass (kg), and the collision box (size) or cylinder (radius, length) of each link (docs/design.md, "The arm")
 LINK_MASS = {"base": 1.405, "link1": 0.748, "link2": 0.802, "link3": 0.792, "link4": 0.692, "link5": 0.256}
 
 
@@ -206,7 +206,8 @@ class LinkVisual:
 
 
 def link_visuals(finger: FingerSpec = FingerSpec()) -> dict[str, list[LinkVisual]]:
-    """The primitive shapes of every link of our URDF, from katana.md: the one source for the URDF and the viewer.
+    """The primitive shapes of every link of our URDF, from its published data (docs/design.md, "The arm"):
+    the one source for the URDF and the viewer.
 
     Args:
         finger: the finger on the flange.
@@ -255,7 +256,8 @@ def _link_inertial(name: str, shapes: list[LinkVisual], finger: FingerSpec) -> s
 
 
 def urdf_from_katana(finger: FingerSpec = FingerSpec()) -> str:
-    """Our URDF of the Katana 6M180 with one rigid finger, written from katana.md (shapes: :func:`link_visuals`).
+    """Our URDF of the Katana 6M180 with one rigid finger, written from its published data (docs/design.md,
+    "The arm"; shapes: :func:`link_visuals`).
 
     Args:
         finger: the finger on the flange.

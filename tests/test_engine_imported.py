@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from predictors.datasets import MITPUSH_THICKNESS, shape_mesh, shape_outline
+from predictors.datasets import MITPUSH_THICKNESS, shape_mesh
 from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry, load_trial, write_trial_files
 from predictors.formats.tum import read_tum

@@ -11,7 +11,7 @@ def test_ik_reaches_target_with_pitch():
     a = rng.uniform(-1.0, 1.0, 200)
     p = np.column_stack([r * np.cos(a), r * np.sin(a), rng.uniform(0.02, 0.05, 200)])
     q, ok = katana.joints_from_tip(p, -np.pi / 2)
-    assert ok.all()  # katana.md: pointing down near the table, the tip reaches about 0.13-0.32 m out
+    assert ok.all()  # docs/design.md, "The arm": pointing down near the table, the tip reaches about 0.13-0.32 m out
     T = katana.tip_from_joints(q[ok])
     np.testing.assert_allclose(T[:, :3, 3], p[ok], atol=1e-9)
     # finger straight down: its z axis (towards the flange) points up

@@ -7,8 +7,6 @@ limit on the child process (writes fail with EFBIG), which needs no root.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from pushtrack.cli import main
 from tests._robust import error_line, hidden, last_line, run_limited
 

@@ -83,6 +83,17 @@ def test_outputs_that_are_inputs_are_refused(tmp_path, tiny_set, capsys):
     assert not (tmp_path / "t.txt").exists()
 
 
+def test_fit_refuses_to_replace_its_own_physics_configuration(tmp_path, tiny_set, capsys):
+    from predictors.io import config_path
+
+    cfg = tmp_path / "physics.yaml"
+    cfg.write_bytes(config_path("predictors", "physics.yaml").read_bytes())
+    before = cfg.read_bytes()
+    assert main(["fit", str(tiny_set), "--physics-config", str(cfg), "--out", str(cfg)]) == 2
+    assert "is one of this command's inputs; refusing to replace it" in error_line(capsys)
+    assert cfg.read_bytes() == before
+
+
 def test_two_records_into_one_set_at_once(tmp_path, scene_yaml):
     import subprocess
 

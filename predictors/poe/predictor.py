@@ -211,7 +211,6 @@ class PoEPredictor:
         Returns:
             array, shape (T+1, 4, 4).
         """
-        s = self.settings
         T_object_patch = self.patches(trial.mesh)
         p_object_centre = physics.p_object_centroid if physics is not None else np.asarray(trial.mesh.center_mass)
         Tf = trial.T_world_finger

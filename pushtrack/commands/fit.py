@@ -40,13 +40,11 @@ def run(args: argparse.Namespace) -> int:
 
     from predictors.errors import BadInput
     from predictors.formats.trial import trial_dirs
-    from predictors.io import atomic_write_text, config_path, read_yaml_mapping
+    from predictors.io import atomic_write_text, check_output_files, config_path, read_yaml_mapping
     from predictors.physics import load_physics_config
     from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
 
     out = Path(args.out)
-    if out.is_dir():
-        raise BadInput(out, "is a directory; give a file name for the fitted configuration")
     for flag, value, least in (("--evaluations", args.evaluations, 1), ("--samples", args.samples, 0),
                                ("--kt-trials", args.kt_trials, 1), ("--kt-passes", args.kt_passes, 1)):
         if value < least:
@@ -63,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(base_path, "fitting needs solver: local (deterministic rollouts)")
     base_raw = read_yaml_mapping(base_path, what="physics configuration")
     paths = [p for s in args.sets for p in trial_dirs(s)]
+    check_output_files([out], inputs=[base_path, *paths])  # before the fit: not a directory, not one of the inputs
     trials = load_fit_trials(paths)
     name = object_name(trials[0].trial)
     start = time.perf_counter()
@@ -70,10 +69,7 @@ def run(args: argparse.Namespace) -> int:
                  kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)))
     text = fitted_yaml(base_raw, result, object_name=name, sets=args.sets, trials=trials, seed=args.seed,
                        samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml"))
-    try:
-        atomic_write_text(out, text)
-    except OSError as exc:
-        raise BadInput(out, f"cannot write: {exc.strerror or exc}") from None
+    atomic_write_text(out, text)  # a write error is bad input naming the file
     cfg = result.config
     com = ", ".join(f"{v * 1000:.1f}" for v in cfg.com_offset)
     cover = "-" if result.coverage is None else f"{result.coverage:.2f}"

@@ -33,8 +33,6 @@ def run(args: argparse.Namespace) -> int:
     import os
     from pathlib import Path
 
-    import numpy as np
-
     from predictors.errors import BadInput
     from predictors.formats.trial import load_trial
     from pushtrack.registry import make_predictor

@@ -449,18 +449,20 @@ def check_port(host: str, port: int) -> None:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
     except socket.gaierror as exc:
         raise BadInput("--host", f"cannot resolve {host!r}: {exc.strerror}") from None
-    problem = None
+    if not infos:
+        raise BadInput("--host", f"cannot listen on {host}:{port}: no address")
+    # asyncio's server (viser's) binds every address the name resolves to, and one failure sends viser on
     for family, kind, proto, _, address in infos:
         with socket.socket(family, kind, proto) as probe:
             probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds: TIME_WAIT is no obstacle
+            if family == socket.AF_INET6:
+                probe.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
             try:
                 probe.bind(address)
-                return
             except OSError as exc:
                 if exc.errno == errno.EADDRINUSE:
                     raise BadInput("port", f"{port} is in use on {host}; give another with --port") from None
-                problem = exc
-    raise BadInput("--host", f"cannot listen on {host}:{port}: {problem.strerror if problem else 'no address'}")
+                raise BadInput("--host", f"cannot listen on {host}:{port}: {exc.strerror}") from None
 
 
 def start_server(*, host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
