@@ -4,7 +4,8 @@
 
 Runs ``/usr/bin/time pushtrack experiment fig9 --objects box --jobs 1`` and then ``--jobs J`` (default 2) in
 this one run, prints their wall, user and system seconds and peak memory side by side, the speed-up
-(wall of --jobs 1 over wall of --jobs J) and whether the two wrote the same files (JSON without timing
+(wall of --jobs 1 over wall of --jobs J), the machine's own scaling (J processes of a fixed CPU load
+against one, before and after the runs) and whether the two wrote the same files (JSON without timing
 fields, fig9.md without its s/trial column, everything else byte for byte). Then the per-piece overhead,
 two ways: the CPU seconds the cluster run spent beyond the one-process run, per piece of the sweep (it
 holds starting the workers, their imports, moving data and Dask's bookkeeping), and the round trip of an
@@ -53,6 +54,33 @@ def empty_piece_seconds(jobs: int, n: int = 400) -> tuple[float, float, float]:
     return there, here, started
 
 
+def _spin(n: int) -> float:
+    """A fixed pure-Python CPU load (no memory traffic to speak of); its wall seconds."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(n):
+        total += i * i
+    return time.perf_counter() - start
+
+
+def machine_scaling(jobs: int, n: int = 10_000_000, repeats: int = 3) -> float:
+    """How much faster ``jobs`` processes get ``jobs`` copies of a fixed CPU load done than one process, one
+    after another (medians of ``repeats`` alternating runs): the ceiling of any sweep's speed-up on this
+    machine (a VM's cores may share a host core, or be lent elsewhere, so it need not be ``jobs``)."""
+    import multiprocessing
+    import statistics
+
+    alone, together = [], []
+    with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+        pool.map(_spin, [1000] * jobs)  # the workers start before the timing
+        for _ in range(repeats):
+            alone.append(pool.apply(_spin, (n,)))
+            start = time.perf_counter()
+            pool.map(_spin, [n] * jobs, chunksize=1)
+            together.append(time.perf_counter() - start)
+    return jobs * statistics.median(alone) / statistics.median(together)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2, help="worker processes of the second run (default: 2)")
@@ -69,6 +97,7 @@ def main() -> int:
     pushtrack = [sys.executable, "-m", "pushtrack.cli", "experiment", "fig9", "--objects", "box"]
     pushtrack += [f"--{k}={v}" for k, v in (("trials", args.trials), ("folds", args.folds)) if v is not None]
     runs = {}
+    ceiling = [machine_scaling(args.jobs)]
     try:
         for jobs in (1, args.jobs):
             shutil.rmtree(out / f"jobs{jobs}", ignore_errors=True)
@@ -77,6 +106,7 @@ def main() -> int:
                                out / f"jobs{jobs}.log")
         same = comparable_outputs(out / "jobs1") == comparable_outputs(out / f"jobs{args.jobs}")
         there, here, started = empty_piece_seconds(args.jobs)
+        ceiling.append(machine_scaling(args.jobs))
     finally:
         if not args.out:
             shutil.rmtree(out, ignore_errors=True)
@@ -88,6 +118,9 @@ def main() -> int:
     one, many = runs[1], runs[args.jobs]
     print(f"speed-up {one['wall'] / many['wall']:.2f}x (wall, --jobs 1 / --jobs {args.jobs});"
           f" files identical: {'yes' if same else 'NO'}")
+    print(f"the machine's own scaling: {args.jobs} processes do {args.jobs} copies of a fixed CPU load"
+          f" {ceiling[0]:.2f}x / {ceiling[1]:.2f}x as fast as one does them in turn (before / after the runs):"
+          " the ceiling of any speed-up here")
     print("(peak RSS is the client process's: /usr/bin/time does not count the workers)")
     extra = (many["user"] + many["sys"]) - (one["user"] + one["sys"])
     # the embedded cluster's workers are the client's child processes, reaped when it closes the cluster, so

@@ -85,9 +85,13 @@ def test_predictors_report_every_step_of_their_rollout(trial, name):
         np.testing.assert_array_equal(plain.samples, prediction.samples)
 
 
-def test_live_track_fills_the_scene_a_finished_file_gives(trial, tmp_path):
+def test_live_track_fills_the_scene_a_finished_file_gives(trial, tmp_path, monkeypatch):
     """A live track's scene, filled frame by frame, is the scene ``pushtrack view`` builds from the files the
-    track wrote; during the run the viewer shows each frame as it comes."""
+    track wrote; during the run the viewer shows each frame as it comes (redrawn at every frame here: the
+    default redraws at most ten times a second, next test)."""
+    from pushtrack.viewer import live as live_module
+
+    monkeypatch.setattr(live_module, "DRAW_INTERVAL", 0.0)
     from predictors.formats.confidence import Confidence, write_confidence
     from predictors.formats.particle_log import ParticleLog, write_particle_log
     from pushtrack.commands.track import open_loop_physics
@@ -187,6 +191,30 @@ def test_live_prediction_fills_the_prediction_and_its_samples(trial):
     assert all(not g.any() for g in ghosts[:STEPS]) and all(g.all() for g in ghosts[STEPS:])
 
 
+def test_the_page_is_redrawn_at_most_every_draw_interval_and_always_at_the_end(trial):
+    from predictors.predictor import StaticPredictor
+    from pushtrack.viewer.live import DRAW_INTERVAL, LiveView
+    from pushtrack.viewer.scene import live_prediction_scene
+
+    trial = load_trial(trial)
+    with LiveView(live_prediction_scene(trial), command="predict", unit="step", port=free_port(),
+                  quiet=True) as live:
+        drawn, show_live = [], live.viewer.show_live
+
+        def counted(k: int, **kwargs) -> None:
+            drawn.append((time.monotonic(), k))
+            show_live(k, **kwargs)
+
+        live.viewer.show_live = counted
+        live.begin("prediction")
+        StaticPredictor().predict(trial, rng=np.random.default_rng(0), on_step=live.on_rollout_step)
+    steps = [k for _, k in drawn]
+    assert live.frames_shown == trial.steps and steps[-1] == trial.steps  # every step handed over, the last drawn
+    assert len(steps) < trial.steps, "a static rollout takes far less than DRAW_INTERVAL a step"
+    gaps = np.diff([t for t, _ in drawn[:-1]])
+    assert (gaps >= DRAW_INTERVAL).all()
+
+
 def test_pause_holds_the_run_between_steps_and_ctrl_c_stops_it(trial):
     from predictors.predictor import StaticPredictor
     from pushtrack.viewer.live import LiveView
@@ -223,6 +251,7 @@ def test_pause_holds_the_run_between_steps_and_ctrl_c_stops_it(trial):
         time.sleep(1.0)
         assert live.frames_shown == 5 and thread.is_alive(), "the run went on while paused"
         assert "paused" in live.live_status.content and "step 5 of 20" in live.live_status.content
+        assert live.viewer.step == 5, "a paused run's page shows the step it holds at"
         live.stop.set()  # Ctrl-C while paused stops the run at once
         thread.join(timeout=10)
         assert outcome == ["stopped"]

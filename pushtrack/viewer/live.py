@@ -21,6 +21,10 @@ from pushtrack.viewer.scene import ViewerScene
 from pushtrack.viewer.server import CtrlC, SceneViewer, start_server
 
 PAUSE_POLL = 0.05  # seconds between looks at the pause button and Ctrl-C while paused
+# seconds between two redraws of the page: every step fills the scene, but sending its handles costs the run's
+# thread several ms, more than the filter's own time per frame allows at 30 frames/s (bench/track.py --view);
+# a page redrawn ten times a second looks continuous, and a paused or finished run is always drawn at its step
+DRAW_INTERVAL = 0.1
 
 
 class LiveView:
@@ -54,6 +58,7 @@ class LiveView:
         self._ctrl_c = CtrlC(self.stop)
         self.frames_shown = 0
         self._phase, self._started, self._steps_in_phase, self._k = "", time.monotonic(), 0, 0
+        self._drawn_at, self._drawn_k = -np.inf, 0  # when the page was last redrawn, and at which step
         try:
             self.viewer = SceneViewer(self.server, scene, live=True)
             gui = self.server.gui
@@ -99,26 +104,36 @@ class LiveView:
 
     def begin(self, phase: str) -> None:
         """A new phase of the run (``"open-loop prediction"``, ``"tracking"``, ``"samples"``); holds while paused."""
-        self._phase, self._k = phase, 0
+        self._phase, self._k, self._drawn_k, self._drawn_at = phase, 0, 0, -np.inf  # a phase's first step is drawn
         self._write_status()  # the page says what runs before its first step (the physics kernels load first)
         self.checkpoint()
         self._started, self._steps_in_phase = time.monotonic(), 0
 
     def checkpoint(self) -> None:
-        """Between two steps: wait while paused; Ctrl-C raises KeyboardInterrupt (the run stops)."""
+        """Between two steps: wait while paused (the page drawn at the step it holds at); Ctrl-C raises
+        KeyboardInterrupt (the run stops)."""
+        if self._paused.is_set() and self._drawn_k != self._k:
+            self._draw(self._k)
         while self._paused.is_set() and not self.stop.is_set():
             self.stop.wait(PAUSE_POLL)
         if self.stop.is_set():
             raise KeyboardInterrupt
 
     def shown(self, k: int) -> None:
-        """The run has filled step ``k`` of the scene: show it, then hold while paused."""
+        """The run has filled step ``k`` of the scene: show it (at most every DRAW_INTERVAL; always the last
+        step), then hold while paused."""
         self.frames_shown += 1
         self._steps_in_phase += 1
         self._k = k
-        self.viewer.show_live(k, force=k == self.scene.steps)
-        self._write_status()
+        last = k == self.scene.steps
+        if last or time.monotonic() - self._drawn_at >= DRAW_INTERVAL:
+            self._draw(k, force=last)
         self.checkpoint()
+
+    def _draw(self, k: int, *, force: bool = False) -> None:
+        self.viewer.show_live(k, force=force)
+        self._write_status()
+        self._drawn_at, self._drawn_k = time.monotonic(), k
 
     def _write_status(self) -> None:
         rate = self._steps_in_phase / max(time.monotonic() - self._started, 1e-9)
