@@ -60,12 +60,16 @@ class BootstrapOptions:
         holdout: how many of the set's last trials are held out.
         particles: particles of the tracking filter.
         seed: the run's seed.
+        physics_config: a physics configuration of one's own (``--physics-config``, e.g. a fitted file), or
+            None: the tracks' expert combines it with the tracker's (``tracker.tracking.tracker_physics_config``),
+            the held-out predictions with physics use it as ``predict`` does.
     """
 
     rounds: int
     holdout: int
     particles: int
     seed: int
+    physics_config: str | None = None
 
 
 def _rng(seed: int, *key: int) -> np.random.Generator:
@@ -87,8 +91,8 @@ class Bootstrap:
         sweep: where the pieces run (default: in this process); the files do not depend on it.
 
     Raises:
-        BadInput: no trials, trials without video or ground truth, too few trials for the hold-out, or an OUT
-            made by a run with other options.
+        BadInput: no trials, trials without video or ground truth, too few trials for the hold-out, a physics
+            configuration fitted on another object, or an OUT made by a run with other options.
     """
 
     def __init__(self, set_path: str | os.PathLike, out: str | os.PathLike, options: BootstrapOptions, *,
@@ -115,6 +119,15 @@ class Bootstrap:
                 raise BadInput(trial.path, "has no video: bootstrap learning tracks the object in video")
             if not trial.has_ground_truth:
                 raise BadInput(trial.path / "object.txt", "no such file (held-out scoring needs it)")
+        self.physics = None
+        if options.physics_config is not None:
+            from predictors.physics import load_physics_config
+            from predictors.physics.config import check_fitted_object
+
+            self.physics = load_physics_config(options.physics_config)
+            for trial in self.trials:  # before any work, not in a piece an hour later
+                check_fitted_object(self.physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+        self._physics_arg: Shared | None = None
         self.train = self.trials[: len(self.trials) - options.holdout]
         self.holdout = self.trials[len(self.trials) - options.holdout:]
         self._done = 0
@@ -128,6 +141,11 @@ class Bootstrap:
         plan = {"format": FORMAT, "set": str(set_path.resolve()), "train": [t.name for t in self.train],
                 "holdout": [t.name for t in self.holdout], "particles": self.options.particles,
                 "seed": self.options.seed, "inputs": {t.name: directory_hash(t.path) for t in self.trials}}
+        if self.options.physics_config is not None:  # (absent without one: the plans of earlier runs still match)
+            import hashlib
+
+            plan["physics"] = {"file": str(Path(self.options.physics_config).resolve()),
+                               "sha256": hashlib.sha256(Path(self.options.physics_config).read_bytes()).hexdigest()}
         path = self.out / "plan.json"
         if path.is_file():
             old = read_json(path)
@@ -162,6 +180,12 @@ class Bootstrap:
         if trial.path not in self._shared:
             self._shared[trial.path] = self.sweep.share(pack_directory(trial.path))
         return self._shared[trial.path]
+
+    def _physics(self) -> Shared | None:
+        """The physics configuration of one's own, sent to the cluster once (None without one)."""
+        if self.physics is not None and self._physics_arg is None:
+            self._physics_arg = self.sweep.share(self.physics)
+        return self._physics_arg
 
     def _run(self, pieces: list[tuple[Piece, Path, Callable[[Path, Any], None]]]) -> None:
         """Do the pieces of work whose output file does not exist yet, and write each output here.
@@ -235,17 +259,17 @@ class Bootstrap:
         tracks, holdout = folder / "tracks", folder / "holdout"
         holdout.mkdir(parents=True, exist_ok=True)
         pieces = [(Piece(f"round {round_}: tracked {trial.name}", _track_as_trial,
-                         (self._trial(trial), seed, i, round_, particles, model_arg)),
+                         (self._trial(trial), seed, i, round_, particles, model_arg, self._physics())),
                    tracks / trial.name, _write_trial)
                   for i, trial in enumerate(self.train)]
         names = ["physics"] if model is None else ["poe+physics", "poe"]
         for i, trial in enumerate(self.holdout, start=len(self.train)):
             pieces.append((Piece(f"round {round_}: tracked held-out {trial.name}", _track_held_out,
-                                 (self._trial(trial), seed, i, round_, particles, model_arg)),
+                                 (self._trial(trial), seed, i, round_, particles, model_arg, self._physics())),
                            holdout / f"{trial.name}.track.txt", _tum_writer(trial, f"track, round {round_}")))
             for name in names:
                 pieces.append((Piece(f"round {round_}: {name} predicted {trial.name}", _predict,
-                                     (self._trial(trial), seed, i, round_, name, model_arg)),
+                                     (self._trial(trial), seed, i, round_, name, model_arg, self._physics())),
                                holdout / f"{trial.name}.{name}.txt", _tum_writer(trial, f"{name}, round {round_}")))
         self._run(pieces)
         report = {"round": round_, "motion": "physics" if model is None else "poe+physics",
@@ -271,7 +295,7 @@ class Bootstrap:
         (folder / "holdout").mkdir(parents=True, exist_ok=True)
         model_arg = self.sweep.share(model.read_bytes())
         self._run([(Piece(f"reference: {name} predicted {trial.name}", _predict,
-                          (self._trial(trial), self.options.seed, i, 10_000, name, model_arg)),
+                          (self._trial(trial), self.options.seed, i, 10_000, name, model_arg, self._physics())),
                     folder / "holdout" / f"{trial.name}.{name}.txt", _tum_writer(trial, f"{name}, round 10000"))
                    for i, trial in enumerate(self.holdout, start=len(self.train)) for name in ("poe+physics", "poe")])
         report = {"trained_on": "ground truth of the training trials",
@@ -311,7 +335,8 @@ class Bootstrap:
 # -- pieces of work, as module functions that a worker imports; they get data and return data ---------------
 
 
-def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, model: str | None) -> np.ndarray:
+def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, model: str | None,
+           physics: Any = None) -> np.ndarray:
     from tracker.tracking import motion_model, track
     from predictors.formats.video import read_video
 
@@ -322,7 +347,7 @@ def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, mod
     camera = trial.camera
     frames = read_video(trial.video, n_frames=len(trial.t), width=camera.width, height=camera.height, exact=True)
     motion = motion_model("poe" if model is not None else "physics", trial.mesh, trial.finger, rng=rng, model=model,
-                          trial=trial)
+                          trial=trial, physics=physics)
     base_xyz = trial.meta.get("arm", {}).get("base_xyz", [0.0, 0.0, 0.0])
     result = track(frames, camera=camera, mesh=trial.mesh, finger=trial.finger,
                    T_world_finger=trial.T_world_finger, T_world_object_initial=trial.T_world_object_initial,
@@ -343,10 +368,11 @@ def _unpacked(trial: DirectoryData, model: bytes | None) -> Iterator[tuple[Trial
 
 
 def _track_as_trial(trial_data: DirectoryData, seed: int, index: int, round_: int, particles: int,
-                    model: bytes | None) -> DirectoryData:
-    """A copy of a training trial whose object.txt is the track: training data that is not ground truth."""
+                    model: bytes | None, physics: Any = None) -> DirectoryData:
+    """A copy of a training trial whose object.txt is the track: training data that is not ground truth.
+    ``physics``: the run's physics configuration of one's own (a ``PhysicsConfig``), or None."""
     with _unpacked(trial_data, model) as (trial, model_path):
-        T = _track(trial, seed, index, round_, particles, model_path)
+        T = _track(trial, seed, index, round_, particles, model_path, physics)
         meta = {k: v for k, v in trial.meta.items() if k not in ("format", "video", "camera")}
         meta["object_source"] = {"kind": "track", "round": round_, "particles": particles,
                                  "motion": "physics" if model is None else "poe+physics"}
@@ -359,21 +385,23 @@ def _track_as_trial(trial_data: DirectoryData, seed: int, index: int, round_: in
 
 
 def _track_held_out(trial_data: DirectoryData, seed: int, index: int, round_: int, particles: int,
-                    model: bytes | None) -> np.ndarray:
+                    model: bytes | None, physics: Any = None) -> np.ndarray:
     """The held-out trial's track, array, shape (T+1, 4, 4)."""
     with _unpacked(trial_data, model) as (trial, model_path):
-        return _track(trial, seed, index, round_, particles, model_path)
+        return _track(trial, seed, index, round_, particles, model_path, physics)
 
 
 def _predict(trial_data: DirectoryData, seed: int, index: int, round_: int, name: str,
-             model: bytes | None) -> np.ndarray:
-    """The held-out trial's open-loop prediction, array, shape (T+1, 4, 4)."""
+             model: bytes | None, physics: Any = None) -> np.ndarray:
+    """The held-out trial's open-loop prediction, array, shape (T+1, 4, 4); with physics, by the constants
+    ``physics`` (a ``PhysicsConfig``; None: the shipped ones), as ``predict --physics-config`` would."""
     from predictors.poe import PoEModel, PoEPredictor
     from predictors.rollout import PhysicsPredictor
 
     with _unpacked(trial_data, model) as (trial, model_path):
-        predictor = PhysicsPredictor() if model is None else PoEPredictor(PoEModel.load(model_path),
-                                                                          with_physics=name.endswith("physics"))
+        with_physics = name.endswith("physics")
+        predictor = PhysicsPredictor(config=physics) if model is None else PoEPredictor(
+            PoEModel.load(model_path), with_physics=with_physics, physics_config=physics if with_physics else None)
         kind = {"physics": 0, "poe": 1, "poe+physics": 2}[name]
         return predictor.predict(trial, rng=_rng(seed, _PREDICT, round_, index, kind)).T_world_object
 

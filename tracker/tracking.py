@@ -198,8 +198,49 @@ def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.
 MOTIONS = ("physics", "poe", "cv")
 
 
+def tracker_physics_config(settings: TrackingSettings | None = None, physics=None):
+    """The filter's Boltzmann expert's constants (eq. 13-18), a ``predictors.physics.PhysicsConfig``.
+
+    Without ``physics``: configs/predictors/physics.yaml with the keys of configs/tracking.yaml's
+    ``physics:`` section replacing its own. With ``physics`` (``track --physics-config FILE``, a fitted file or
+    any physics configuration): FILE's configuration with the keys that the ``physics:`` section sets
+    replaced by the tracker's values, except the constants a fit estimates
+    (``predictors.physics.config.FITTED_KEYS``: C_f, C_ff, C_a, kT, com_offset, support_rim), which stay
+    FILE's. So the file brings the object's and the table's physics, and the tracker keeps what it needs to
+    follow a video: its finger model (surface contact), its contact distance and its search (differential
+    evolution with its window and polish); docs/track.md, "A physics configuration of one's own".
+
+    Args:
+        settings: the tracking settings (default: configs/tracking.yaml).
+        physics: the given configuration, or None.
+
+    Raises:
+        BadInput: a bad key or value in the ``physics:`` section (naming the settings' file).
+    """
+    import dataclasses
+
+    from predictors.physics import load_physics_config
+    from predictors.physics.config import FITTED_KEYS
+
+    s = settings if settings is not None else load_tracking_settings()
+    tracker = load_physics_config(overrides=s.physics, overrides_from=s.source)
+    if physics is None:
+        return tracker
+    changes = {}
+    for key, value in s.physics.items():
+        if key in FITTED_KEYS:
+            continue
+        if key in ("de", "local", "sampling") and isinstance(value, dict):  # merged key by key, as the loader does
+            ours = getattr(tracker, key)
+            changes[key] = dataclasses.replace(getattr(physics, key), **{k: getattr(ours, k) for k in value})
+        else:
+            changes[key] = getattr(tracker, key)
+    return physics.replace(**changes)
+
+
 def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
-                 model: str | None = None, settings: TrackingSettings | None = None, trial=None) -> MotionModel:
+                 model: str | None = None, settings: TrackingSettings | None = None, trial=None,
+                 physics=None) -> MotionModel:
     """The filter's motion model by name.
 
     A mesh with a symmetry axis gets a spin model (tracker/spin/) for the spin about it, which no silhouette
@@ -217,9 +258,13 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         trial: the trial being tracked (``predictors.formats.trial.Trial``), for the simulated spin, which
             simulates its object, arm and finger; without it, or without its joints, that falls back to
             ``quasi_static``.
+        physics: a physics configuration of one's own (``predictors.physics.PhysicsConfig``, e.g. a
+            fitted file's), combined with the tracker's by :func:`tracker_physics_config`; None: the
+            tracker's own.
 
     Raises:
-        BadInput: an unknown kind, ``poe`` without what it needs, or a bad configuration.
+        BadInput: an unknown kind, ``poe`` without what it needs, a bad configuration, or ``physics`` fitted
+            on another object than the trial's.
     """
     import dataclasses
 
@@ -237,10 +282,13 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         raise BadInput("model", "only the poe motion model takes learned experts")
     if kind == "poe" and model is None:
         raise BadInput("model", "the poe motion model needs the learned experts (train them with pushtrack learn)")
-    from predictors.physics import PhysicsExpert, load_physics_config
+    from predictors.physics import PhysicsExpert
+    from predictors.physics.config import check_fitted_object
 
+    if physics is not None and trial is not None:
+        check_fitted_object(physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
     m = s.motion
-    config = load_physics_config(overrides=s.physics, overrides_from=s.source)
+    config = tracker_physics_config(s, physics)
     config = config.replace(de=dataclasses.replace(config.de, population=m.de_population,
                                                    generations=m.de_generations))
     expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=m.expert_points)

@@ -13,6 +13,9 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 
 
 FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file written by pushtrack fit
+# the constants pushtrack fit estimates (predictors/physics/fit.py): what a physics file given to the tracker
+# brings to its expert over configs/tracking.yaml's physics: section (tracker.tracking.tracker_physics_config)
+FITTED_KEYS = ("C_f", "C_ff", "C_a", "kT", "com_offset", "support_rim")
 
 
 def check_fitted_object(config: "PhysicsConfig", object_name: str, where: str | os.PathLike) -> None:

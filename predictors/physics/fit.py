@@ -219,15 +219,16 @@ def _init_worker(paths: list[str]) -> None:
     _WORKER["trials"] = load_fit_trials([Path(p) for p in paths])
 
 
-def _error_task(args: tuple[int, PhysicsConfig]) -> tuple[float, np.ndarray]:
+def _error_task(args: tuple[int, PhysicsConfig], trials: list[FitTrial] | None = None) -> tuple[float, np.ndarray]:
     i, config = args
-    ft = _WORKER["trials"][i]
+    ft = (trials if trials is not None else _WORKER["trials"])[i]
     return trial_error(config, ft, _particles(ft, config))
 
 
-def _samples_task(args: tuple[int, PhysicsConfig, int, tuple[int, ...]]) -> np.ndarray:
+def _samples_task(args: tuple[int, PhysicsConfig, int, tuple[int, ...]],
+                  trials: list[FitTrial] | None = None) -> np.ndarray:
     i, config, samples, seed = args
-    ft = _WORKER["trials"][i]
+    ft = (trials if trials is not None else _WORKER["trials"])[i]
     return trial_samples(config, ft, _particles(ft, config), samples, seed)
 
 
@@ -242,12 +243,10 @@ class Rollouts:
             self._pool = ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_init_worker,
                                              initargs=([str(t.path) for t in trials],))
-        else:
-            _WORKER["trials"] = trials
 
     def map(self, fn: Callable, tasks: list) -> list:
-        if self._pool is None:
-            return [fn(t) for t in tasks]
+        if self._pool is None:  # the trials passed, not a module global: two fits may share a process (Dask)
+            return [fn(t, self.trials) for t in tasks]
         return list(self._pool.map(fn, tasks))
 
     def close(self) -> None:
@@ -291,7 +290,7 @@ class FitResult:
 
 
 def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, samples: int = 16,
-        kT_trials: int = 20, kT_passes: int = 3, seed: int = 0, jobs: int = 1,
+        kT_trials: int = 20, kT_passes: int = 3, seed: int | Sequence[int] = 0, jobs: int = 1,
         log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).
 
@@ -302,7 +301,8 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, 
         samples: K, trajectories per trial in the second stage (0: kT is not fitted).
         kT_trials: the second stage uses at most this many moved trials (evenly spaced in the given order).
         kT_passes: passes of the second stage.
-        seed: the second stage's draws.
+        seed: the second stage's draws: trial i's samples draw from ``default_rng([seed, i])``, or
+            ``default_rng([*seed, i])`` for a sequence (a sweep's piece: ``experiment fig9``'s fits).
         jobs: worker processes.
         log: receives a line of progress now and then (stderr by default).
 
@@ -320,6 +320,7 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, 
                                                f" [{p.lo:g}, {p.hi:g}]")
     history: list[float] = []
     best: dict[str, Any] = {"value": math.inf}
+    entropy = (int(seed),) if isinstance(seed, (int, np.integer)) else tuple(int(s) for s in seed)
 
     with Rollouts(trials, jobs=jobs) as pool:
         def objective(u: np.ndarray) -> float:
@@ -356,7 +357,7 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, 
             last = None
             for k in range(kT_passes):
                 trial_config = config.replace(kT=kT)
-                finals = pool.map(_samples_task, [(i, trial_config, samples, (seed, i)) for i in chosen])
+                finals = pool.map(_samples_task, [(i, trial_config, samples, (*entropy, i)) for i in chosen])
                 regions = [central_region(f) for f in finals]
                 r = np.array([max(radius, 1e-9) for _, radius in regions])
                 z = np.array([np.linalg.norm(t - c) for t, (c, _) in zip(truth, regions)]) / r

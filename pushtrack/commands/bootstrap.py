@@ -25,6 +25,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--holdout", type=int, default=None, metavar="K",
                    help="hold out the set's last K trials (default: a fifth, at least 1)")
     p.add_argument("--particles", type=int, default=200, metavar="N", help="tracking particles (default: 200)")
+    p.add_argument("--physics-config", default=None, metavar="YAML",
+                   help="physics constants of one's own (a pushtrack fit file, or any physics configuration):"
+                        " the tracks combine it with configs/tracking.yaml's physics: section as pushtrack track"
+                        " --physics-config does (the file's C_f, C_ff, C_a, kT, com_offset and support_rim, the"
+                        " tracker's finger model and search), the held-out predictions with physics use it as"
+                        " predict does. A file fitted on another object than the set's is refused")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run's directory")
     add_sweep_options(p)
@@ -50,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     with output_directory(args.out, ours=lambda out: (out / "plan.json").is_file(), what="bootstrap run"), \
             open_sweep(args) as sweep:
         run_ = Bootstrap(args.set, args.out, BootstrapOptions(rounds=args.rounds, holdout=holdout,
-                                                              particles=args.particles, seed=args.seed),
+                                                              particles=args.particles, seed=args.seed,
+                                                              physics_config=args.physics_config),
                          on_progress=progress, sweep=sweep)
         try:
             report = run_.run()

@@ -22,8 +22,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "fig9: for each object, record N real-world and N virtual-world trials (same push plans, no video),"
             " run K-fold cross-validation on the real ones -- each fold trains the learned experts on the other"
             " folds' real trials, or on the virtual trials of the same pushes, and predicts the held-out real"
-            " fold with real+multi, real+physics, virtual+physics, virtual+multi, physics, engine and static --"
-            " and write DIR/fig9.json, DIR/fig9.md and DIR/fig9.png. transfer: train on real trials of"
+            " fold with real+multi, real+physics, virtual+physics, virtual+multi, physics, real+fitted and"
+            " virtual+fitted (physics fitted on the fold's real, or virtual, training trials within the config's"
+            " fit: budget), engine and static -- and write DIR/fig9.json, DIR/fig9.md and DIR/fig9.png. transfer: train on real trials of"
             " box and cylinder, predict real trials of polyflap and tallbox, learned-only against with-physics;"
             " DIR/transfer.json, .md and .png."))
     p.add_argument("name", choices=["fig9", "transfer"], help="which experiment")
@@ -32,6 +33,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="fig9: objects (default from the config: box)")
     p.add_argument("--trials", type=int, default=None, metavar="N", help="fig9: real trials per object")
     p.add_argument("--folds", type=int, default=None, metavar="K", help="fig9: cross-validation folds")
+    p.add_argument("--physics-config", default=None, metavar="YAML",
+                   help="physics constants of one's own (a pushtrack fit file, or any physics configuration) for"
+                        " the physics and +physics configurations (transfer: physics and with-physics), and where"
+                        " fig9's fits start; a file fitted on another object than every predicted one is refused"
+                        " (default: the config's physics_config, else configs/predictors/physics.yaml)")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (folds, fits, DE)")
     p.add_argument("--out", required=True, metavar="DIR", help="where the report, the chart and the trials go")
     add_sweep_options(p)
@@ -43,11 +49,13 @@ def run(args: argparse.Namespace) -> int:
     from pushtrack.experiments import fig9
 
     cfg = fig9.load_fig9_config(args.config, objects=args.objects, trials=args.trials, folds=args.folds,
-                                seed=args.seed)
+                                seed=args.seed, physics_config=args.physics_config)
     for name in (cfg.objects if args.name == "fig9" else cfg.transfer_train + cfg.transfer_test):
         from sim.objects import load_object
 
         load_object(name)  # an unknown object is bad input before any long work
+    # a physics file that cannot be read, or that was fitted on another object, too
+    fig9.load_experiment_physics(cfg, cfg.objects if args.name == "fig9" else cfg.transfer_test)
     with output_directory(args.out, ours=_ours, what="pushtrack experiment's directory") as out:
         return _run(args, cfg, out)
 

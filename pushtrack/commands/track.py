@@ -30,6 +30,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="motion model: physics (the Boltzmann expert; default), poe (with --model), or cv"
                         " (a constant-velocity random walk, the baseline)")
     p.add_argument("--model", default=None, metavar="M.npz", help="the learned experts, for --motion poe")
+    p.add_argument("--physics-config", default=None, metavar="YAML",
+                   help="physics constants of one's own (a pushtrack fit file, or any physics configuration):"
+                        " the filter's expert takes this file's configuration, with the keys of configs/"
+                        "tracking.yaml's physics: section replaced by the tracker's values except the fitted"
+                        " constants C_f, C_ff, C_a, kT, com_offset and support_rim, which stay the file's (so"
+                        " the tracker keeps its surface finger model, contact distance and differential"
+                        " evolution); the overlay's open-loop prediction uses the file as predict does. A file"
+                        " fitted on another object is refused (default: the tracker's own, docs/track.md)")
     p.add_argument("--no-observe", action="store_true", help="run the same filter open-loop (ignore the video)")
     p.add_argument("--out", required=True, metavar="TRACK.txt", help="the track (TUM format)")
     p.add_argument("--overlay", default=None, metavar="O.mp4",
@@ -45,15 +53,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
-def open_loop_physics(trial, seed: int, *, on_step=None):
+def open_loop_physics(trial, seed: int, *, on_step=None, config=None):
     """The open-loop prediction of the physics expert (the overlay's and the live view's green), array,
-    shape (T+1, 4, 4); its own generators, seeded with ``seed``, leave the filter's draws alone."""
+    shape (T+1, 4, 4); its own generators, seeded with ``seed``, leave the filter's draws alone. ``config``:
+    the expert's constants (``--physics-config``, as ``predict`` reads them; default: the shipped ones)."""
     import numpy as np
 
     from predictors.physics import PhysicsExpert
     from predictors.rollout import rollout_most_likely
 
-    expert = PhysicsExpert(trial.mesh, trial.finger, rng=np.random.default_rng(seed))
+    expert = PhysicsExpert(trial.mesh, trial.finger, config=config, rng=np.random.default_rng(seed))
     T_open, _ = rollout_most_likely(expert, trial.T_world_object_initial, trial.T_world_finger,
                                     rng=np.random.default_rng(seed), on_step=on_step)
     return T_open
@@ -81,9 +90,17 @@ def run(args: argparse.Namespace) -> int:
     check_view_options(args)  # before the work, not after it
     out = Path(args.out)
     trial = load_trial(args.trial)
+    physics = None
+    if args.physics_config is not None:
+        from predictors.physics import load_physics_config
+        from predictors.physics.config import check_fitted_object
+
+        physics = load_physics_config(args.physics_config)
+        check_fitted_object(physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+    args.physics = physics
     # every output path is checked before the long work, and none may be one of the inputs
     check_output_files([out, confidence_path(out), args.particles_log, args.overlay],
-                       inputs=[trial.path, args.video, args.camera, args.model],
+                       inputs=[trial.path, args.video, args.camera, args.model, args.physics_config],
                        suffixes={args.overlay: VIDEO_SUFFIXES} if args.overlay is not None else None)
     n = len(trial.T_world_finger)
     camera = read_camera(args.camera) if args.camera is not None else trial.camera
@@ -130,10 +147,11 @@ def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live) -> int
     T_open = None
     if live is not None:  # the green, drawn step by step before the filter starts
         live.begin("open-loop prediction")
-        T_open = open_loop_physics(trial, args.seed, on_step=live.on_rollout_step)
+        T_open = open_loop_physics(trial, args.seed, on_step=live.on_rollout_step, config=args.physics)
 
     def run_filter(observe: bool, label: str, *, shown: bool = False):
-        motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial)
+        motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial,
+                              physics=args.physics)
         with Progress(n - 1, label) as bar:
             def on_step(step) -> None:
                 bar.advance()
@@ -174,7 +192,8 @@ def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live) -> int
             if args.no_observe:
                 T_overlay = T
             elif args.motion == "physics":
-                T_overlay = T_open if T_open is not None else open_loop_physics(trial, args.seed)
+                T_overlay = T_open if T_open is not None else open_loop_physics(trial, args.seed,
+                                                                                config=args.physics)
             else:
                 T_overlay = run_filter(False, "open-loop prediction").T_world_object
             write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_overlay,

@@ -26,9 +26,12 @@ def run_transfer(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, prog
     """Train on real trials of ``transfer_train`` objects, predict real trials of ``transfer_test`` objects.
 
     Every recording, feature extraction, the training and every prediction is a piece of ``sweep``
-    (default: in this process).
+    (default: in this process). ``cfg.physics_config`` (``--physics-config``), when given, is the constants of
+    with-physics and physics; a file fitted on another object than every test object is refused first.
     """
     from predictors.poe import PoEPredictor, load_poe_settings
+    from predictors.rollout import PhysicsPredictor
+    from pushtrack.experiments.fig9 import load_experiment_physics
     from pushtrack.registry import make_predictor
 
     sweep = sweep if sweep is not None else Sweep(jobs=1)
@@ -38,6 +41,7 @@ def run_transfer(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, prog
             progress.advance(note=piece.name)
 
     settings = load_poe_settings(**cfg.poe)
+    physics = load_experiment_physics(cfg, cfg.transfer_test)
     start = time.perf_counter()
     train_paths = []
     for i, name in enumerate(cfg.transfer_train):
@@ -52,8 +56,10 @@ def run_transfer(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, prog
                                     (train_trials, data, settings, (cfg.seed, 77)))],
                              on_done=advance)
     train_seconds = time.perf_counter() - start
-    predictors = {"learned-only": PoEPredictor(model), "with-physics": PoEPredictor(model, with_physics=True),
-                  "physics": make_predictor("physics", n_particles=cfg.physics_particles),
+    predictors = {"learned-only": PoEPredictor(model),
+                  "with-physics": PoEPredictor(model, with_physics=True, physics_config=physics),
+                  "physics": (make_predictor("physics", n_particles=cfg.physics_particles) if physics is None
+                              else PhysicsPredictor(config=physics, n_particles=cfg.physics_particles)),
                   "static": make_predictor("static")}
     shared = {key: sweep.share(p) for key, p in predictors.items()}
     report: dict[str, Any] = {"experiment": "transfer", "config": cfg.echo(), "train_objects": cfg.transfer_train,
