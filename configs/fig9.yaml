@@ -15,8 +15,8 @@ physics_config: null      # a physics YAML (a pushtrack fit file or one's own) f
                           # start (relative to the working directory; --physics-config); null: configs/predictors/physics.yaml
 fit:                      # real+fitted, virtual+fitted: one fit per fold and world (predictors/physics/fit.py);
                           # null leaves them out. Chosen to add about 10 min of CPU to the default run (docs/poe.md)
-  trials: 8               # at most this many of the fold's training trials that moved, evenly spaced
+  trials: 6               # at most this many of the fold's training trials that moved, evenly spaced
   evaluations: 16         # Nelder-Mead evaluations (C_f, C_ff, C_a, centre of mass, support_rim): 8 build the simplex
   samples: 8              # trajectories per trial for kT (0: the base's kT; no fig9 score depends on kT)
-  kt_trials: 4            # kT on at most this many of those trials
+  kt_trials: 3            # kT on at most this many of those trials
   kt_passes: 2

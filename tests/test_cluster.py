@@ -208,8 +208,8 @@ def test_fig9_on_the_cluster_writes_what_one_process_writes(cluster, tmp_path):
     here, there = comparable_outputs(tmp_path / "here"), comparable_outputs(tmp_path / "cluster")
     assert len([k for k in here if k.endswith("meta.json")]) == 6  # 3 real and 3 virtual trials
     assert here.keys() == there.keys() and here == there
-    assert "experiment fig9 [" in result.stderr and " 37/37 " in result.stderr  # 2 x 3 recorded, 2 x 3 features,
-    # 2 x 2 trainings, 7 x 3 predictions: counted as they finished on the cluster
+    assert "experiment fig9 [" in result.stderr and " 47/47 " in result.stderr  # 2 x 3 recorded, 2 x 3 features,
+    # 2 x 2 trainings, 2 x 2 fits, 9 x 3 predictions: counted as they finished on the cluster
 
 
 def test_transfer_on_the_cluster_writes_what_one_process_writes(cluster, tmp_path):

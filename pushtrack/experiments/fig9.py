@@ -60,10 +60,10 @@ class FitBudget:
         kt_passes: passes of the kT stage.
     """
 
-    trials: int = 8
+    trials: int = 6
     evaluations: int = 16
     samples: int = 8
-    kt_trials: int = 4
+    kt_trials: int = 3
     kt_passes: int = 2
 
 
@@ -466,8 +466,9 @@ def fig9_markdown(report: dict) -> str:
         for world, fits in obj.get("fits", {}).items():
             done = [f for f in fits if f["trials"]]
             if done:
-                lines.append(f"fitted on {world} (median over the {len(done)} folds' fits of {len(done[0]['trials'])}"
-                             f" trials): C_f {np.median([f['C_f'] for f in done]):.2f}, C_ff"
+                most = max(len(f["trials"]) for f in done)
+                lines.append(f"fitted on {world} (median over {len(done)} folds, each fit on at most {most} trials):"
+                             f" C_f {np.median([f['C_f'] for f in done]):.2f}, C_ff"
                              f" {np.median([f['C_ff'] for f in done]):.2f}, C_a {np.median([f['C_a'] for f in done]):.2f},"
                              f" support_rim {np.median([f['support_rim'] for f in done]):.2f}, training objective"
                              f" {np.median([f['start_value'] for f in done]):.3f} → {np.median([f['value'] for f in done]):.3f}")
