@@ -5,6 +5,7 @@ measured by the docs' runs, not here."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -85,7 +86,7 @@ def test_bootstrap_tracks_and_predicts_with_the_physics_config(tiny_set: Path, t
     assert "fitted on 'cylinder'" in error_line(capsys)
     assert main([*args, "--physics-config", str(own)]) == 0
     plan = json.loads((tmp_path / "run" / "plan.json").read_text())
-    assert plan["physics"]["file"] == str(own.resolve())
+    assert plan["physics"]["sha256"] == hashlib.sha256(own.read_bytes()).hexdigest()
     # the held-out track is the one the piece makes with the file's configuration, not with the tracker's own
     _, written = read_tum(tmp_path / "run" / "round_0" / "holdout" / "trial_0002.track.txt")
     data = pack_directory(tiny_set / "trial_0002")

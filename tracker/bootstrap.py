@@ -144,8 +144,8 @@ class Bootstrap:
         if self.options.physics_config is not None:  # (absent without one: the plans of earlier runs still match)
             import hashlib
 
-            plan["physics"] = {"file": str(Path(self.options.physics_config).resolve()),
-                               "sha256": hashlib.sha256(Path(self.options.physics_config).read_bytes()).hexdigest()}
+            # the file's content, not its path: the same constants copied elsewhere resume the run
+            plan["physics"] = {"sha256": hashlib.sha256(Path(self.options.physics_config).read_bytes()).hexdigest()}
         path = self.out / "plan.json"
         if path.is_file():
             old = read_json(path)

@@ -234,8 +234,9 @@ def train_experts(trials: list[DirectoryData], data: list[Any], settings: Any,
 
 def fit_physics(trials: list[DirectoryData], base: Any, budget: FitBudget,
                 entropy: tuple[int, ...]) -> tuple[Any, dict, float]:
-    """A piece: the expert's constants fitted (predictors.physics.fit.fit, both stages) on a fold's training
-    trials of one world, within ``budget``; the fit's wall time.
+    """A piece: the expert's constants fitted (predictors.physics.fit.fit, both stages: the most likely
+    rollout's open-loop error, eq. 23 / 24, then kT of eq. 18) on a fold's training trials of one world,
+    within ``budget``; the fit's wall time.
 
     Args:
         trials: the fold's training trials' files.
