@@ -36,8 +36,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--physics-config", default=None, metavar="YAML",
                    help="physics constants of one's own (a pushtrack fit file, or any physics configuration) for"
                         " the physics and +physics configurations (transfer: physics and with-physics), and where"
-                        " fig9's fits start; a file fitted on another object than every predicted one is refused"
-                        " (default: the config's physics_config, else configs/predictors/physics.yaml)")
+                        " fig9's fits start; a file fitted on one object is refused when the experiment predicts"
+                        " another (default: the config's physics_config, else configs/predictors/physics.yaml)")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (folds, fits, DE)")
     p.add_argument("--out", required=True, metavar="DIR", help="where the report, the chart and the trials go")
     add_sweep_options(p)
