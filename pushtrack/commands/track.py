@@ -97,7 +97,6 @@ def run(args: argparse.Namespace) -> int:
 
         physics = load_physics_config(args.physics_config)
         check_fitted_object(physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
-    args.physics = physics
     # every output path is checked before the long work, and none may be one of the inputs
     check_output_files([out, confidence_path(out), args.particles_log, args.overlay],
                        inputs=[trial.path, args.video, args.camera, args.model, args.physics_config],
@@ -128,12 +127,13 @@ def run(args: argparse.Namespace) -> int:
 
         scene = live_track_scene(trial, camera=camera, frames=frames, n_particles=args.particles)
         with LiveView(scene, command="track", host=args.host, port=args.port, paused=args.paused) as live:
-            return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live)
-    return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, None)
+            return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live, physics)
+    return _run(args, trial, n, camera, frames, color, base_xyz, rng, out, None, physics)
 
 
-def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live) -> int:
-    """Track (with ``live``, a :class:`pushtrack.viewer.live.LiveView`, shown as it runs) and write the files."""
+def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live, physics) -> int:
+    """Track (with ``live``, a :class:`pushtrack.viewer.live.LiveView`, shown as it runs) and write the files;
+    ``physics``: ``--physics-config``'s ``PhysicsConfig``, or None."""
     import numpy as np
 
     from predictors.formats.confidence import Confidence, confidence_path, write_confidence
@@ -147,11 +147,11 @@ def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live) -> int
     T_open = None
     if live is not None:  # the green, drawn step by step before the filter starts
         live.begin("open-loop prediction")
-        T_open = open_loop_physics(trial, args.seed, on_step=live.on_rollout_step, config=args.physics)
+        T_open = open_loop_physics(trial, args.seed, on_step=live.on_rollout_step, config=physics)
 
     def run_filter(observe: bool, label: str, *, shown: bool = False):
         motion = motion_model(args.motion, trial.mesh, trial.finger, rng=rng, model=args.model, trial=trial,
-                              physics=args.physics)
+                              physics=physics)
         with Progress(n - 1, label) as bar:
             def on_step(step) -> None:
                 bar.advance()
@@ -193,7 +193,7 @@ def _run(args, trial, n, camera, frames, color, base_xyz, rng, out, live) -> int
                 T_overlay = T
             elif args.motion == "physics":
                 T_overlay = T_open if T_open is not None else open_loop_physics(trial, args.seed,
-                                                                                config=args.physics)
+                                                                                config=physics)
             else:
                 T_overlay = run_filter(False, "open-loop prediction").T_world_object
             write_video(args.overlay, draw_overlay(frames, camera, trial.mesh, T_world_open_loop=T_overlay,
