@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +45,9 @@ from predictors.metrics import errors_and_ranges, metric_points, score_set, scor
 from predictors.formats.trial import Trial, load_trial, trial_dirs, write_trial_files
 from predictors.formats.tum import read_tum, write_tum
 from predictors.sweep import DirectoryData, Piece, Shared, Sweep, pack_directory, unpacked, write_directory
+
+if TYPE_CHECKING:
+    from predictors.physics import PhysicsConfig
 
 FORMAT = "pushtrack-bootstrap/2"  # 2: common random numbers across rounds
 # the pieces of work, for per-piece seeds
@@ -119,7 +122,7 @@ class Bootstrap:
                 raise BadInput(trial.path, "has no video: bootstrap learning tracks the object in video")
             if not trial.has_ground_truth:
                 raise BadInput(trial.path / "object.txt", "no such file (held-out scoring needs it)")
-        self.physics = None
+        self.physics: PhysicsConfig | None = None
         if options.physics_config is not None:
             from predictors.physics import load_physics_config
             from predictors.physics.config import check_fitted_object
@@ -336,7 +339,7 @@ class Bootstrap:
 
 
 def _track(trial: Trial, seed: int, index: int, round_: int, particles: int, model: str | None,
-           physics: Any = None) -> np.ndarray:
+           physics: PhysicsConfig | None = None) -> np.ndarray:
     from tracker.tracking import motion_model, track
     from predictors.formats.video import read_video
 
@@ -368,7 +371,7 @@ def _unpacked(trial: DirectoryData, model: bytes | None) -> Iterator[tuple[Trial
 
 
 def _track_as_trial(trial_data: DirectoryData, seed: int, index: int, round_: int, particles: int,
-                    model: bytes | None, physics: Any = None) -> DirectoryData:
+                    model: bytes | None, physics: PhysicsConfig | None = None) -> DirectoryData:
     """A copy of a training trial whose object.txt is the track: training data that is not ground truth.
     ``physics``: the run's physics configuration of one's own (a ``PhysicsConfig``), or None."""
     with _unpacked(trial_data, model) as (trial, model_path):
@@ -385,14 +388,14 @@ def _track_as_trial(trial_data: DirectoryData, seed: int, index: int, round_: in
 
 
 def _track_held_out(trial_data: DirectoryData, seed: int, index: int, round_: int, particles: int,
-                    model: bytes | None, physics: Any = None) -> np.ndarray:
+                    model: bytes | None, physics: PhysicsConfig | None = None) -> np.ndarray:
     """The held-out trial's track, array, shape (T+1, 4, 4)."""
     with _unpacked(trial_data, model) as (trial, model_path):
         return _track(trial, seed, index, round_, particles, model_path, physics)
 
 
 def _predict(trial_data: DirectoryData, seed: int, index: int, round_: int, name: str,
-             model: bytes | None, physics: Any = None) -> np.ndarray:
+             model: bytes | None, physics: PhysicsConfig | None = None) -> np.ndarray:
     """The held-out trial's open-loop prediction, array, shape (T+1, 4, 4); with physics, by the constants
     ``physics`` (a ``PhysicsConfig``; None: the shipped ones), as ``predict --physics-config`` would."""
     from predictors.poe import PoEModel, PoEPredictor

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -16,6 +17,9 @@ from tracker.motion import MotionModel
 from tracker.settings import TrackingSettings, load_object_calibration, load_tracking_settings
 from tracker.observation.segmentation import OccluderRenderer, Segmenter
 from tracker.observation.silhouette import SilhouetteRenderer
+
+if TYPE_CHECKING:  # (predictors.physics loads the compiled kernels: imported where it is used)
+    from predictors.physics import PhysicsConfig
 
 
 @dataclass
@@ -198,7 +202,8 @@ def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.
 MOTIONS = ("physics", "poe", "cv")
 
 
-def tracker_physics_config(settings: TrackingSettings | None = None, physics=None):
+def tracker_physics_config(settings: TrackingSettings | None = None,
+                           physics: PhysicsConfig | None = None) -> PhysicsConfig:
     """The filter's Boltzmann expert's constants (eq. 13-18), a ``predictors.physics.PhysicsConfig``.
 
     Without ``physics``: configs/predictors/physics.yaml with the keys of configs/tracking.yaml's
@@ -240,7 +245,7 @@ def tracker_physics_config(settings: TrackingSettings | None = None, physics=Non
 
 def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rng: np.random.Generator,
                  model: str | None = None, settings: TrackingSettings | None = None, trial=None,
-                 physics=None) -> MotionModel:
+                 physics: PhysicsConfig | None = None) -> MotionModel:
     """The filter's motion model by name.
 
     A mesh with a symmetry axis gets a spin model (tracker/spin/) for the spin about it, which no silhouette

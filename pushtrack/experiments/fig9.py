@@ -27,13 +27,16 @@ import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from predictors.errors import BadInput
 from predictors.io import config_path, read_yaml_mapping
 from predictors.sweep import DirectoryData, Piece, Shared, Sweep, pack_directory, unpacked
+
+if TYPE_CHECKING:
+    from predictors.physics import PhysicsConfig
 
 CONFIGS = ("real+multi", "real+physics", "virtual+physics", "virtual+multi", "physics", "real+fitted",
            "virtual+fitted", "engine", "static")
@@ -232,8 +235,8 @@ def train_experts(trials: list[DirectoryData], data: list[Any], settings: Any,
     return model, time.perf_counter() - start
 
 
-def fit_physics(trials: list[DirectoryData], base: Any, budget: FitBudget,
-                entropy: tuple[int, ...]) -> tuple[Any, dict, float]:
+def fit_physics(trials: list[DirectoryData], base: PhysicsConfig, budget: FitBudget,
+                entropy: tuple[int, ...]) -> tuple[PhysicsConfig, dict, float]:
     """A piece: the expert's constants fitted (predictors.physics.fit.fit, both stages: the most likely
     rollout's open-loop error, eq. 23 / 24, then kT of eq. 18) on a fold's training trials of one world,
     within ``budget``; the fit's wall time.
@@ -284,8 +287,8 @@ def summarise(rows: list[dict], seconds: float) -> dict:
             "per_trial": rows}
 
 
-def _predictors(cfg: Fig9Config, model_real: Any, model_virtual: Any, physics: Any = None,
-                fitted: dict[str, Any] | None = None) -> dict[str, Any]:
+def _predictors(cfg: Fig9Config, model_real: Any, model_virtual: Any, physics: PhysicsConfig | None = None,
+                fitted: dict[str, PhysicsConfig] | None = None) -> dict[str, Any]:
     """Every configuration's predictor of one fold: ``physics`` (a ``PhysicsConfig`` or None, the shipped one)
     for physics and +physics, ``fitted`` the fold's fitted configurations by world."""
     from predictors.poe import PoEPredictor
@@ -312,7 +315,7 @@ def count_pieces(cfg: Fig9Config) -> int:
     return len(cfg.objects) * (4 * cfg.trials + 2 * cfg.folds + fits + len(cfg.configs()) * cfg.trials)
 
 
-def load_experiment_physics(cfg: Fig9Config, objects: list[str]) -> Any:
+def load_experiment_physics(cfg: Fig9Config, objects: list[str]) -> PhysicsConfig | None:
     """The physics configuration of ``cfg.physics_config`` (None when it is not given), checked against the
     objects it will predict: a file fitted on another object is refused before any work.
 

@@ -27,7 +27,7 @@ def run_transfer(cfg: Fig9Config, out: Path, *, sweep: Sweep | None = None, prog
 
     Every recording, feature extraction, the training and every prediction is a piece of ``sweep``
     (default: in this process). ``cfg.physics_config`` (``--physics-config``), when given, is the constants of
-    with-physics and physics; a file fitted on another object than every test object is refused first.
+    with-physics and physics; a file fitted on another object than a test object is refused first.
     """
     from predictors.poe import PoEPredictor, load_poe_settings
     from predictors.rollout import PhysicsPredictor
