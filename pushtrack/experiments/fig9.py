@@ -117,9 +117,11 @@ class Fig9Config:
 
     def echo(self) -> dict[str, Any]:
         """The configuration as the report repeats it (without ``scene`` and ``physics_config`` when they are
-        the shipped ones, as the reports written before the keys existed)."""
-        out = {k: v for k, v in self.__dict__.items() if not (k in ("scene", "physics_config") and v is None)}
-        out["fit"] = None if self.fit is None else dataclasses.asdict(self.fit)
+        the shipped ones, and without ``fit`` at ``fit: null``, as the reports written before the keys existed:
+        a run without fits writes what the code before them wrote)."""
+        out = {k: v for k, v in self.__dict__.items() if not (k in ("scene", "physics_config", "fit") and v is None)}
+        if self.fit is not None:
+            out["fit"] = dataclasses.asdict(self.fit)
         return out
 
     def configs(self) -> tuple[str, ...]:
@@ -490,7 +492,8 @@ def bar_chart(path: Path, groups: dict[str, dict[str, dict]], order: tuple[str, 
     from predictors.io import atomic_path
 
     n = len(groups)
-    fig, axes = plt.subplots(n, 2, figsize=(10, 0.5 * len(order) * n + 1.2), squeeze=False)
+    bars = max(len([k for k in order if k in configs]) for configs in groups.values())  # (fit: null has 7)
+    fig, axes = plt.subplots(n, 2, figsize=(10, 0.5 * bars * n + 1.2), squeeze=False)
     colours = {"real+multi": "#3b6fb6", "real+physics": "#7fa7de", "virtual+physics": "#e08a2c",
                "virtual+multi": "#b5482a", "physics": "#6b9e4f", "real+fitted": "#2f7d6d",
                "virtual+fitted": "#a3c95b", "engine": "#8a8a8a", "static": "#c9c9c9",
