@@ -94,7 +94,7 @@ def test_bootstrap_tracks_and_predicts_with_the_physics_config(tiny_set: Path, t
     np.testing.assert_allclose(written, with_own, atol=1e-6)
     shipped = _track_held_out(data, 4, 2, 0, 8, None, None)
     assert not np.allclose(written, shipped, atol=1e-6)
-    # a resume with another physics file is refused: the plan names it
+    # a resume with another physics file is refused: the plan holds its content's hash
     other = physics_file(tmp_path, "other.yaml", C_f=5.0)
     capsys.readouterr()
     assert main([*args, "--physics-config", str(other)]) == 2
