@@ -14,6 +14,7 @@ import importlib.resources
 import io
 import json
 import math
+import multiprocessing
 import os
 import re
 import shutil
@@ -54,7 +55,8 @@ _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.pushtrack-(?P<pid>\d+)-[^.]+\.(tmp|ol
 # a signal (SIGKILL, or PUSHTRACK_TEST_SIGNAL, e.g. SIGSTOP) the Nth time (default: the first) it reaches
 # POINT: "write" (an atomic write, complete but not yet renamed into place), "publish" (a group's member
 # renamed into place) or "plan" (bootstrap's plan.json written), so that tests kill or pause a run at a
-# chosen moment. Unset, it does nothing.
+# chosen moment. Unset, it does nothing. It acts in the command's own process only: a sweep's worker processes
+# (started by multiprocessing) inherit the variable, and their private writes must not count.
 KILL_HOOK_ENV = "PUSHTRACK_TEST_KILL_AT"
 SIGNAL_HOOK_ENV = "PUSHTRACK_TEST_SIGNAL"
 _hook_counts: dict[str, int] = {}
@@ -63,7 +65,7 @@ _hook_counts: dict[str, int] = {}
 def kill_point(point: str) -> None:
     """The test hook: signal this process here when ``$PUSHTRACK_TEST_KILL_AT`` names ``point``."""
     spec = os.environ.get(KILL_HOOK_ENV)
-    if not spec:
+    if not spec or multiprocessing.parent_process() is not None:
         return
     name, _, nth = spec.partition(":")
     if name != point:

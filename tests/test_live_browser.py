@@ -29,9 +29,9 @@ from pushtrack.viewer.server import initial_view
 # the whole sample trial: the finger meets the box at step 27; the box has moved 15 mm by step 40, 44 by step 80.
 # The run starts paused (--paused) until the page is up; the test looks at two moments, from frame FIRST and GAP
 # frames after the first it held at (on a loaded machine the page lags the run by tens of frames: the steps after
-# are the slack). Few particles: the estimate's accuracy is not what is tested, only that it is drawn where the
-# written track puts it
-STEPS, PARTICLES, FIRST, GAP = 150, 20, 30, 30
+# are the slack). The estimate's accuracy is not what is tested, only that it is drawn where the written track
+# puts it; 200 particles keep the filter near 30 frames/s, so that the page's lag is a few frames, not dozens
+STEPS, PARTICLES, FIRST, GAP = 150, 200, 30, 30
 
 # presses the viser button labelled ``name``; returns whether there was one (_SHOWN: only whether there is one)
 _BUTTON = "[...document.querySelectorAll('button')].find(b => b.textContent.trim() === %s)"
@@ -90,6 +90,18 @@ def _pause_at(browser: Chromium, frame: int) -> int:
     _press(browser, "pause")
     time.sleep(0.5)  # the step under way when pause was pressed ends, and the page gets it
     return _live(browser)[1]
+
+
+def _where_step_0_is(trial: Path, out: Path, rect, dpr: float, shape) -> tuple[np.ndarray, np.ndarray]:
+    """The part of the screen the scene is drawn on, and where the written track's step 0 puts the object, seen
+    from the browser's first view: boolean arrays of ``shape[:2]``."""
+    scene = build_viewer_scene(trial, track=out, video=False)
+    _, T_track = read_tum(out)
+    x0, y0, w, h = (int(round(v * dpr)) for v in rect)
+    region = np.zeros(shape[:2], bool)
+    region[y0:y0 + h, x0:x0 + int(0.6 * w)] = True  # left of the control panel ...
+    region[y0 + h - int(90 * dpr):, x0:x0 + int(90 * dpr)] = False  # ... but for the axes in the corner
+    return region, silhouette(scene.trial.mesh, T_track[0], initial_view(scene), rect, dpr, shape)
 
 
 @pytest.mark.slow
@@ -151,10 +163,10 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
                              nativeVirtualKeyCode=36)
             _until(lambda: f"(step 0 of {STEPS})" in (browser.evaluate("document.body.innerText") or ""),
                    timeout=30, what="the slider at step 0")
-            # a new page fades the scene in: wait until the estimate is drawn in full colour
-            _until(lambda: hue_mask(browser.screenshot(), TRACK_COLOR).sum() > 200, timeout=60,
-                   what="the scene drawn", poll=2.0)
-            time.sleep(0.5)
+            # a new page fades the scene in: wait until the estimate is drawn in full colour where step 0 puts it
+            region, expected0 = _where_step_0_is(trial, out, rect, dpr, browser.screenshot().shape)
+            _until(lambda: (hue_mask(browser.screenshot(), TRACK_COLOR) & region & expected0).sum()
+                   > 0.5 * expected0.sum(), timeout=90, what="step 0's estimate drawn", poll=2.0)
             end = browser.screenshot(artifacts / "live_finished.png")
             text = browser.evaluate("document.body.innerText")
             for label in ("play", "speed (x real time)", "ground truth", "track", "camera",
@@ -168,10 +180,6 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
     # where the estimate should be: the written track at the held frames, seen from the browser's first view
     scene = build_viewer_scene(trial, track=out, video=False)
     view, mesh = initial_view(scene), scene.trial.mesh
-    x0, y0, w, h = (int(round(v * dpr)) for v in rect)
-    region = np.zeros(end.shape[:2], bool)
-    region[y0:y0 + h, x0:x0 + int(0.6 * w)] = True  # left of the control panel ...
-    region[y0 + h - int(90 * dpr):, x0:x0 + int(90 * dpr)] = False  # ... but for the axes in the corner
 
     centres = {}
     for k, image in shots.items():
@@ -191,8 +199,7 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
     moved = np.linalg.norm(centres[k2] - centres[k1])
     assert moved > 10, f"the estimate moved only {moved:.1f} px on screen between frames {k1} and {k2}"
     # the finished page at step 0: the estimate is back at the start
-    blue = hue_mask(end, TRACK_COLOR) & region
-    expected0 = silhouette(mesh, T_track[0], view, rect, dpr, end.shape)
-    assert (blue & expected0).sum() > 0.5 * expected0.sum(), "the timeline does not show step 0 at the end"
+    assert (hue_mask(end, TRACK_COLOR) & region & expected0).sum() > 0.5 * expected0.sum(), \
+        "the timeline does not show step 0 at the end"
     print(f"{changed.sum()} pixels differ between frames {k1} and {k2}; the estimate moved {moved:.0f} px; the tab"
           f" closed at frame {closed_at} of {STEPS} and the run went on to the end; screenshots in {artifacts}")

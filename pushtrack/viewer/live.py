@@ -112,8 +112,11 @@ class LiveView:
     def checkpoint(self) -> None:
         """Between two steps: wait while paused (the page drawn at the step it holds at); Ctrl-C raises
         KeyboardInterrupt (the run stops)."""
-        if self._paused.is_set() and self._drawn_k != self._k:
-            self._draw(self._k)
+        if self._paused.is_set():
+            if self._drawn_k != self._k:
+                self._draw(self._k)
+            else:  # the page says "paused" whatever status this thread wrote while the button was pressed
+                self._write_status()
         while self._paused.is_set() and not self.stop.is_set():
             self.stop.wait(PAUSE_POLL)
         if self.stop.is_set():
