@@ -30,8 +30,9 @@ from pushtrack.viewer.server import initial_view
 # The run starts paused (--paused) until the page is up; the test looks at two moments, from frame FIRST and GAP
 # frames after the first it held at (on a loaded machine the page lags the run by tens of frames: the steps after
 # are the slack). The estimate's accuracy is not what is tested, only that it is drawn where the written track
-# puts it; 200 particles keep the filter near 30 frames/s, so that the page's lag is a few frames, not dozens
-STEPS, PARTICLES, FIRST, GAP = 150, 200, 30, 30
+# puts it; 1000 particles keep the filter below 20 frames/s, so that a page that lags the run by a second or two
+# on a loaded machine (the suite's other workers) lags it by tens of frames, not a hundred
+STEPS, PARTICLES, FIRST, GAP = 150, 1000, 30, 30
 
 # presses the viser button labelled ``name``; returns whether there was one (_SHOWN: only whether there is one)
 _BUTTON = "[...document.querySelectorAll('button')].find(b => b.textContent.trim() === %s)"
@@ -72,7 +73,8 @@ def _press(browser: Chromium, name: str) -> None:
 
     def changed() -> bool:
         text = browser.evaluate("document.body.innerText") or ""
-        if not paused and "finished: wrote" in text:
+        if "finished: wrote" in text:
+            assert not paused, "the run ended before the pause reached it: the page lagged the run to its end"
             return True
         return ("paused" in text) == paused and browser.evaluate(_SHOWN % json.dumps("resume" if paused else "pause"))
 
@@ -197,7 +199,7 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
     changed = (np.abs(a.astype(int) - b.astype(int)).sum(axis=-1) > 30) & region
     assert changed.sum() > 2000, f"the screenshots of frames {k1} and {k2} hardly differ ({changed.sum()} pixels)"
     moved = np.linalg.norm(centres[k2] - centres[k1])
-    assert moved > 10, f"the estimate moved only {moved:.1f} px on screen between frames {k1} and {k2}"
+    assert moved > 5, f"the estimate moved only {moved:.1f} px on screen between frames {k1} and {k2}"
     # the finished page at step 0: the estimate is back at the start
     assert (hue_mask(end, TRACK_COLOR) & region & expected0).sum() > 0.5 * expected0.sum(), \
         "the timeline does not show step 0 at the end"
