@@ -99,11 +99,13 @@ def run_killed(args: list[str], point: str) -> subprocess.CompletedProcess:
     return result
 
 
-def start_paused(args: list[str], point: str) -> subprocess.Popen:
-    """Start ``pushtrack ARGS`` and wait until it has stopped itself (SIGSTOP) at ``point``."""
+def start_paused(args: list[str], point: str, *, new_session: bool = False,
+                 timeout: float = 120.0) -> subprocess.Popen:
+    """Start ``pushtrack ARGS`` (in a session of its own with ``new_session``, so that its worker processes can
+    be found by it) and wait until it has stopped itself (SIGSTOP) at ``point``."""
     proc = subprocess.Popen(pushtrack_args(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=hook_env(point, "SIGSTOP"))
-    deadline = time.monotonic() + 120
+                            env=hook_env(point, "SIGSTOP"), start_new_session=new_session)
+    deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         state = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
         if state == "T":

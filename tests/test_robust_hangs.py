@@ -10,14 +10,13 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import subprocess
 import time
 from pathlib import Path
 
 import pytest
 
 from pushtrack.cli import main
-from tests._robust import error_line, hook_env, pushtrack_args
+from tests._robust import error_line, start_paused
 
 NOT_OURS = "192.0.2.1"  # TEST-NET-1 (RFC 5737): never an address of this machine
 
@@ -58,13 +57,8 @@ def test_bootstrap_workers_end_with_their_parent(tmp_path, tiny_set):
     # cluster's worker processes are up; then the parent is SIGKILLed, as a scheduler or the OOM killer would
     args = ["bootstrap", str(tiny_set), "--rounds", "0", "--holdout", "1", "--particles", "3", "--jobs", "2",
             "--out", str(tmp_path / "run")]
-    proc = subprocess.Popen(pushtrack_args(*args), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=hook_env("write:2", "SIGSTOP"), start_new_session=True)
+    proc = start_paused(args, "write:2", new_session=True, timeout=240)
     try:
-        deadline = time.monotonic() + 240
-        while Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "T":
-            assert proc.poll() is None and time.monotonic() < deadline, "never reached its second write"
-            time.sleep(0.05)
         workers = [pid for pid in _session_members(proc.pid) if pid != proc.pid]
         assert len(workers) >= 2, "no worker processes beside the parent"
         proc.kill()
