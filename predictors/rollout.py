@@ -111,7 +111,7 @@ class PhysicsPredictor:
         self.n_particles = n_particles
 
     def expert(self, trial: Trial, *, rng: np.random.Generator) -> PhysicsExpert:
-        check_fitted_object(self.config, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+        check_fitted_object(self.config, trial)
         return PhysicsExpert(trial.mesh, trial.finger, config=self.config, rng=rng, n_particles=self.n_particles)
 
     def predict(self, trial: Trial, *, rng: np.random.Generator, samples: int = 0,

@@ -129,7 +129,7 @@ class Bootstrap:
 
             self.physics = load_physics_config(options.physics_config)
             for trial in self.trials:  # before any work, not in a piece an hour later
-                check_fitted_object(self.physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+                check_fitted_object(self.physics, trial)
         self._physics_arg: Shared | None = None
         self.train = self.trials[: len(self.trials) - options.holdout]
         self.holdout = self.trials[len(self.trials) - options.holdout:]

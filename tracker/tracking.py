@@ -291,7 +291,7 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     from predictors.physics.config import check_fitted_object
 
     if physics is not None and trial is not None:
-        check_fitted_object(physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+        check_fitted_object(physics, trial)
     m = s.motion
     config = tracker_physics_config(s, physics)
     config = config.replace(de=dataclasses.replace(config.de, population=m.de_population,

@@ -18,15 +18,21 @@ FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file writte
 FITTED_KEYS = ("C_f", "C_ff", "C_a", "kT", "com_offset", "support_rim")
 
 
-def check_fitted_object(config: "PhysicsConfig", object_name: str, where: str | os.PathLike) -> None:
-    """Refuse a fitted configuration on another object than the one it was fitted on.
+def check_fitted_object(config: "PhysicsConfig", trial: Any) -> None:
+    """Refuse a fitted configuration on a trial of another object than the one it was fitted on.
+
+    Args:
+        config: the configuration.
+        trial: a ``predictors.formats.trial.Trial``.
 
     Raises:
-        BadInput: naming ``where`` (the trial's meta.json).
+        BadInput: naming the trial's meta.json.
     """
+    object_name = trial.meta["object"].get("name", "")
     if config.fitted_object is not None and config.fitted_object != object_name:
-        raise BadInput(where, f"is a push of {object_name!r}, but the physics configuration was fitted on"
-                              f" {config.fitted_object!r} (its centre of mass and support pressure are that object's)")
+        raise BadInput(trial.path / "meta.json", f"is a push of {object_name!r}, but the physics configuration was"
+                       f" fitted on {config.fitted_object!r} (its centre of mass and support pressure are that"
+                       " object's)")
 
 
 @dataclass(frozen=True)

@@ -303,7 +303,7 @@ class PoEPredictor:
                 on_step: OnStep | None = None) -> Prediction:
         physics = None
         if self.with_physics:
-            check_fitted_object(self.physics_config, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+            check_fitted_object(self.physics_config, trial)
             physics = PhysicsExpert(trial.mesh, trial.finger, rng=rng, n_particles=self.settings.n_particles,
                                     config=self.physics_config.replace(finger_margin=self.settings.physics_finger_margin))
         T = self.rollout(trial, rng=rng, physics=physics, on_step=on_step)

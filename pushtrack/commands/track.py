@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         from predictors.physics.config import check_fitted_object
 
         physics = load_physics_config(args.physics_config)
-        check_fitted_object(physics, trial.meta["object"].get("name", ""), trial.path / "meta.json")
+        check_fitted_object(physics, trial)
     # every output path is checked before the long work, and none may be one of the inputs
     check_output_files([out, confidence_path(out), args.particles_log, args.overlay],
                        inputs=[trial.path, args.video, args.camera, args.model, args.physics_config],
