@@ -69,14 +69,6 @@ def frames_per_second(trial, frames, n_particles: int, n_frames: int, *, baselin
     return n_frames / elapsed, n_frames / cpu
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def live_frames_per_second(trial, frames, n_particles: int, n_frames: int, *, browser: bool,
                            update: bool = True) -> tuple[float, float]:
     """frames_per_second with ``track --view``'s live view updated every frame (and a page open, with ``browser``;
@@ -90,10 +82,11 @@ def live_frames_per_second(trial, frames, n_particles: int, n_frames: int, *, br
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from tests._chromium import Chromium  # the browser tests' headless Chromium, driven over DevTools
+    from tests._viewer_data import free_port
 
     scene = live_track_scene(trial, camera=trial.camera, frames=frames, n_particles=n_particles)
     with contextlib.redirect_stdout(io.StringIO()), \
-            LiveView(scene, command="bench", port=_free_port(), quiet=True) as live:  # viser prints its banner
+            LiveView(scene, command="bench", port=free_port(), quiet=True) as live:  # viser prints its banner
         with contextlib.ExitStack() as stack:
             if browser:
                 stack.enter_context(Chromium(f"http://127.0.0.1:{live.server.get_port()}/", width=1000, height=700))
