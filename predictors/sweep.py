@@ -240,9 +240,10 @@ class Sweep:
         import dask
         from distributed import Client, LocalCluster
 
-        from predictors.sweep_nanny import NO_MALLOC_TRIM
+        from predictors.sweep_nanny import WORKER_CONFIG
 
-        dask.config.set(NO_MALLOC_TRIM)  # for the embedded cluster's nannies, now and when they restart a worker
+        # for the embedded cluster's nannies and workers, now and when a nanny restarts its worker
+        dask.config.set(WORKER_CONFIG)
 
         if self.scheduler:
             try:

@@ -2,17 +2,33 @@
 
     dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1 --preload-nanny predictors.sweep_nanny
 
-Dask's nanny starts its worker processes with ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off glibc's
-adaptive malloc thresholds: every large numpy temporary is then mapped and unmapped again, and a training
-or a prediction took 3.1x as long (train on 5 box trials: 11.1 s plain, 34.5 s with it, 10 s of it system
-time). Imported by the nanny before it reads its configuration, this module takes the variable out.
+Imported by the nanny before it reads its configuration, this module sets :data:`WORKER_CONFIG`, which
+the nanny hands on to the workers it starts; the embedded cluster (predictors.sweep) sets the same. Two
+of Dask's defaults cost pushtrack's pieces time:
+
+- the nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off glibc's adaptive
+  malloc thresholds: every large numpy temporary is then mapped and unmapped again, and a training or a
+  prediction took 3.1x as long (train on 5 box trials: 11.1 s plain, 34.5 s with it, 10 s of it system
+  time);
+- a worker samples its threads' stacks every 10 ms for the dashboard's profile, checks its memory every
+  100 ms and the event loop every 20 ms: an idle two-worker embedded cluster spent 10.8 s of CPU a minute
+  on this (18 % of a core, taken from the pieces), 1.2 s with these settings.
 """
 
 from __future__ import annotations
 
 import dask
 
-# the key that makes the nanny leave the variable unset (distributed.nanny._get_env_variables skips None)
-NO_MALLOC_TRIM = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+WORKER_CONFIG = {
+    # the nanny leaves the variable unset (distributed.nanny._get_env_variables skips None)
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # no statistical profile (the dashboard's profile page stays empty; its task stream still works)
+    "distributed.worker.profile.enabled": False,
+    # a piece takes seconds: the memory limit is still enforced, a second late at most
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.system-monitor.disk": False,
+    "distributed.admin.tick.interval": "1s",  # the event loop's health check (it only warns)
+}
 
-dask.config.set(NO_MALLOC_TRIM)
+dask.config.set(WORKER_CONFIG)

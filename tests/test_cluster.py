@@ -20,6 +20,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import dask
 import pytest
 import yaml
 
@@ -27,6 +28,7 @@ from predictors.errors import BadInput
 from predictors.io import config_path, read_json
 from predictors.sweep import (Piece, PieceFailed, Sweep, comparable_outputs, pack_directory, unpacked,
                               write_directory)
+from predictors.sweep_nanny import WORKER_CONFIG
 from tests._viewer_data import free_port
 from tests.conftest import run_cli
 
@@ -119,14 +121,27 @@ def test_the_workers_cannot_read_the_clients_files(cluster, tmp_path):
         sweep.run([Piece("read on a worker", Path.read_bytes, (secret,))])
 
 
-def test_the_pieces_run_on_both_workers_without_dasks_malloc_setting(cluster):
+def test_the_pieces_run_on_both_workers_with_pushtracks_worker_settings(cluster):
     with Sweep(scheduler=cluster.address) as sweep:
         # a piece is a function a worker (and the scheduler) can import: not this test module's
         pids = [int(out) for out in sweep.run([Piece(f"pid {i}", subprocess.check_output,
                                                      (["sh", "-c", "sleep 0.3; echo $PPID"],)) for i in range(6)])]
         env = sweep.run([Piece(f"env {i}", os.getenv, ("MALLOC_TRIM_THRESHOLD_",)) for i in range(4)])
+        profiling = sweep.run([Piece(f"profile {i}", dask.config.get, ("distributed.worker.profile.enabled",))
+                               for i in range(4)])
     assert os.getpid() not in pids and len(set(pids)) == 2
-    assert env == [None] * 4  # predictors.sweep_nanny took it out (it made pieces 3x slower)
+    # predictors.sweep_nanny took the variable out (it made pieces 3x slower) and handed the workers its
+    # settings through the nanny (the stack sampling cost the pieces CPU)
+    assert env == [None] * 4
+    assert profiling == [False] * 4
+
+
+def test_the_embedded_cluster_has_pushtracks_worker_settings():
+    with Sweep(jobs=2) as sweep:
+        got = sweep.run([Piece(f"setting {key}", dask.config.get, (key,)) for key in WORKER_CONFIG])
+        env = sweep.run([Piece(f"env {i}", os.getenv, ("MALLOC_TRIM_THRESHOLD_",)) for i in range(2)])
+    assert got == list(WORKER_CONFIG.values())
+    assert env == [None, None]
 
 
 def test_errors_cross_the_cluster(cluster):
