@@ -31,6 +31,20 @@ from predictors.errors import BadInput
 
 SCHEDULER_ENV = "PUSHTRACK_SCHEDULER"
 
+#: Dask settings of the workers that run pushtrack's pieces (why: predictors.sweep_nanny), set for the
+#: embedded cluster here and handed to a ``dask worker``'s workers by that nanny preload
+WORKER_CONFIG = {
+    # the nanny leaves the variable unset (distributed.nanny._get_env_variables skips None)
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # no statistical profile (the dashboard's profile page stays empty; its task stream still works)
+    "distributed.worker.profile.enabled": False,
+    # a piece takes seconds: the memory limit is still enforced, a second late at most
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.system-monitor.disk": False,
+    "distributed.admin.tick.interval": "1s",  # the event loop's health check (it only warns)
+}
+
 
 @dataclass(frozen=True)
 class Piece:
@@ -239,8 +253,6 @@ class Sweep:
 
         import dask
         from distributed import Client, LocalCluster
-
-        from predictors.sweep_nanny import WORKER_CONFIG
 
         # for the embedded cluster's nannies and workers, now and when a nanny restarts its worker
         dask.config.set(WORKER_CONFIG)

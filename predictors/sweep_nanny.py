@@ -2,8 +2,8 @@
 
     dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1 --preload-nanny predictors.sweep_nanny
 
-Imported by the nanny before it reads its configuration, this module sets :data:`WORKER_CONFIG`, which
-the nanny hands on to the workers it starts; the embedded cluster (predictors.sweep) sets the same. Two
+Imported by the nanny before it reads its configuration, this module sets ``predictors.sweep.WORKER_CONFIG``,
+which the nanny hands on to the workers it starts; the embedded cluster sets the same. Two
 of Dask's defaults cost pushtrack's pieces time:
 
 - the nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which turns off glibc's adaptive
@@ -19,16 +19,6 @@ from __future__ import annotations
 
 import dask
 
-WORKER_CONFIG = {
-    # the nanny leaves the variable unset (distributed.nanny._get_env_variables skips None)
-    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-    # no statistical profile (the dashboard's profile page stays empty; its task stream still works)
-    "distributed.worker.profile.enabled": False,
-    # a piece takes seconds: the memory limit is still enforced, a second late at most
-    "distributed.worker.memory.monitor-interval": "1s",
-    "distributed.admin.system-monitor.interval": "5s",
-    "distributed.admin.system-monitor.disk": False,
-    "distributed.admin.tick.interval": "1s",  # the event loop's health check (it only warns)
-}
+from predictors.sweep import WORKER_CONFIG
 
 dask.config.set(WORKER_CONFIG)

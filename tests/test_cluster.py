@@ -26,9 +26,8 @@ import yaml
 
 from predictors.errors import BadInput
 from predictors.io import config_path, read_json
-from predictors.sweep import (Piece, PieceFailed, Sweep, comparable_outputs, pack_directory, unpacked,
-                              write_directory)
-from predictors.sweep_nanny import WORKER_CONFIG
+from predictors.sweep import (WORKER_CONFIG, Piece, PieceFailed, Sweep, comparable_outputs, pack_directory,
+                              unpacked, write_directory)
 from tests._viewer_data import free_port
 from tests.conftest import run_cli
 
