@@ -94,16 +94,13 @@ def _pause_at(browser: Chromium, frame: int) -> int:
     return _live(browser)[1]
 
 
-def _where_step_0_is(trial: Path, out: Path, rect, dpr: float, shape) -> tuple[np.ndarray, np.ndarray]:
-    """The part of the screen the scene is drawn on, and where the written track's step 0 puts the object, seen
-    from the browser's first view: boolean arrays of ``shape[:2]``."""
-    scene = build_viewer_scene(trial, track=out, video=False)
-    _, T_track = read_tum(out)
+def _scene_region(rect, dpr: float, shape) -> np.ndarray:
+    """The part of the screen the scene is drawn on: a boolean array of ``shape[:2]``."""
     x0, y0, w, h = (int(round(v * dpr)) for v in rect)
     region = np.zeros(shape[:2], bool)
     region[y0:y0 + h, x0:x0 + int(0.6 * w)] = True  # left of the control panel ...
     region[y0 + h - int(90 * dpr):, x0:x0 + int(90 * dpr)] = False  # ... but for the axes in the corner
-    return region, silhouette(scene.trial.mesh, T_track[0], initial_view(scene), rect, dpr, shape)
+    return region
 
 
 @pytest.mark.slow
@@ -151,6 +148,12 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
         assert "now shows the finished run" in line, f"the run did not finish after the tab closed ({line!r})"
         _, T_track = read_tum(out)
         assert np.isfinite(T_track).all() and len(T_track) == STEPS + 1
+        # where the estimate should be: the written track, seen from the browser's first view
+        scene = build_viewer_scene(trial, track=out, video=False)
+        view, mesh = initial_view(scene), scene.trial.mesh
+        shape = next(iter(shots.values())).shape  # every screenshot is of the same window
+        region = _scene_region(rect, dpr, shape)
+        expected0 = silhouette(mesh, T_track[0], view, rect, dpr, shape)
 
         # a new tab after the end: the timeline viewer of the finished track
         with Chromium(f"http://127.0.0.1:{port}/", width=1000, height=700) as browser:
@@ -166,7 +169,6 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
             _until(lambda: f"(step 0 of {STEPS})" in (browser.evaluate("document.body.innerText") or ""),
                    timeout=30, what="the slider at step 0")
             # a new page fades the scene in: wait until the estimate is drawn in full colour where step 0 puts it
-            region, expected0 = _where_step_0_is(trial, out, rect, dpr, browser.screenshot().shape)
             _until(lambda: (hue_mask(browser.screenshot(), TRACK_COLOR) & region & expected0).sum()
                    > 0.5 * expected0.sum(), timeout=90, what="step 0's estimate drawn", poll=2.0)
             end = browser.screenshot(artifacts / "live_finished.png")
@@ -178,10 +180,6 @@ def test_track_view_follows_the_filter_pauses_survives_a_closed_tab_and_ends_as_
         process.send_signal(signal.SIGINT)
         stdout, _ = process.communicate(timeout=30)
         assert process.returncode == 0 and "pushtrack track: stopped" in stdout, stdout
-
-    # where the estimate should be: the written track at the held frames, seen from the browser's first view
-    scene = build_viewer_scene(trial, track=out, video=False)
-    view, mesh = initial_view(scene), scene.trial.mesh
 
     centres = {}
     for k, image in shots.items():
