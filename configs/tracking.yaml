@@ -11,11 +11,15 @@ filter:                       # the particle filter (tracker/filter.py)
                               # frames' median best, the step is proposed again, wider. Lower retries more often,
                               # each retry costs another proposal; set it from the IoU drop of the frames where
                               # your tracks lose the object (a fall, a fast turn)
+  retry_fit: iou              # what "explains worse" compares: iou, the best particle's silhouette IoU; or
+                              # log_likelihood, its log-likelihood over the sharpness, which the crease term moves
+                              # too (it can rise while the silhouette falls apart: a fall's hidden creases)
   retry_window: 10            # informative frames in that median
   retry_spreads: [3.0, 9.0]   # the retries' widening of the proposal and of the q* search box, tried in turn;
                               # the largest should cover the fastest motion to follow in one frame ([] and
                               # retry_simulated: false never retry)
-  retry_simulated: true       # retry first around one simulated step, for an object whose spin is simulated
+  retry_simulated: true       # retry first around one simulated step (simulation: below), for any object tracked
+                              # with its arm's joints
 
 observation:                  # segmentation and the silhouette likelihood (tracker/observation/)
   sharpness: 40.0             # log-likelihood per unit of IoU between a particle's silhouette and the frame's
@@ -70,6 +74,48 @@ constant_velocity:            # the baseline random walk, --motion cv (tracker/m
   sigma_translation: 0.002    # m per step, per axis: about the largest change of velocity in one step
   sigma_rotation: 0.02        # rad per step, per axis
 
+simulation:                   # one step of the push simulated from the estimate (tracker/simulation.py, sim/step.py),
+                              # for any object tracked with its arm's joints: the inertia of a fall, and the finger
+                              # holding a leaning object, which the quasi-static expert lacks
+  world: virtual              # the world profile simulated in (configs/worlds/, a name or a path): your best
+                              # guess of the scene's friction and masses; an object's calibrated centre of mass
+                              # (configs/objects/NAME.yaml) replaces the profile's
+  tipping_tilt_deg: 3.0       # degrees: while the estimate, or the pose the expert's most likely motion gives it,
+                              # lies this far off every face of the object's convex hull (tipping over an edge,
+                              # falling), part of the particles are proposed around the simulated step. Above a
+                              # still estimate's tilt noise; a polygonal cylinder on its side reads up to half its
+                              # facets' angle
+  share: 0.5                  # the share of the particles proposed around the simulated step then, the rest
+                              # around the expert's most likely motion (0: only the retry simulates)
+
+tipping:                      # the onset of a fall: a push either slides an object standing on a face or tips it
+                              # over the support edge it points at (tracker/tipping.py), and which depends on the
+                              # hidden centre of mass; the expert's energy hardly tells the two apart there
+  share: 0.25                 # the share of the particles proposed around the expert's most likely tip about that
+                              # edge, while the push could tip it (0: never)
+  slack: 0.35                 # the tip is proposed while mu h > (1 - slack) b: mu the expert's table friction
+                              # (physics: C_f / gravity), h the push's height, b the lever of the mesh's centroid
+                              # about the edge. Set it from how far the centre of mass may lie off the centroid
+                              # (an offset e makes it about e / b) and how well C_f is known
+  support_band: 0.002         # m: hull vertices this close to the lowest one are the face it stands on
+  max_angle: 0.1              # rad: the largest tip per step searched (a push of a few mm at the object's top)
+  angles: 20                  # grid points of that search (one energy call)
+
+relocation:                   # the filter's last retry of a badly explained frame: a search of the frame itself
+                              # (tracker/relocation.py) over poses resting on the table near the best particle,
+                              # by the likelihood alone, for when every prediction from the estimate is wrong with
+                              # it (a box toppled too early, a fall trailed by frames)
+  share: 0.5                  # the share of the particles proposed around the pose found (0: never search); the
+                              # rest keep the motion model's proposal, so a wrong find cannot take the whole set
+  samples: 200                # poses per iteration, each iteration one likelihood call: the search costs about
+  iterations: 3               # samples x iterations / particles frames' worth of rendering
+  elite: 0.1                  # the share of an iteration's best poses that the next one is drawn around
+  sigma_tilt: 0.35            # rad: the first iteration's spread of the tip about each horizontal axis (about the
+                              # lowest point, so a tip turns about an edge); cover the tilt one fall can gain on a
+                              # track in the frames before the retry catches it
+  sigma_yaw: 0.15             # rad, about the vertical
+  sigma_shift: 0.01           # m, horizontally after the tip
+
 spin:                         # a rotationally symmetric object's spin about its axis, which no silhouette shows
                               # (tracker/spin/); an object without a symmetry axis uses none of this
   condition: true             # after each step, give the spin its most likely value given the estimated
@@ -79,17 +125,15 @@ spin:                         # a rotationally symmetric object's spin about its
                               #   finger, or rolling on the finger when its friction cone allows (tracker/spin/
                               #   quasi_static.py); lying on its side, rolling on the table; otherwise energy's;
                               # energy: always the Boltzmann expert's most likely spin (tracker/spin/symmetry.py);
-                              # simulated: quasi_static, but standing in contact one step simulated in `world`
-                              #   (tracker/spin/simulated.py), for an object whose configs/objects/NAME.yaml has a
-                              #   calibration: (its centre of mass), tracked with its arm's joints; the filter then
-                              #   also retries around the simulated step. Other objects get quasi_static
+                              # simulated: quasi_static, but standing in contact one step simulated
+                              #   (tracker/spin/simulated.py, in simulation.world), for an object whose
+                              #   configs/objects/NAME.yaml has a calibration: (its centre of mass), tracked with
+                              #   its arm's joints. Other objects get quasi_static
   limits: cone                # quasi_static, standing: "cone" lets the finger's friction cone pick rolling on the
                               # finger or the zero-moment spin; "mean" takes their mean
   finger_mu: 0.25             # the finger's friction coefficient for "cone" (the object rolls on the finger when
                               # the push force fits this cone): the finger's material on the object's, as
                               # configs/predictors/physics.yaml's C_ff / C_f
-  world: virtual              # the world profile `simulated` runs in (configs/worlds/, a name or a path); the
-                              # object's calibrated centre of mass replaces the profile's
   standing_tilt_deg: 5.0      # degrees: an axis this close to the vertical stands, this close to the horizontal
                               # lies; between, the object is tipping. About a still estimate's wobble
   lying_exit_deg: 15.0        # degrees: once lying, the object lies until its axis rises this far above the

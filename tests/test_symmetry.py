@@ -138,47 +138,49 @@ class _NoDensity:
         return np.zeros(6)  # a quasi-static expert that foresees no motion
 
 
-class _SimulatorThatKnows:
-    """A spin model with a simulator (stands in for tracker/spin/simulated.py's): the step it simulates lands
-    on ``target``."""
-
-    axis, p_object_centre = np.array([0.0, 0.0, 1.0]), np.zeros(3)
-    simulates = True
+class _SimulationThatKnows:
+    """A simulated step (stands in for tracker.simulation.TrialSimulation): it lands on ``target``."""
 
     def __init__(self, target):
         self.target, self.calls = target, 0
 
-    def simulated_step(self, T_prev, T, Tf_prev, Tf):
+    def step(self, T_prev, T, Tf_prev, Tf, *, lift=True):
         self.calls += 1
         out = np.array(T, dtype=float)
         out[:3, 3] = self.target
         return out
 
-    def most_likely_spin(self, *args):
-        return 0.0
+
+def _never_tipping(simulation):
+    """A simulated branch used only by the filter's retry (its tilt gate never opens)."""
+    from tracker.motion import SimulatedBranch
+
+    return SimulatedBranch(simulation, np.array([[0.0, 0.0, -1.0]]), tilt=np.pi, share=0.5)
 
 
 @pytest.mark.parametrize("simulated", [True, False])
 def test_a_badly_explained_frame_is_proposed_again_around_the_simulated_step(simulated):
     target = np.array([0.03, 0.0, 0.0])
-    spin = _SimulatorThatKnows(target)
-    motion = PhysicsMotion(_NoDensity(), np.zeros(3), sigma_translation=0.002, sigma_rotation=1e-6, spin=spin)
+    simulation = _SimulationThatKnows(target)
+    motion = PhysicsMotion(_NoDensity(), np.zeros(3), sigma_translation=0.002, sigma_rotation=1e-6,
+                           simulated=_never_tipping(simulation))
     pf = ParticleFilter(motion, np.eye(4), n_particles=100, rng=np.random.default_rng(0),
                         **{**FILTER, "retry_margin": 2.0, "retry_spreads": (), "retry_simulated": simulated})
     for _ in range(5):  # at rest: a reference of well explained frames
         pf.step(np.eye(4), np.eye(4), _jump_likelihood(np.zeros(3)))
-    calls = spin.calls
+    calls = simulation.calls
     result = pf.step(np.eye(4), np.eye(4), _jump_likelihood(target))
     error = np.linalg.norm(result.T_world_object[:3, 3] - target)
     if simulated:
-        assert error < 0.004 and spin.calls == calls + 1 and pf.retries == 1, error
+        assert error < 0.004 and simulation.calls == calls + 1 and pf.retries == 1, error
     else:
-        assert error > 0.02 and spin.calls == calls and pf.retries == 0, error
+        assert error > 0.02 and simulation.calls == calls and pf.retries == 0, error
 
 
-def test_every_motion_model_and_spin_model_answers_the_filter_s_hooks():
-    """The filter calls ``simulates``, ``propose_simulated`` and ``condition_unobserved`` on any motion model
-    (the MotionModel protocol); a model without a simulator says so and refuses to simulate."""
+def test_every_motion_model_answers_the_filter_s_hooks():
+    """The filter calls ``simulates``, ``propose_simulated``, ``propose_towards`` and ``condition_unobserved``
+    on any motion model (the MotionModel protocol); a model without a simulator says so and refuses to
+    simulate."""
     from tracker.motion import Particles
     from tracker.spin.quasi_static import QuasiStaticSpin
 
@@ -188,6 +190,9 @@ def test_every_motion_model_and_spin_model_answers_the_filter_s_hooks():
     assert walk.condition_unobserved(np.eye(4), np.eye(4), np.eye(4), np.eye(4), np.eye(4)) is None
     with pytest.raises(ValueError, match="no simulator"):
         walk.propose_simulated(particles, np.eye(4), np.eye(4), rng=np.random.default_rng(0))
+    T_target = _at(0.03, 0.0, 0.0)
+    moved, _ = walk.propose_towards(particles, T_target, np.eye(4), np.eye(4), rng=np.random.default_rng(0))
+    assert np.allclose(moved[:, :3, 3], T_target[:3, 3], atol=0.01)
     expert, (T2, T1, T0), (F1, F0) = _pushed_cylinder(0.002)
     axis = np.array([0.0, 0.0, 1.0])
     energy = SpinConditioner(expert, axis, np.zeros(3), **SEARCH)
@@ -197,9 +202,7 @@ def test_every_motion_model_and_spin_model_answers_the_filter_s_hooks():
                                    moment_reach=0.3, moment_grid=1201)
     for spin in (energy, quasi_static):
         motion = PhysicsMotion(expert, expert.p_object_centroid, spin=spin)
-        assert spin.simulates is False and motion.simulates is False
-        with pytest.raises(ValueError, match="has no simulator"):
-            spin.simulated_step(T1, T0, F1, F0)
+        assert motion.simulates is False
         with pytest.raises(ValueError, match="no simulator"):
             motion.propose_simulated(particles, F1, F0, rng=np.random.default_rng(0))
         turn = motion.condition_unobserved(T0, T1, T2, F1, F0)

@@ -22,7 +22,9 @@ import numpy as np
 
 from predictors.sampling import importance_resample, log_mixture, mixture_candidates
 from predictors.se3 import apply_motion_about_centre, average_transforms, motion_from_poses
+from tracker.simulation import TrialSimulation, support_tilt
 from tracker.spin import SpinModel
+from tracker.tipping import TippingBranch
 from tracker.spin.symmetry import spin_transforms
 
 
@@ -82,6 +84,12 @@ class MotionModel(Protocol):
         Raises:
             ValueError: the model has no simulator (``simulates`` is false).
         """
+        ...
+
+    def propose_towards(self, particles: Particles, T_world_object_target: np.ndarray, T_world_finger: np.ndarray,
+                        T_world_finger_next: np.ndarray, *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`propose`, around the motion that takes the weighted mean particle to
+        ``T_world_object_target`` (array, shape (4, 4)): where a search of the frame found the object."""
         ...
 
     def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
@@ -147,11 +155,39 @@ class ConstantVelocityMotion:
         """A random walk has no simulator: raises ValueError."""
         raise ValueError("the constant-velocity motion model has no simulator")
 
+    def propose_towards(self, particles: Particles, T_world_object_target: np.ndarray, T_world_finger: np.ndarray,
+                        T_world_finger_next: np.ndarray, *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Every particle moved by the motion that takes the weighted mean to the target, plus the walk's noise."""
+        T_mean = average_transforms(particles.T_world_object, particles.weight)
+        q = motion_from_poses(T_mean, np.asarray(T_world_object_target, dtype=float), self.p_object_centre)
+        q = q + rng.normal(size=(len(particles), 6)) * self.sigma
+        return apply_motion_about_centre(particles.T_world_object, q, self.p_object_centre), np.zeros(len(particles))
+
     def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                              T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,
                              T_world_finger: np.ndarray) -> None:
         """Nothing: a random walk has no model of what the observation cannot see."""
         return None
+
+
+@dataclass(frozen=True)
+class SimulatedBranch:
+    """When and how the motion model proposes around a simulated step besides the expert's (configs/
+    tracking.yaml ``simulation``).
+
+    Attributes:
+        simulation: one simulated step of the trial's push (:class:`tracker.simulation.TrialSimulation`).
+        n_object_faces: array, shape (F, 3), the normals of the faces the object can rest on
+            (``tracker.simulation.support_normals_from_mesh``).
+        tilt: radians: the branch is proposed when the estimate, or the pose the expert's most likely motion
+            gives it, lies this far off every such face (it is tipping over an edge or falling).
+        share: the share of the particles proposed around the simulated step then.
+    """
+
+    simulation: TrialSimulation
+    n_object_faces: np.ndarray
+    tilt: float
+    share: float
 
 
 class PhysicsMotion:
@@ -163,6 +199,13 @@ class PhysicsMotion:
     keeps one candidate drawn with probability ∝ p(q)/g(q) (``predictors.sampling.importance_resample``), which
     approximates a draw from the normalised density p(q | particle), so the particle's weight is unchanged.
 
+    With a simulated branch (``simulated``), while the object tips or falls a share of the particles draws
+    its candidates around the motion one simulated step gives the weighted mean particle instead of around
+    q*, kept by the same importance resampling: both branches stay alive, and the observation chooses. With
+    a tipping branch (``tipping``), while the object stands on a face and the finger pushes it high enough
+    that it could tip, a share draws them around the expert's most likely tip about the support edge the
+    push points at (tracker/tipping.py).
+
     Args:
         expert: the density (``predictors.physics.PhysicsExpert`` or a product of experts).
         p_object_centre: array, shape (3,), the centroid the expert's motions are about, object frame.
@@ -172,25 +215,35 @@ class PhysicsMotion:
         own_motion_fraction: the share of g around each particle's own last motion.
         spin: the spin model (:class:`tracker.spin.SpinModel`) of an object whose spin the silhouette cannot
             see, or None.
+        simulated: the simulated branch, or None (no simulator: the trial has no arm joints, or the
+            settings turn it off).
+        tipping: the tipping branch (:class:`tracker.tipping.TippingBranch`), or None.
+
+    Attributes:
+        steps: proposals so far by kind ("expert", "both", "simulated"), for the record.
     """
 
     def __init__(self, expert: DensityExpert, p_object_centre: np.ndarray, *, n_candidates: int = 6,
                  sigma_translation: float | tuple[float, float, float] = 0.0015,
                  sigma_rotation: float | tuple[float, float, float] = 0.015,
-                 own_motion_fraction: float = 0.0, spin: SpinModel | None = None) -> None:
+                 own_motion_fraction: float = 0.0, spin: SpinModel | None = None,
+                 simulated: SimulatedBranch | None = None, tipping: TippingBranch | None = None) -> None:
         self.expert = expert
         self.spin = spin
+        self.simulated = simulated
+        self.tipping = tipping
         self.p_object_centre = np.asarray(p_object_centre, dtype=float)
         self.n_candidates = int(n_candidates)
         self.sigma = np.concatenate([np.broadcast_to(np.asarray(sigma_translation, dtype=float), (3,)),
                                      np.broadcast_to(np.asarray(sigma_rotation, dtype=float), (3,))])
         self.own_motion_fraction = float(own_motion_fraction)
+        self.steps = {"expert": 0, "both": 0, "tip": 0, "simulated": 0}
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator, spread: float = 1.0,
                 q_centre: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """As :meth:`MotionModel.propose`; ``q_centre`` (array, shape (6,)) centres the candidates there
-        instead of on the searched q* (:meth:`propose_simulated`)."""
+        """As :meth:`MotionModel.propose`; ``q_centre`` (array, shape (6,)) centres every particle's
+        candidates there instead (:meth:`propose_simulated`)."""
         n, k = len(particles), self.n_candidates
         sigma = self.sigma * spread
         w = particles.weight
@@ -201,12 +254,25 @@ class PhysicsMotion:
             q_star = np.asarray(self.expert.most_likely_motion(T_mean, T_mean_prev, T_world_finger_next, rng=rng,
                                                                T_world_finger=T_world_finger, window_scale=spread),
                                 dtype=float)
+            q_branch = np.broadcast_to(q_star, (n, 6)).copy()
+            if self.simulated is not None and self._tipping(T_mean, q_star):
+                # the expert has no inertia and may tip what slides: keep the simulated branch alive too
+                self.steps["both"] += 1
+                q_branch[rng.random(n) < self.simulated.share] = self._simulated_motion(
+                    T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
+            elif (q_tip := self._tip(T_mean, T_mean_prev, T_world_finger, T_world_finger_next)) is not None:
+                # standing, pushed high enough to tip it: the tip about the edge the push points at too
+                self.steps["tip"] += 1
+                q_branch[rng.random(n) < self.tipping.share] = q_tip
+            else:
+                self.steps["expert"] += 1
         else:
-            q_star = np.asarray(q_centre, dtype=float)
-        # a mixture proposal g: around q* (where the mean particle's energy is least) and around each
-        # particle's own last motion (which covers particles whose contact differs from the mean's)
+            q_branch = np.broadcast_to(np.asarray(q_centre, dtype=float), (n, 6)).copy()
+        # a mixture proposal g: around the particle's branch (q*, where the mean particle's energy is least,
+        # or the simulated step) and around each particle's own last motion (which covers particles whose
+        # contact differs from the mean's)
         q_own = motion_from_poses(particles.T_world_object_prev, particles.T_world_object, self.p_object_centre)
-        centres = np.stack([np.broadcast_to(q_star, (n, 6)), q_own], axis=1)  # (N, 2, 6)
+        centres = np.stack([q_branch, q_own], axis=1)  # (N, 2, 6)
         fraction = self.own_motion_fraction
         q = mixture_candidates(centres, sigma, (rng.random((n, k)) < fraction).astype(int), rng=rng)  # (N, K, 6)
         log_g = log_mixture(q, centres, sigma, np.array([1 - fraction, fraction]))
@@ -216,28 +282,63 @@ class PhysicsMotion:
 
     @property
     def simulates(self) -> bool:
-        """Whether :meth:`propose_simulated` can run: only an object with a simulated spin has a simulator
-        (tracker/spin/simulated.py)."""
-        return self.spin is not None and self.spin.simulates
+        """Whether :meth:`propose_simulated` can run: the model has a simulated branch."""
+        return self.simulated is not None
 
     def propose_simulated(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray,
                           *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Propose around the step a rigid-body simulation gives the weighted mean particle (needs
-        :attr:`simulates`).
+        """Propose every particle around the step a rigid-body simulation gives the weighted mean particle
+        (needs :attr:`simulates`).
 
-        The expert is quasi-static: once a cylinder tips past its edge, its most likely motion is the whole
+        The expert is quasi-static: once an object tips past its edge, its most likely motion is the whole
         fall at once, while the real one takes 2–3 frames; a simulation has the inertia the expert lacks.
         The candidates are drawn around the simulated motion and kept by the same importance resampling, so
         they remain draws weighted by the expert's density.
         """
-        if not self.simulates:
-            raise ValueError("this motion model has no simulator (no simulated spin)")
+        if self.simulated is None:
+            raise ValueError("this motion model has no simulator")
         w = particles.weight
         T_mean = average_transforms(particles.T_world_object, w)
         T_mean_prev = average_transforms(particles.T_world_object_prev, w)
-        T_next = self.spin.simulated_step(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
-        q_centre = motion_from_poses(T_mean, T_next, self.p_object_centre)
+        self.steps["simulated"] += 1
+        return self.propose(particles, T_world_finger, T_world_finger_next, rng=rng,
+                            q_centre=self._simulated_motion(T_mean_prev, T_mean, T_world_finger, T_world_finger_next))
+
+    def propose_towards(self, particles: Particles, T_world_object_target: np.ndarray, T_world_finger: np.ndarray,
+                        T_world_finger_next: np.ndarray, *, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`MotionModel.propose_towards`: the candidates around that motion are kept by the same
+        importance resampling, so they remain draws weighted by the expert's density."""
+        T_mean = average_transforms(particles.T_world_object, particles.weight)
+        q_centre = motion_from_poses(T_mean, np.asarray(T_world_object_target, dtype=float), self.p_object_centre)
         return self.propose(particles, T_world_finger, T_world_finger_next, rng=rng, q_centre=q_centre)
+
+    def _simulated_motion(self, T_mean_prev: np.ndarray, T_mean: np.ndarray, T_world_finger: np.ndarray,
+                          T_world_finger_next: np.ndarray) -> np.ndarray:
+        """The motion (array, shape (6,)) of one simulated step from the mean particle."""
+        T_next = self.simulated.simulation.step(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
+        return motion_from_poses(T_mean, T_next, self.p_object_centre)
+
+    def _tip(self, T_mean: np.ndarray, T_mean_prev: np.ndarray, T_world_finger: np.ndarray,
+             T_world_finger_next: np.ndarray) -> np.ndarray | None:
+        """The expert's most likely tip of the mean particle (array, shape (6,)), or None when the tipping
+        branch does not apply (no branch, no push that could tip it, the finger not touching)."""
+        if self.tipping is None:
+            return None
+        edge = self.tipping.edge_if_tippable(T_mean, T_world_finger, T_world_finger_next)
+        if edge is None:
+            return None
+        contact = getattr(self.expert, "surface_contact", None)
+        if contact is not None:
+            depth, _, _ = contact.contact(T_mean, T_world_finger_next)
+            if float(depth) < -self.expert.config.finger_contact:
+                return None
+        return self.tipping.most_likely_tip(self.expert, T_mean, T_mean_prev, T_world_finger, T_world_finger_next,
+                                            edge, self.p_object_centre)
+
+    def _tipping(self, T_mean: np.ndarray, q_star: np.ndarray) -> bool:
+        """Whether the mean particle, or where q* takes it, lies off every face it could rest on."""
+        T_both = np.stack([T_mean, self.expert.apply_motion(T_mean, q_star)])
+        return bool(np.any(support_tilt(T_both[:, :3, :3], self.simulated.n_object_faces) > self.simulated.tilt))
 
     def condition_unobserved(self, T_world_object: np.ndarray, T_world_object_prev: np.ndarray,
                              T_world_object_prev2: np.ndarray, T_world_finger_prev: np.ndarray,

@@ -20,6 +20,7 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 from tracker.spin.quasi_static import LIMITS as SPIN_LIMITS
 
 SPIN_MODELS = ("quasi_static", "energy", "simulated")
+RETRY_FITS = ("iou", "log_likelihood")
 
 
 @dataclass(frozen=True)
@@ -30,13 +31,16 @@ class FilterSettings:
         resample_fraction: resample when the effective sample size falls below this share of the particles.
         retry_iou_drop: propose a step again, wider, when its best particle's IoU falls this far below the
             median of the last ``retry_window`` informative frames' best.
+        retry_fit: what that compares: ``iou``, the best particle's silhouette IoU, or ``log_likelihood``,
+            its log-likelihood over the sharpness (the crease term included).
         retry_window: informative frames in that median.
         retry_spreads: the widening factors of the retries, tried in turn.
-        retry_simulated: retry first around the motion model's simulated step, where it has one.
+        retry_simulated: retry first around one simulated step, where the motion model has a simulator.
     """
 
     resample_fraction: float = 0.5
     retry_iou_drop: float = 0.04
+    retry_fit: str = "iou"
     retry_window: int = 10
     retry_spreads: tuple[float, ...] = (3.0, 9.0)
     retry_simulated: bool = True
@@ -126,6 +130,61 @@ class RandomWalkSettings:
 
 
 @dataclass(frozen=True)
+class SimulationSettings:
+    """One simulated step of the push as a proposal (tracker/simulation.py, tracker/motion.py).
+
+    Attributes:
+        world: the world profile simulated in (a name or path, as sim.step.world_from_spec takes).
+        tipping_tilt_deg: degrees: the simulated branch is proposed when the estimate, or the expert's most
+            likely next pose, lies this far off every face of the object's convex hull.
+        share: the share of the particles proposed around the simulated step then (0: never).
+    """
+
+    world: str = "virtual"
+    tipping_tilt_deg: float = 3.0
+    share: float = 0.5
+
+
+@dataclass(frozen=True)
+class TippingSettings:
+    """The tip about the support edge nearest the push as a proposal (tracker/tipping.py).
+
+    Attributes:
+        share: the share of the particles proposed around the tip (0: never).
+        slack: the tip is proposed while mu h > (1 - slack) b (mu: the expert's table friction; h: the
+            push's height; b: the centre of mass's lever about the edge).
+        support_band: metres: hull vertices this close to the lowest one are the support.
+        max_angle: radians: the largest tip per step searched.
+        angles: grid points of that search.
+    """
+
+    share: float = 0.25
+    slack: float = 0.35
+    support_band: float = 0.002
+    max_angle: float = 0.1
+    angles: int = 20
+
+
+@dataclass(frozen=True)
+class RelocationSettings:
+    """The filter's search of a badly explained frame (tracker/relocation.py, tracker/filter.py).
+
+    Attributes:
+        share: the share of the particles proposed around the pose the search finds (0: never search).
+        samples, iterations, elite, sigma_tilt, sigma_yaw, sigma_shift: the search
+            (``tracker.relocation.RelocationSearch``).
+    """
+
+    share: float = 0.5
+    samples: int = 200
+    iterations: int = 3
+    elite: float = 0.1
+    sigma_tilt: float = 0.35
+    sigma_yaw: float = 0.15
+    sigma_shift: float = 0.01
+
+
+@dataclass(frozen=True)
 class SpinSettings:
     """A rotationally symmetric object's unobservable spin (tracker/spin/).
 
@@ -134,7 +193,6 @@ class SpinSettings:
         model: ``quasi_static``, ``energy`` or ``simulated`` (configs/tracking.yaml).
         limits: ``cone`` or ``mean``: how quasi_static chooses a standing object's spin.
         finger_mu: the finger's friction coefficient, for whether the finger sticks (``cone``).
-        world: the world profile ``simulated`` runs in (a name or path, as sim.step.world_from_spec takes).
         standing_tilt_deg: degrees: an axis this close to the vertical stands, this close to the horizontal lies.
         lying_exit_deg: degrees: a lying object lies until its axis rises this far above the horizontal.
         search_window, search_points: the expert's spin search (radians about the estimate's spin; points
@@ -149,7 +207,6 @@ class SpinSettings:
     model: str = "simulated"
     limits: str = "cone"
     finger_mu: float = 0.25
-    world: str = "virtual"
     standing_tilt_deg: float = 5.0
     lying_exit_deg: float = 15.0
     search_window: float = 0.06
@@ -167,7 +224,8 @@ class TrackingSettings:
     """Everything configs/tracking.yaml sets.
 
     Attributes:
-        filter, observation, creases, motion, constant_velocity, spin: the sections.
+        filter, observation, creases, motion, constant_velocity, simulation, tipping, relocation, spin: the
+            sections.
         physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
         source: the file these came from (for the expert's error messages).
     """
@@ -177,13 +235,17 @@ class TrackingSettings:
     creases: CreaseSettings = field(default_factory=CreaseSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     constant_velocity: RandomWalkSettings = field(default_factory=RandomWalkSettings)
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    tipping: TippingSettings = field(default_factory=TippingSettings)
+    relocation: RelocationSettings = field(default_factory=RelocationSettings)
     spin: SpinSettings = field(default_factory=SpinSettings)
     physics: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
 
 
 _SECTIONS = {"filter": FilterSettings, "observation": ObservationSettings, "creases": CreaseSettings,
-             "motion": MotionSettings, "constant_velocity": RandomWalkSettings, "spin": SpinSettings}
+             "motion": MotionSettings, "constant_velocity": RandomWalkSettings, "simulation": SimulationSettings,
+             "tipping": TippingSettings, "relocation": RelocationSettings, "spin": SpinSettings}
 # counts whose shipped value is positive but for which 0 is meaningful (no erosion, no dilation)
 _MAY_BE_ZERO = {"observation": ("erosions", "occluder_dilation")}
 
@@ -240,6 +302,12 @@ def _check(s: TrackingSettings, where: Path) -> None:
     """The ranges dataclass_from_mapping does not know."""
     bounded = [("filter.resample_fraction", s.filter.resample_fraction, 1.0),
                ("motion.own_motion_fraction", s.motion.own_motion_fraction, 1.0),
+               ("simulation.share", s.simulation.share, 1.0),
+               ("relocation.share", s.relocation.share, 1.0),
+               ("tipping.share", s.tipping.share, 1.0),
+               ("tipping.slack", s.tipping.slack, 1.0),
+               ("relocation.elite", s.relocation.elite, 1.0),
+               ("simulation.tipping_tilt_deg", s.simulation.tipping_tilt_deg, 90.0),
                ("spin.symmetry_tolerance", s.spin.symmetry_tolerance, 1.0),
                ("observation.min_saturation", s.observation.min_saturation, 255),
                ("observation.min_value", s.observation.min_value, 255),
@@ -259,6 +327,8 @@ def _check(s: TrackingSettings, where: Path) -> None:
     if s.creases.canny_low > s.creases.canny_high:
         raise BadInput(where, f"creases.canny_low ({s.creases.canny_low}) must not exceed creases.canny_high"
                               f" ({s.creases.canny_high})")
+    if s.filter.retry_fit not in RETRY_FITS:
+        raise BadInput(where, f"filter.retry_fit must be one of {', '.join(RETRY_FITS)}, got {s.filter.retry_fit!r}")
     if s.spin.model not in SPIN_MODELS:
         raise BadInput(where, f"spin.model must be one of {', '.join(SPIN_MODELS)}, got {s.spin.model!r}")
     if s.spin.limits not in SPIN_LIMITS:

@@ -9,10 +9,11 @@ import numpy as np
 import trimesh
 
 from predictors.formats.trial import Camera, FingerGeometry
-from tracker.filter import ParticleFilter
+from tracker.filter import ParticleFilter, Relocation
 from tracker.observation.creases import CreaseLikelihood
 from tracker.observation.likelihood import SilhouetteLikelihood
 from tracker.motion import MotionModel
+from tracker.relocation import RelocationSearch
 from tracker.settings import TrackingSettings, load_object_calibration, load_tracking_settings
 from tracker.observation.segmentation import OccluderRenderer, Segmenter
 from tracker.observation.silhouette import SilhouetteRenderer
@@ -31,6 +32,8 @@ class Track:
         spread: array, shape (T+1,), metres, the particles' weighted RMS distance from the mean.
         particles: array, shape (T+1, N, 4, 4), or None when not logged.
         weights: array, shape (T+1, N), or None.
+        retries: array, shape (T+1,), int: how many times each step was proposed again.
+        relocated: array, shape (T+1,), bool: the step kept particles from a search of the frame.
     """
 
     T_world_object: np.ndarray
@@ -40,6 +43,8 @@ class Track:
     spread: np.ndarray
     particles: np.ndarray | None = None
     weights: np.ndarray | None = None
+    retries: np.ndarray | None = None
+    relocated: np.ndarray | None = None
 
     def confidence(self) -> np.ndarray:
         """A per-step confidence in [0, 1]: the best IoU where the frame was informative, else 0. Shape (T+1,)."""
@@ -84,10 +89,19 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     sharpness = s.observation.sharpness if sharpness is None else float(sharpness)
     n = len(T_world_finger)
     f = s.filter
+    relocation = None
+    if frames is not None and s.relocation.share > 0:
+        r = s.relocation
+        relocation = Relocation(RelocationSearch(samples=r.samples, iterations=r.iterations, elite=r.elite,
+                                                 sigma_tilt=r.sigma_tilt, sigma_yaw=r.sigma_yaw,
+                                                 sigma_shift=r.sigma_shift),
+                                np.asarray(mesh.convex_hull.vertices, dtype=float), r.share)
+    # the retry compares the best particle's IoU, or its log-likelihood over the sharpness (filter.retry_fit)
+    margin = f.retry_iou_drop * (1.0 if f.retry_fit == "iou" else sharpness)
     pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng,
-                        resample_fraction=f.resample_fraction, retry_margin=sharpness * f.retry_iou_drop,
+                        resample_fraction=f.resample_fraction, retry_margin=margin,
                         retry_spreads=f.retry_spreads, retry_window=f.retry_window,
-                        retry_simulated=f.retry_simulated)
+                        retry_simulated=f.retry_simulated, relocation=relocation)
     likelihood = segmenter = None
     if frames is not None:
         o, c = s.observation, s.creases
@@ -110,6 +124,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     informative = np.zeros(n, bool)
     best_iou = np.zeros(n)
     spread = np.zeros(n)
+    retries = np.zeros(n, int)
+    relocated = np.zeros(n, bool)
     particles = np.empty((n, n_particles, 4, 4)) if log_particles else None
     weights = np.empty((n, n_particles)) if log_particles else None
     if log_particles:
@@ -119,10 +135,12 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         if segmenter is not None:
             observation = segmenter.observe(frames[k], T_world_finger[k], None if joints is None else joints[k])
             if observation.informative:
-                log_likelihood = lambda T, obs=observation: likelihood.log_likelihood(T, obs)  # noqa: E731
+                score = likelihood.log_likelihood_and_iou if f.retry_fit == "iou" else likelihood.log_likelihood
+                log_likelihood = lambda T, obs=observation, score=score: score(T, obs)  # noqa: E731
         result = pf.step(T_world_finger[k - 1], T_world_finger[k], log_likelihood)
         out[k] = result.T_world_object
         ess[k], informative[k], spread[k] = result.ess, result.informative, result.spread
+        retries[k], relocated[k] = result.retries, result.relocated
         if result.informative:
             best_iou[k] = likelihood.iou(result.T_world_object_best[None], observation)[0]
         if log_particles:
@@ -130,7 +148,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
             particles[k], weights[k] = pf.last_weighted
         if on_step is not None:
             on_step(k)
-    return Track(out, ess, informative, best_iou, spread, particles, weights)
+    return Track(out, ess, informative, best_iou, spread, particles, weights, retries, relocated)
 
 
 def track_trial(trial, motion: MotionModel, *, n_particles: int, rng: np.random.Generator,
@@ -165,9 +183,12 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
                  model: str | None = None, settings: TrackingSettings | None = None, trial=None) -> MotionModel:
     """The filter's motion model by name.
 
-    A mesh with a symmetry axis gets a spin model (tracker/spin/) for the spin about it, which no silhouette
-    shows: ``spin.model`` of the settings, where ``simulated`` needs the trial's object to carry a
-    calibrated centre of mass (:func:`simulated_spin`) and falls back to ``quasi_static`` otherwise.
+    Given a trial with its arm's joints, the physics motion models get one simulated step of its push
+    (:func:`trial_simulation`) as a second branch of their proposal while the object tips or falls
+    (``simulation`` of the settings), and for the filter's retry. A mesh with a symmetry axis gets a spin
+    model (tracker/spin/) for the spin about it, which no silhouette shows: ``spin.model`` of the settings,
+    where ``simulated`` needs the trial's object to carry a calibrated centre of mass and falls back to
+    ``quasi_static`` otherwise.
 
     Args:
         kind: ``physics`` (the Boltzmann expert, eq. 18), ``poe`` (with the learned experts of ``model``),
@@ -176,10 +197,11 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
         finger: the finger geometry.
         rng: draws the expert's points.
         model: a saved model (.npz), for ``poe``.
-        settings: the proposal, the spin models' and the expert's settings (default: configs/tracking.yaml).
-        trial: the trial being tracked (``predictors.formats.trial.Trial``), for the simulated spin, which
-            simulates its object, arm and finger; without it, or without its joints, that falls back to
-            ``quasi_static``.
+        settings: the proposal, the simulation's, the spin models' and the expert's settings (default:
+            configs/tracking.yaml).
+        trial: the trial being tracked (``predictors.formats.trial.Trial``), for the simulated step, which
+            simulates its object, arm and finger; without it, or without its joints, there is no simulated
+            branch and the spin is ``quasi_static``.
 
     Raises:
         BadInput: an unknown kind, ``poe`` without what it needs, or a bad configuration.
@@ -187,7 +209,8 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     import dataclasses
 
     from predictors.errors import BadInput
-    from tracker.motion import ConstantVelocityMotion, PhysicsMotion
+    from tracker.motion import ConstantVelocityMotion, PhysicsMotion, SimulatedBranch
+    from tracker.simulation import support_normals_from_mesh
 
     s = settings if settings is not None else load_tracking_settings()
     if kind == "cv":
@@ -207,11 +230,27 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     config = config.replace(de=dataclasses.replace(config.de, population=m.de_population,
                                                    generations=m.de_generations))
     expert = PhysicsExpert(mesh, finger, config=config, rng=rng, n_particles=m.expert_points)
-    spin = _spin_model(expert, mesh, finger, config, s, trial) if s.spin.condition else None
+    simulation, calibrated = trial_simulation(mesh, trial, s)
+    spin = _spin_model(expert, mesh, finger, config, s, simulation if calibrated else None) \
+        if s.spin.condition else None
+    branch = None
+    if simulation is not None:
+        branch = SimulatedBranch(simulation, support_normals_from_mesh(mesh),
+                                 tilt=float(np.radians(s.simulation.tipping_tilt_deg)), share=s.simulation.share)
+    tipping = None
+    if s.tipping.share > 0:
+        from tracker.tipping import TippingBranch
+
+        t = s.tipping
+        tipping = TippingBranch(np.asarray(mesh.convex_hull.vertices, dtype=float),
+                                np.asarray(mesh.center_mass, dtype=float), mu=config.C_f / config.gravity,
+                                slack=t.slack, band=t.support_band, max_angle=t.max_angle, angles=t.angles,
+                                share=t.share)
     proposal = dict(n_candidates=m.candidates, sigma_translation=(m.sigma_horizontal, m.sigma_horizontal,
                                                                   m.sigma_vertical),
                     sigma_rotation=(m.sigma_tilt, m.sigma_tilt, m.sigma_rotation),
-                    own_motion_fraction=m.own_motion_fraction, spin=spin)
+                    own_motion_fraction=m.own_motion_fraction, spin=spin, simulated=branch,
+                    tipping=tipping)
     if kind == "poe":
         from predictors.poe import PoEModel
         from tracker.poe_motion import ProductMotion
@@ -220,8 +259,9 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     return PhysicsMotion(expert, expert.p_object_centroid, **proposal)
 
 
-def _spin_model(expert, mesh: trimesh.Trimesh, finger: FingerGeometry, config, s: TrackingSettings, trial):
-    """The spin model of a mesh with a symmetry axis (``spin.model``), or None for a mesh without one."""
+def _spin_model(expert, mesh: trimesh.Trimesh, finger: FingerGeometry, config, s: TrackingSettings, simulation):
+    """The spin model of a mesh with a symmetry axis (``spin.model``), or None for a mesh without one;
+    ``simulation`` (a calibrated object's) simulates the standing spin with ``spin.model: simulated``."""
     from tracker.spin.symmetry import SpinConditioner, symmetry_axis_from_mesh
 
     p = s.spin
@@ -243,49 +283,54 @@ def _spin_model(expert, mesh: trimesh.Trimesh, finger: FingerGeometry, config, s
                            tilt_limit=np.radians(p.standing_tilt_deg), lying_exit=np.radians(p.lying_exit_deg),
                            outline_points=p.outline_points, outline_band=p.outline_band,
                            moment_reach=p.moment_reach, moment_grid=p.moment_grid)
-    if p.model == "simulated":
-        return simulated_spin(spin, mesh, trial, s) or spin
+    if p.model == "simulated" and simulation is not None:
+        from tracker.spin.simulated import SimulatedSpin
+
+        return SimulatedSpin(mesh, spin, simulation)
     return spin
 
 
-def simulated_spin(base, mesh: trimesh.Trimesh, trial, settings: TrackingSettings):
-    """``base`` (a ``tracker.spin.quasi_static.QuasiStaticSpin``) with the standing spin simulated
-    (tracker/spin/simulated.py), or None when the trial's object cannot be simulated.
+def trial_simulation(mesh: trimesh.Trimesh, trial, settings: TrackingSettings):
+    """One simulated step of the trial's push from any pose (``tracker.simulation.TrialSimulation``), and
+    whether its object's centre of mass is calibrated; (None, False) when there is nothing to simulate.
 
     The one place the tracker builds a simulator (``sim.step.StepSimulator``, in the world
-    ``spin.world``). It needs the trial's joints and its object's calibrated centre of mass: the trial's
-    ``meta.json`` names a built-in object (configs/objects/NAME.yaml) with a ``calibration:`` section, and
-    the trial's mesh is that object's (``sim.objects.object_for_trial`` finds the built-in spec). An object
-    without a calibration — any other built-in object, a mesh of one's own, a trial of another object by the
-    same name — gets None, so the quasi-static spin (and no simulated retry).
+    ``simulation.world``). It needs the trial's joints. The object is the trial's own
+    (``sim.objects.object_for_trial``: a built-in object's collision shapes when the trial's mesh is that
+    object's, else the mesh as its convex hull) with its centre of mass where the world puts it — the
+    mis-tuned ``virtual`` world: at the geometric centre — unless the object carries a calibration
+    (configs/objects/NAME.yaml's ``calibration:``, accepted only when the trial's mesh is that built-in
+    object's), whose centre of mass then replaces it.
 
     Raises:
-        BadInput: ``spin.world`` is not a world profile, a malformed calibration, or an object that cannot
-            be simulated.
+        BadInput: ``simulation.world`` is not a world profile, a malformed calibration, or an object that
+            cannot be simulated.
     """
     if trial is None or trial.joints is None:
-        return None
-    name = str(trial.meta["object"]["name"])
-    calibration = load_object_calibration(name)
-    if calibration is None:
-        return None
+        return None, False
+    sim_settings = settings.simulation
+    if sim_settings.share <= 0 and not settings.filter.retry_simulated and settings.spin.model != "simulated":
+        return None, False  # nothing would use it
     import dataclasses
 
     from predictors.errors import BadInput
     from sim.objects import object_for_trial
     from sim.step import StepSimulator, world_from_spec
-    from tracker.spin.simulated import SimulatedSpin
+    from tracker.simulation import TrialSimulation
 
-    if object_for_trial(trial).primitive == "mesh":  # not the built-in object the calibration is of
-        return None
     try:
-        world = world_from_spec(settings.spin.world)
+        world = world_from_spec(sim_settings.world)
     except ValueError as exc:
-        raise BadInput(settings.source or "configs/tracking.yaml", f"spin.world: {exc}") from None
-    world = dataclasses.replace(world, com_offsets={**world.com_offsets,
-                                                    name: np.asarray(calibration.centre_of_mass, dtype=float)})
+        raise BadInput(settings.source or "configs/tracking.yaml", f"simulation.world: {exc}") from None
+    name = str(trial.meta["object"]["name"])
+    calibration = None
+    if object_for_trial(trial).primitive != "mesh":  # the built-in object a calibration would be of
+        calibration = load_object_calibration(name)
+    if calibration is not None:
+        world = dataclasses.replace(world, com_offsets={**world.com_offsets,
+                                                        name: np.asarray(calibration.centre_of_mass, dtype=float)})
     try:
         simulator = StepSimulator(world, trial)
     except ValueError as exc:
         raise BadInput(trial.path, str(exc)) from None
-    return SimulatedSpin(mesh, base, simulator, trial.T_world_finger, trial.joints)
+    return TrialSimulation(simulator, mesh, trial.T_world_finger, trial.joints), calibration is not None

@@ -67,9 +67,19 @@ class SilhouetteLikelihood:
         Returns:
             array, shape (N,); all zeros for an uninformative frame.
         """
+        return self.log_likelihood_and_iou(T_world_object, observation)[0]
+
+    def log_likelihood_and_iou(self, T_world_object: np.ndarray, observation: Observation
+                               ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`log_likelihood` and :meth:`iou` of the same poses, from one rendering.
+
+        Returns:
+            Two arrays, shape (N,) each; zeros for an uninformative frame.
+        """
         if not observation.informative:
-            return np.zeros(len(T_world_object))
-        ll = self.sharpness * self.iou(T_world_object, observation)
+            return np.zeros(len(T_world_object)), np.zeros(len(T_world_object))
+        iou = self.iou(T_world_object, observation)
+        ll = self.sharpness * iou
         if self.creases is not None and observation.edge_distance is not None:
             ll = ll + self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
-        return ll
+        return ll, iou

@@ -34,7 +34,6 @@ import trimesh
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
-from tracker.spin import no_simulator
 from tracker.spin.symmetry import spin_between, spin_transforms
 
 
@@ -187,8 +186,8 @@ class QuasiStaticSpin:
       for a tipping step (neither standing nor lying) searched about the step without twist (a tip about
       the rim), so that the result does not depend on the twist the filter's proposals gave the estimate.
 
-    A :class:`tracker.spin.SpinModel` without a simulator (:class:`tracker.spin.simulated.SimulatedSpin`
-    adds one).
+    A :class:`tracker.spin.SpinModel` (:class:`tracker.spin.simulated.SimulatedSpin` simulates the standing
+    spin instead).
 
     Args:
         mesh: the object's mesh.
@@ -211,8 +210,6 @@ class QuasiStaticSpin:
         moment_reach, moment_grid: the zero-moment spin's search (:func:`spin_from_moment_balance`'s
             ``reach`` and ``grid``).
     """
-
-    simulates = False
 
     def __init__(self, mesh: trimesh.Trimesh, axis: np.ndarray, p_object_centre: np.ndarray, contact, fallback, *,
                  mu: float, finger_mu: float, limits: str, contact_gap: float, tilt_limit: float,
@@ -313,11 +310,6 @@ class QuasiStaticSpin:
         """:func:`spin_from_moment_balance` with this model's search."""
         return spin_from_moment_balance(d, p_contact, p_support, weight, near=near, reach=self.moment_reach,
                                         grid=self.moment_grid)
-
-    def simulated_step(self, T_world_object_prev: np.ndarray, T_world_object: np.ndarray,
-                       T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> np.ndarray:
-        """There is no simulator: raises ValueError (:meth:`tracker.spin.SpinModel.simulated_step`)."""
-        raise no_simulator(self)
 
 
 def rolling_on_table_spin(d: np.ndarray, axis: np.ndarray, radius: float) -> float:

@@ -24,7 +24,6 @@ from scipy.spatial.transform import Rotation
 from predictors.geometry import inside_mesh
 from predictors.se3 import rotation_from_rotvec
 from predictors.se3 import transform_from_rotation_translation
-from tracker.spin import no_simulator
 
 
 def symmetry_axis_from_mesh(mesh: trimesh.Trimesh, *, rng: np.random.Generator, points: int,
@@ -126,7 +125,7 @@ class SpinConditioner:
     against 18 and 13): a tracked cylinder tilted by 2–3°, touching the table on one side only, kept
     spinning after the push had ended. Why the random points do better is not understood.
 
-    A :class:`tracker.spin.SpinModel` without a simulator.
+    A :class:`tracker.spin.SpinModel`.
 
     Args:
         expert: the Boltzmann expert (``predictors.physics.PhysicsExpert``).
@@ -135,8 +134,6 @@ class SpinConditioner:
         window: radians, the search about the filter's own spin for the step.
         points: grid points per search (a coarse grid, then a fine one around its best).
     """
-
-    simulates = False
 
     def __init__(self, expert, axis: np.ndarray, p_object_centre: np.ndarray, *, window: float,
                  points: int) -> None:
@@ -161,8 +158,3 @@ class SpinConditioner:
             best = float(angle[int(np.argmin(E))])
             width *= 2.0 / (self.points - 1)
         return best
-
-    def simulated_step(self, T_world_object_prev: np.ndarray, T_world_object: np.ndarray,
-                       T_world_finger_prev: np.ndarray, T_world_finger: np.ndarray) -> np.ndarray:
-        """There is no simulator: raises ValueError (:meth:`tracker.spin.SpinModel.simulated_step`)."""
-        raise no_simulator(self)

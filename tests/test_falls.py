@@ -1,0 +1,215 @@
+"""Following a fall: when an object is off its faces (tracker/simulation.py support_tilt), the tip about the
+support edge nearest the push (tracker/tipping.py), and the search of a badly explained frame
+(tracker/relocation.py, and the filter's retry with it in tracker/filter.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from predictors.se3 import rotation_from_rotvec
+from tracker.filter import ParticleFilter, Relocation
+from tracker.motion import ConstantVelocityMotion
+from tracker.relocation import RelocationSearch, relocate, supported_poses
+from tracker.simulation import support_normals_from_mesh, support_tilt
+from tracker.tipping import TippingBranch, support_edge, tipped_poses
+
+TALLBOX = trimesh.creation.box(extents=(0.05, 0.05, 0.15))
+CYLINDER = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=48)
+HULL = np.asarray(TALLBOX.convex_hull.vertices, dtype=float)
+SEARCH = RelocationSearch(samples=200, iterations=3, elite=0.1, sigma_tilt=0.35, sigma_yaw=0.15, sigma_shift=0.01)
+
+
+def _standing(x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = rotation_from_rotvec(np.array([0.0, 0.0, yaw]))
+    T[:3, 3] = (x, y, 0.075)
+    return T
+
+
+def _turned(T: np.ndarray, rotvec) -> np.ndarray:
+    out = T.copy()
+    out[:3, :3] = rotation_from_rotvec(np.asarray(rotvec, dtype=float)) @ T[:3, :3]
+    return out
+
+
+def test_support_tilt_is_zero_on_any_face_and_the_tilt_over_an_edge():
+    normals = support_normals_from_mesh(TALLBOX)
+    assert len(normals) == 6
+    lying = _turned(_standing(), [np.pi / 2, 0.0, 0.0])
+    tips = [_turned(_standing(), [a, 0.0, 0.0]) for a in (0.1, 0.3, np.pi / 4)]
+    tilt = support_tilt(np.stack([_standing(yaw=0.7), lying, *tips])[:, :3, :3], normals)
+    np.testing.assert_allclose(tilt, [0.0, 0.0, 0.1, 0.3, np.pi / 4], atol=1e-9)
+    # a polygonal cylinder on its side is at most half a facet's angle off a face
+    side = _turned(np.eye(4), [np.pi / 2, 0.0, 0.0])
+    rolled = np.stack([side[:3, :3] @ rotation_from_rotvec(np.array([0.0, 0.0, a])) for a in np.linspace(0, 1, 21)])
+    assert support_tilt(rolled, support_normals_from_mesh(CYLINDER)).max() <= np.pi / 48 + 1e-6
+
+
+def test_the_edge_nearest_the_push_and_its_lever():
+    T = _standing(0.1, 0.2, yaw=0.3)
+    edge = support_edge(T, HULL, np.zeros(3), np.array([np.cos(0.3), np.sin(0.3)]), band=0.002)
+    # pushed along the box's own +x: the edge on that side, 25 mm from the centre
+    np.testing.assert_allclose(edge.n_world_out[:2], [np.cos(0.3), np.sin(0.3)], atol=1e-9)
+    assert edge.lever == pytest.approx(0.025)
+    assert edge.p_world_pivot[2] == pytest.approx(0.0)
+    # the push picks the edge: along -y of the box
+    edge = support_edge(T, HULL, np.zeros(3), np.array([np.sin(0.3), -np.cos(0.3)]), band=0.002)
+    np.testing.assert_allclose(edge.n_world_out[:2], [np.sin(0.3), -np.cos(0.3)], atol=1e-9)
+    # on an edge, not a face: no support polygon
+    assert support_edge(_turned(_standing(), [0.3, 0.0, 0.0]), HULL, np.zeros(3), np.array([1.0, 0.0]),
+                        band=0.002) is None
+
+
+def test_a_tip_turns_about_the_edge_and_lifts_the_back():
+    T = _standing()
+    edge = support_edge(T, HULL, np.zeros(3), np.array([1.0, 0.0]), band=0.002)
+    tipped = tipped_poses(T, edge, np.array([0.0, 0.2, 0.5]))
+    np.testing.assert_allclose(tipped[0], T, atol=1e-12)
+    for P in tipped[1:]:
+        p = HULL @ P[:3, :3].T + P[:3, 3]
+        assert p[:, 2].min() == pytest.approx(0.0, abs=1e-12)  # still on the table, on the front edge
+        front = HULL[:, 0] > 0
+        np.testing.assert_allclose(p[front & (HULL[:, 2] < 0)], (HULL @ T[:3, :3].T + T[:3, 3])[front & (HULL[:, 2] < 0)],
+                                   atol=1e-12)
+        assert P[0, 3] > T[0, 3]  # the top goes the push's way
+
+
+def test_the_tip_is_proposed_only_for_a_push_high_enough_to_tip():
+    branch = TippingBranch(HULL, np.zeros(3), mu=0.45, slack=0.35, band=0.002, max_angle=0.1, angles=20, share=0.25)
+    T = _standing()
+
+    def finger(z: float):
+        a, b = np.eye(4), np.eye(4)
+        a[:3, 3], b[:3, 3] = (-0.04, 0.0, z), (-0.038, 0.0, z)
+        return a, b
+
+    # mu h > (1 - slack) b: h > 0.65 * 0.025 / 0.45 = 36 mm
+    assert branch.edge_if_tippable(T, *finger(0.030)) is None
+    assert branch.edge_if_tippable(T, *finger(0.045)) is not None
+    # a flat box (b 50 mm) pushed at its top (50 mm) does not qualify
+    flat = TippingBranch(np.asarray(trimesh.creation.box(extents=(0.1, 0.07, 0.05)).convex_hull.vertices), np.zeros(3),
+                         mu=0.45, slack=0.35, band=0.002, max_angle=0.1, angles=20, share=0.25)
+    low = _standing()
+    low[2, 3] = 0.025
+    assert flat.edge_if_tippable(low, *finger(0.045)) is None
+    # no push: nothing to tip
+    a, _ = finger(0.1)
+    assert branch.edge_if_tippable(T, a, a) is None
+
+
+def test_supported_poses_rest_on_the_table_and_pivot_on_their_lowest_point():
+    rng = np.random.default_rng(0)
+    T0 = _standing(0.1, -0.05, yaw=0.4)
+    params = np.c_[rng.normal(scale=0.4, size=(50, 3)), np.zeros((50, 2))]
+    poses = supported_poses(T0, params, HULL)
+    p = np.einsum("vj,sij->svi", HULL, poses[:, :3, :3]) + poses[:, None, :3, 3]
+    np.testing.assert_allclose(p[..., 2].min(axis=1), 0.0, atol=1e-12)
+    # a tip about a horizontal axis keeps the corner it pivots on where it was
+    tip = supported_poses(T0, np.array([[0.0, 0.3, 0.0, 0.0, 0.0]]), HULL)[0]
+    before = HULL @ T0[:3, :3].T + T0[:3, 3]
+    after = HULL @ tip[:3, :3].T + tip[:3, 3]
+    assert np.min(np.linalg.norm(after - before, axis=1)) < 1e-12
+    # the shift moves it horizontally
+    shifted = supported_poses(T0, np.array([[0.0, 0.0, 0.0, 0.01, -0.02]]), HULL)[0]
+    np.testing.assert_allclose(shifted[:3, 3] - T0[:3, 3], [0.01, -0.02, 0.0], atol=1e-12)
+
+
+def _points_likelihood(T_target: np.ndarray):
+    """A stand-in for the silhouette likelihood: how close the hull's corners are to the target's."""
+    target = HULL @ T_target[:3, :3].T + T_target[:3, 3]
+    return lambda T: -2000.0 * np.linalg.norm(np.einsum("vj,sij->svi", HULL, T[:, :3, :3]) + T[:, None, :3, 3]
+                                              - target, axis=-1).mean(axis=1)
+
+
+def test_the_search_finds_a_fallen_box_the_start_does_not_explain():
+    start = _standing()
+    # the box fell 35 degrees over its front edge: 3 cm away in position
+    edge = support_edge(start, HULL, np.zeros(3), np.array([1.0, 0.0]), band=0.002)
+    fallen = tipped_poses(start, edge, np.array([np.radians(35.0)]))[0]
+    found, ll = relocate(_points_likelihood(fallen), start, HULL, SEARCH, rng=np.random.default_rng(1))
+    corners = lambda T: HULL @ T[:3, :3].T + T[:3, 3]  # noqa: E731
+    assert np.linalg.norm(corners(found) - corners(fallen), axis=1).mean() < 0.006
+    assert np.linalg.norm(corners(start) - corners(fallen), axis=1).mean() > 0.025
+
+
+@pytest.mark.parametrize("relocation", [True, False])
+def test_a_frame_no_prediction_explains_is_searched(relocation):
+    """The box falls in one frame: neither the walk nor its widened retries reach it, the search does."""
+    motion = ConstantVelocityMotion(np.zeros(3), sigma_translation=0.002, sigma_rotation=0.01)
+    search = Relocation(SEARCH, HULL, share=0.5) if relocation else None
+    start = _standing()
+    pf = ParticleFilter(motion, start, n_particles=200, rng=np.random.default_rng(0), resample_fraction=0.5,
+                        retry_margin=2.0, retry_spreads=(3.0,), retry_window=10, retry_simulated=False,
+                        relocation=search)
+    for _ in range(5):  # at rest: a reference of well explained frames
+        pf.step(np.eye(4), np.eye(4), _points_likelihood(start))
+    edge = support_edge(start, HULL, np.zeros(3), np.array([1.0, 0.0]), band=0.002)
+    fallen = tipped_poses(start, edge, np.array([np.radians(60.0)]))[0]
+    result = pf.step(np.eye(4), np.eye(4), _points_likelihood(fallen))
+    error = np.linalg.norm(result.T_world_object[:3, 3] - fallen[:3, 3])
+    if relocation:
+        assert result.relocated and pf.relocations == 1 and error < 0.01, error
+    else:
+        assert not result.relocated and pf.relocations == 0 and error > 0.02, error
+
+
+def _tallbox_pushed_at(height: float):
+    """The tall box standing at the origin and a fingertip touching its -x face at ``height``, moving 2 mm
+    along +x: particles at rest there, and the finger's poses before and after the step."""
+    from tracker.motion import Particles
+
+    T = _standing()
+    finger = [np.eye(4), np.eye(4)]
+    finger[0][:3, 3] = (-0.025 - 0.015, 0.0, height)
+    finger[1][:3, 3] = (-0.025 - 0.015 + 0.002, 0.0, height)
+    n = 40
+    particles = Particles(np.repeat(T[None], n, axis=0), np.repeat(T[None], n, axis=0), np.full(n, -np.log(n)))
+    return particles, finger
+
+
+
+class _SlidingExpert:
+    """A stand-in for the Boltzmann expert that foresees no motion and has a flat density, but whose energy
+    falls with the tilt (the box wants to tip): only the tipping branch can propose a tip."""
+
+    def log_density_near(self, T, T_prev, Tf, q, *, T_world_object_mean, T_world_finger=None):
+        return np.zeros(q.shape[:-1])
+
+    def apply_motion(self, T, q):
+        from predictors.se3 import apply_motion_about_centre
+
+        return apply_motion_about_centre(T, q, np.zeros(3))
+
+    def most_likely_motion(self, T, T_prev, Tf, *, rng, T_world_finger=None, window_scale=1.0):
+        return np.zeros(6)
+
+    def energy(self, T, T_prev, Tf, q, *, T_world_finger=None):
+        return -np.linalg.norm(q[:, 3:], axis=1)
+
+
+@pytest.mark.parametrize("height", [0.13, 0.02])
+def test_the_motion_model_keeps_a_tip_alive_only_for_a_push_that_could_tip(height):
+    """Pushed near its top, a share of the particles is proposed around the expert's most likely tip over
+    the front edge (the top moves the push's way: a turn about +y); pushed near its base, none is."""
+    from tracker.motion import PhysicsMotion
+
+    share = 0.25
+    branch = TippingBranch(HULL, np.zeros(3), mu=0.45, slack=0.35, band=0.002, max_angle=0.1, angles=20,
+                           share=share)
+    motion = PhysicsMotion(_SlidingExpert(), np.zeros(3), sigma_translation=1e-4, sigma_rotation=1e-4,
+                           tipping=branch)
+    particles, (F0, F1) = _tallbox_pushed_at(height)
+    T_next, _ = motion.propose(particles, F0, F1, rng=np.random.default_rng(1))
+    turn_y = np.arctan2(T_next[:, 0, 2], T_next[:, 2, 2])
+    tipped = turn_y > 0.05  # the branch's tip is the largest searched, 0.1 rad
+    if height > 0.1:
+        assert motion.steps["tip"] == 1
+        assert 0.05 <= tipped.mean() <= 0.5, tipped.mean()  # share 0.25 of 40, drawn at random
+        np.testing.assert_allclose(turn_y[tipped], 0.1, atol=0.01)
+        # turned about the front edge: its bottom stays on the table
+        p = np.einsum("vj,sij->svi", HULL, T_next[tipped, :3, :3]) + T_next[tipped, None, :3, 3]
+        np.testing.assert_allclose(p[..., 2].min(axis=1), 0.0, atol=0.002)
+    else:
+        assert motion.steps["tip"] == 0 and not tipped.any()
