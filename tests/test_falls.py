@@ -71,8 +71,8 @@ def test_a_tip_turns_about_the_edge_and_lifts_the_back():
         p = HULL @ P[:3, :3].T + P[:3, 3]
         assert p[:, 2].min() == pytest.approx(0.0, abs=1e-12)  # still on the table, on the front edge
         front = HULL[:, 0] > 0
-        np.testing.assert_allclose(p[front & (HULL[:, 2] < 0)], (HULL @ T[:3, :3].T + T[:3, 3])[front & (HULL[:, 2] < 0)],
-                                   atol=1e-12)
+        bottom_front = front & (HULL[:, 2] < 0)
+        np.testing.assert_allclose(p[bottom_front], (HULL @ T[:3, :3].T + T[:3, 3])[bottom_front], atol=1e-12)
         assert P[0, 3] > T[0, 3]  # the top goes the push's way
 
 

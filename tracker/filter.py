@@ -68,9 +68,9 @@ class ParticleFilter:
         n_particles: how many particles.
         rng: the random generator.
         resample_fraction: resample when ESS < this × N.
-        retry_margin: in the units of the fit (``step``'s ``log_likelihood``: the tracker's is the best
-            particle's IoU, or its log-likelihood): when the best particle explains a frame worse than the median of the last
-            ``retry_window`` informative frames' best by more than this, the step is proposed again with
+        retry_margin: in the units of the fit that ``step``'s ``log_likelihood`` returns (the tracker's:
+            the IoU, or the log-likelihood): when the best particle explains a frame worse than the median of
+            the last ``retry_window`` informative frames' best by more than this, the step is proposed again with
             the proposal widened by each of ``retry_spreads`` in turn, and a wider set replaces the first
             when its best particle explains the frame better. This is how the filter follows what its motion
             model did not foresee (a cylinder that topples falls 60° in 4–6 frames). None: never retry.
