@@ -64,7 +64,7 @@ def test_a_partial_file_keeps_the_other_defaults_and_a_zero_count_is_allowed(tmp
     ("simulation:\n  share: 1.5\n", r"simulation.share must be in \[0, 1.0\]"),
     ("tipping:\n  slack: 2\n", r"tipping.slack must be in \[0, 1.0\]"),
     ("relocation:\n  samples: 0\n", "relocation.samples must be a positive integer"),
-    ("filter:\n  retry_fit: best\n", "filter.retry_fit must be one of iou, log_likelihood"),
+    ("filter:\n  retry_fit: best\n", "filter.retry_fit must be one of iou, iou_and_shading, log_likelihood"),
     ("spin:\n  search_points: 1\n", "spin.search_points must be at least 2"),
     ("filter:\n  retry_spreads: 3\n", "filter.retry_spreads must be a list of positive numbers"),
     ("filter:\n  retry_spreads: [3, -1]\n", "filter.retry_spreads must be a list of positive numbers"),

@@ -26,11 +26,14 @@ class Relocation:
         search: the search's settings.
         p_object_hull: array, shape (V, 3), the mesh's convex-hull vertices, object frame.
         share: the share of the particles proposed around the pose it finds.
+        n_object_faces: array, shape (F, 3), the convex hull's outward face normals, object frame (the falls
+            the search tries first), or None.
     """
 
     search: RelocationSearch
     p_object_hull: np.ndarray
     share: float
+    n_object_faces: np.ndarray | None = None
 
 
 @dataclass
@@ -186,7 +189,7 @@ class ParticleFilter:
         r = self.relocation
         start = T_next[int(np.nanargmax(np.where(np.isfinite(ll), ll, -np.inf)))]
         T_found, ll_found = relocate(lambda T: _scores(log_likelihood(T))[0], start, r.p_object_hull, r.search,
-                                     rng=self.rng)
+                                     rng=self.rng, n_object_faces=r.n_object_faces)
         self.relocations += 1
         if not ll_found > _best(ll):
             return None

@@ -20,7 +20,7 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 from tracker.spin.quasi_static import LIMITS as SPIN_LIMITS
 
 SPIN_MODELS = ("quasi_static", "energy", "simulated")
-RETRY_FITS = ("iou", "log_likelihood")
+RETRY_FITS = ("iou", "iou_and_shading", "log_likelihood")
 
 
 @dataclass(frozen=True)
@@ -31,8 +31,9 @@ class FilterSettings:
         resample_fraction: resample when the effective sample size falls below this share of the particles.
         retry_iou_drop: propose a step again, wider, when its best particle's IoU falls this far below the
             median of the last ``retry_window`` informative frames' best.
-        retry_fit: what that compares: ``iou``, the best particle's silhouette IoU, or ``log_likelihood``,
-            its log-likelihood over the sharpness (the crease term included).
+        retry_fit: what that compares: ``iou``, the best particle's silhouette IoU; ``iou_and_shading``, the
+            IoU plus the shading term over the sharpness; or ``log_likelihood``, its log-likelihood over the
+            sharpness (the crease term included).
         retry_window: informative frames in that median.
         retry_spreads: the widening factors of the retries, tried in turn.
         retry_simulated: retry first around one simulated step, where the motion model has a simulator.
@@ -89,6 +90,24 @@ class CreaseSettings:
     canny_high: int = 50
     cap: float = 4.0
     prior_samples: float = 4.0
+
+
+@dataclass(frozen=True)
+class ShadingSettings:
+    """The shading term of the likelihood (tracker/observation/shading.py).
+
+    Attributes:
+        weight: nats per grey level of mean deviation from each visible plane's mean brightness; 0 leaves the
+            term out.
+        cap: grey levels: deviations are truncated here.
+        prior_samples: samples at ``cap / 2`` added to every pose's mean.
+        spacing: metres between the surface's samples.
+    """
+
+    weight: float = 0.3
+    cap: float = 30.0
+    prior_samples: float = 4.0
+    spacing: float = 0.004
 
 
 @dataclass(frozen=True)
@@ -171,8 +190,8 @@ class RelocationSettings:
 
     Attributes:
         share: the share of the particles proposed around the pose the search finds (0: never search).
-        samples, iterations, elite, sigma_tilt, sigma_yaw, sigma_shift: the search
-            (``tracker.relocation.RelocationSearch``).
+        samples, iterations, elite, sigma_tilt, sigma_yaw, sigma_shift, fall_steps, fall_max_angle_deg,
+            fall_reach, fall_yaw_deg: the search (``tracker.relocation.RelocationSearch``).
     """
 
     share: float = 0.5
@@ -182,6 +201,10 @@ class RelocationSettings:
     sigma_tilt: float = 0.35
     sigma_yaw: float = 0.15
     sigma_shift: float = 0.01
+    fall_steps: int = 3
+    fall_max_angle_deg: float = 120.0
+    fall_reach: float = 0.04
+    fall_yaw_deg: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -224,7 +247,7 @@ class TrackingSettings:
     """Everything configs/tracking.yaml sets.
 
     Attributes:
-        filter, observation, creases, motion, constant_velocity, simulation, tipping, relocation, spin: the
+        filter, observation, creases, shading, motion, constant_velocity, simulation, tipping, relocation, spin: the
             sections.
         physics: keys replacing configs/predictors/physics.yaml's for the filter's expert.
         source: the file these came from (for the expert's error messages).
@@ -233,6 +256,7 @@ class TrackingSettings:
     filter: FilterSettings = field(default_factory=FilterSettings)
     observation: ObservationSettings = field(default_factory=ObservationSettings)
     creases: CreaseSettings = field(default_factory=CreaseSettings)
+    shading: ShadingSettings = field(default_factory=ShadingSettings)
     motion: MotionSettings = field(default_factory=MotionSettings)
     constant_velocity: RandomWalkSettings = field(default_factory=RandomWalkSettings)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
@@ -244,10 +268,11 @@ class TrackingSettings:
 
 
 _SECTIONS = {"filter": FilterSettings, "observation": ObservationSettings, "creases": CreaseSettings,
+             "shading": ShadingSettings,
              "motion": MotionSettings, "constant_velocity": RandomWalkSettings, "simulation": SimulationSettings,
              "tipping": TippingSettings, "relocation": RelocationSettings, "spin": SpinSettings}
 # counts whose shipped value is positive but for which 0 is meaningful (no erosion, no dilation)
-_MAY_BE_ZERO = {"observation": ("erosions", "occluder_dilation")}
+_MAY_BE_ZERO = {"observation": ("erosions", "occluder_dilation"), "relocation": ("fall_steps",)}
 
 
 def load_tracking_settings(path: str | os.PathLike | None = None) -> TrackingSettings:

@@ -13,6 +13,7 @@ from predictors.formats.trial import Camera, FingerGeometry
 from tracker.filter import ParticleFilter, Relocation
 from tracker.observation.creases import CreaseLikelihood
 from tracker.observation.likelihood import SilhouetteLikelihood
+from tracker.observation.shading import ShadingLikelihood, brightness_from_rgb
 from tracker.motion import MotionModel
 from tracker.relocation import RelocationSearch
 from tracker.settings import TrackingSettings, load_object_calibration, load_tracking_settings
@@ -115,7 +116,7 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
             hook; it runs on the filter's thread, between frames).
         renderer: draws the particles' silhouettes (default: :class:`SilhouetteRenderer`; the benchmark
             passes its pybullet baseline).
-        settings: the filter's, the observation's and the crease term's settings (default:
+        settings: the filter's, the observation's, the crease and shading terms' settings (default:
             configs/tracking.yaml).
 
     Returns:
@@ -128,12 +129,19 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     relocation = None
     if frames is not None and s.relocation.share > 0:
         r = s.relocation
+        hull = mesh.convex_hull
         relocation = Relocation(RelocationSearch(samples=r.samples, iterations=r.iterations, elite=r.elite,
                                                  sigma_tilt=r.sigma_tilt, sigma_yaw=r.sigma_yaw,
-                                                 sigma_shift=r.sigma_shift),
-                                np.asarray(mesh.convex_hull.vertices, dtype=float), r.share)
-    # the retry compares the best particle's IoU, or its log-likelihood over the sharpness (filter.retry_fit)
-    margin = f.retry_iou_drop * (1.0 if f.retry_fit == "iou" else sharpness)
+                                                 sigma_shift=r.sigma_shift, fall_steps=r.fall_steps,
+                                                 fall_max_angle=float(np.radians(r.fall_max_angle_deg)),
+                                                 fall_reach=r.fall_reach,
+                                                 fall_yaw=float(np.radians(r.fall_yaw_deg))),
+                                np.asarray(hull.vertices, dtype=float), r.share,
+                                # one normal per plane of the hull (a box's face is two triangles)
+                                np.unique(np.round(np.asarray(hull.face_normals, dtype=float), 6), axis=0))
+    # the retry compares the best particle's IoU (with the shading term in IoU units), or its log-likelihood
+    # over the sharpness (filter.retry_fit)
+    margin = f.retry_iou_drop * (sharpness if f.retry_fit == "log_likelihood" else 1.0)
     pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng,
                         resample_fraction=f.resample_fraction, retry_margin=margin,
                         retry_spreads=f.retry_spreads, retry_window=f.retry_window,
@@ -147,13 +155,19 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
             creases = CreaseLikelihood(mesh, camera, weight=c.weight, cap=c.cap, prior_samples=c.prior_samples,
                                        min_angle=np.radians(c.min_angle_deg), spacing=c.spacing,
                                        canny_low=c.canny_low, canny_high=c.canny_high)
-        likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness, creases=creases)
+        shading = None
+        if s.shading.weight > 0:
+            h = s.shading
+            shading = ShadingLikelihood(mesh, camera, weight=h.weight, cap=h.cap, prior_samples=h.prior_samples,
+                                        spacing=h.spacing)
+        likelihood = SilhouetteLikelihood(renderer, sharpness=sharpness, creases=creases, shading=shading)
         occluders = OccluderRenderer(camera, finger, base_xyz=base_xyz if joints is not None else None)
         segmenter = Segmenter(camera, color, max_chroma_distance=o.max_chroma_distance,
                               min_saturation=o.min_saturation, min_value=o.min_value,
                               min_neighbours=o.min_neighbours, min_pixels=o.min_pixels,
                               dilate=o.occluder_dilation, occluders=occluders,
-                              edge_map=None if creases is None else creases.edge_distance)
+                              edge_map=None if creases is None else creases.edge_distance,
+                              brightness_map=None if shading is None else brightness_from_rgb)
     out = np.empty((n, 4, 4))
     out[0] = np.asarray(T_world_object_initial, dtype=float)
     ess = np.full(n, float(n_particles))
@@ -171,7 +185,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
         if segmenter is not None:
             observation = segmenter.observe(frames[k], T_world_finger[k], None if joints is None else joints[k])
             if observation.informative:
-                score = likelihood.log_likelihood_and_iou if f.retry_fit == "iou" else likelihood.log_likelihood
+                score = {"iou": likelihood.log_likelihood_and_iou, "iou_and_shading": likelihood.log_likelihood_and_fit,
+                         "log_likelihood": likelihood.log_likelihood}[f.retry_fit]
                 log_likelihood = lambda T, obs=observation, score=score: score(T, obs)  # noqa: E731
         result = pf.step(T_world_finger[k - 1], T_world_finger[k], log_likelihood)
         out[k] = result.T_world_object

@@ -7,6 +7,8 @@ without any object pixels gives every particle the same likelihood (no informati
 
 With ``creases``, the object's internal edges add their chamfer term (tracker/observation/creases.py):
 log p(z | x) = sharpness · IoU − weight · mean crease distance to the frame's edges.
+With ``shading``, the spread of brightness over each visible plane of the object adds its term
+(tracker/observation/shading.py): − weight · mean absolute deviation from the plane's mean grey level.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 
 from tracker.observation.creases import CreaseLikelihood
 from tracker.observation.segmentation import Observation
+from tracker.observation.shading import ShadingLikelihood
 from tracker.observation.silhouette import SilhouetteRenderer
 
 
@@ -24,14 +27,16 @@ class SilhouetteLikelihood:
     Args:
         renderer: draws the object's silhouette.
         sharpness: log-likelihood gained per unit of IoU (higher trusts the image more).
-        creases: the internal-edge term, used for observations that carry ``edge_distance``; None: IoU only.
+        creases: the internal-edge term, used for observations that carry ``edge_distance``; None: without it.
+        shading: the shading term, used for observations that carry ``brightness``; None: without it.
     """
 
     def __init__(self, renderer: SilhouetteRenderer, *, sharpness: float,
-                 creases: CreaseLikelihood | None = None) -> None:
+                 creases: CreaseLikelihood | None = None, shading: ShadingLikelihood | None = None) -> None:
         self.renderer = renderer
         self.sharpness = float(sharpness)
         self.creases = creases
+        self.shading = shading
 
     def iou(self, T_world_object: np.ndarray, observation: Observation) -> np.ndarray:
         """Visible-pixel IoU of each pose's silhouette with the observed silhouette.
@@ -69,6 +74,28 @@ class SilhouetteLikelihood:
         """
         return self.log_likelihood_and_iou(T_world_object, observation)[0]
 
+    def log_likelihood_and_fit(self, T_world_object: np.ndarray, observation: Observation
+                               ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`log_likelihood` and a fit without the crease term: the IoU plus the shading term over the
+        sharpness (in IoU units; the IoU alone without the shading term). One rendering.
+
+        Returns:
+            Two arrays, shape (N,) each; zeros for an uninformative frame.
+        """
+        if not observation.informative:
+            return np.zeros(len(T_world_object)), np.zeros(len(T_world_object))
+        iou = self.iou(T_world_object, observation)
+        ll = self.sharpness * iou
+        fit = iou
+        if self.creases is not None and observation.edge_distance is not None:
+            ll = ll + self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
+        if self.shading is not None and observation.brightness is not None:
+            shading = self.shading.log_likelihood(T_world_object, observation.brightness, observation.object_mask,
+                                                  observation.unknown)
+            ll = ll + shading
+            fit = iou + shading / self.sharpness
+        return ll, fit
+
     def log_likelihood_and_iou(self, T_world_object: np.ndarray, observation: Observation
                                ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`log_likelihood` and :meth:`iou` of the same poses, from one rendering.
@@ -82,4 +109,7 @@ class SilhouetteLikelihood:
         ll = self.sharpness * iou
         if self.creases is not None and observation.edge_distance is not None:
             ll = ll + self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
+        if self.shading is not None and observation.brightness is not None:
+            ll = ll + self.shading.log_likelihood(T_world_object, observation.brightness, observation.object_mask,
+                                                  observation.unknown)
         return ll, iou

@@ -31,12 +31,15 @@ class Observation:
             the filter then treats the frame as no information.
         edge_distance: array, shape (H, W), float32: each pixel's distance to the frame's nearest edge
             (``tracker.observation.creases.edge_distance_from_rgb``), or None when not computed.
+        brightness: array, shape (H, W), float32: each pixel's grey level
+            (``tracker.observation.shading.brightness_from_rgb``), or None when not computed.
     """
 
     object_mask: np.ndarray
     unknown: np.ndarray
     informative: bool
     edge_distance: np.ndarray | None = None
+    brightness: np.ndarray | None = None
 
 
 def object_mask_from_rgb(rgb: np.ndarray, color: np.ndarray, *, max_chroma_distance: float, min_saturation: int,
@@ -195,13 +198,17 @@ class Segmenter:
         occluders: draws the arm and finger, or None to assume nothing hides the object.
         edge_map: maps a frame to each pixel's distance to its edges (array, shape (H, W); for the crease
             term: ``tracker.observation.creases.CreaseLikelihood.edge_distance``), or None.
+        brightness_map: maps a frame to its grey levels (array, shape (H, W); for the shading term:
+            ``tracker.observation.shading.brightness_from_rgb``), or None.
     """
 
     def __init__(self, camera: Camera, color: np.ndarray, *, max_chroma_distance: float, min_saturation: int,
                  min_value: int, min_neighbours: int, min_pixels: int, dilate: int,
                  occluders: OccluderRenderer | None = None,
-                 edge_map: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+                 edge_map: Callable[[np.ndarray], np.ndarray] | None = None,
+                 brightness_map: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         self.edge_map = edge_map
+        self.brightness_map = brightness_map
         self.colour = dict(max_chroma_distance=max_chroma_distance, min_saturation=min_saturation,
                            min_value=min_value, min_neighbours=min_neighbours)
         self.camera = camera
@@ -234,4 +241,5 @@ class Segmenter:
         edge_distance = None
         if self.edge_map is not None:
             edge_distance = self.edge_map(rgb)
-        return Observation(mask, unknown, int(mask.sum()) >= self.min_pixels, edge_distance)
+        brightness = None if self.brightness_map is None else self.brightness_map(rgb)
+        return Observation(mask, unknown, int(mask.sum()) >= self.min_pixels, edge_distance, brightness)
