@@ -11,7 +11,7 @@ filter:                       # the particle filter (tracker/filter.py)
                               # frames' median best, the step is proposed again, wider. Lower retries more often,
                               # each retry costs another proposal; set it from the IoU drop of the frames where
                               # your tracks lose the object (a fall, a fast turn)
-  retry_fit: iou_and_shading  # what "explains worse" compares: iou, the best particle's silhouette IoU;
+  retry_fit: iou              # what "explains worse" compares: iou, the best particle's silhouette IoU;
                               # iou_and_shading, that plus the shading term over the sharpness (a fall along the
                               # line of sight keeps the IoU and breaks the shading); or log_likelihood, its whole
                               # log-likelihood over the sharpness, which the crease term moves too (it can rise
@@ -58,8 +58,9 @@ shading:                      # the shading term of the likelihood (tracker/obse
                               # a uniformly coloured plane is lit evenly, so the frame's brightness over each of a
                               # pose's visible planes should barely vary; it tells a box that fell along the line of
                               # sight, whose silhouette hardly changes, from one still standing
-  weight: 0.3                 # nats per grey level of the mean deviation from each plane's mean brightness; 0 leaves
-                              # the term out. Too high follows shadows and highlights
+  weight: 0.0                 # nats per grey level of the mean deviation from each plane's mean brightness; 0 (the
+                              # shipped value) leaves the term out. Tried at 0.3 and 0.6 with retry_fit:
+                              # iou_and_shading and relocation.fall_steps: 3: no more tallboxes kept (docs/track.md)
   cap: 30.0                   # grey levels: deviations are truncated here (a shadow, a highlight, a stray pixel)
   prior_samples: 4.0          # samples at cap/2 added to every pose's mean, so hiding every face is neither rewarded
                               # nor punished
@@ -128,9 +129,10 @@ relocation:                   # the filter's last retry of a badly explained fra
                               # track in the frames before the retry catches it
   sigma_yaw: 0.15             # rad, about the vertical
   sigma_shift: 0.01           # m, horizontally after the tip
-  fall_steps: 3               # the search starts from the best of the start and of falls onto each face of the
+  fall_steps: 0               # the search starts from the best of the start and of falls onto each face of the
                               # object's convex hull (turned about its lowest point), each at 1/fall_steps, 2/...,
-                              # 1 of the way: where a fall that the track trailed is, or ends (0: the start only)
+                              # 1 of the way: where a fall that the track trailed is, or ends (0, shipped: the start
+                              # only; docs/track.md, "The shading term and the falls tried first")
   fall_max_angle_deg: 120.0   # degrees: faces farther than this turn from facing down are not fallen onto in one go
   fall_reach: 0.04            # m: each fall is also tried shifted on a 5 x 5 grid up to this far horizontally (a fall
                               # the track trailed ends away from the track): about the object's half length

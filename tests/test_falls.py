@@ -4,6 +4,8 @@ support edge nearest the push (tracker/tipping.py), and the search of a badly ex
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
@@ -11,7 +13,7 @@ import trimesh
 from predictors.se3 import rotation_from_rotvec
 from tracker.filter import ParticleFilter, Relocation
 from tracker.motion import ConstantVelocityMotion
-from tracker.relocation import RelocationSearch, relocate, supported_poses
+from tracker.relocation import RelocationSearch, fallen_poses, falls_from_start, relocate, supported_poses
 from tracker.simulation import support_normals_from_mesh, support_tilt
 from tracker.tipping import TippingBranch, support_edge, tipped_poses
 
@@ -213,3 +215,44 @@ def test_the_motion_model_keeps_a_tip_alive_only_for_a_push_that_could_tip(heigh
         np.testing.assert_allclose(p[..., 2].min(axis=1), 0.0, atol=0.002)
     else:
         assert motion.steps["tip"] == 0 and not tipped.any()
+
+
+def test_the_falls_tried_first_land_a_standing_box_on_each_side_over_its_own_edge():
+    start = _standing(0.1, -0.05, yaw=0.4)
+    normals = np.unique(np.round(np.asarray(TALLBOX.convex_hull.face_normals), 6), axis=0)
+    falls = falls_from_start(start, normals, steps=3, max_angle=np.radians(120.0))
+    assert len(falls) == 4 * 3  # the four sides, a third, two thirds and all of the way; not the top (180 deg)
+    poses = fallen_poses(start, np.c_[falls, np.zeros(len(falls))], HULL)
+    p = np.einsum("vj,sij->svi", HULL, poses[:, :3, :3]) + poses[:, None, :3, 3]
+    np.testing.assert_allclose(p[..., 2].min(axis=1), 0.0, atol=1e-12)
+    landed = poses[2::3]
+    # all the way: lying on a side, the centre 25 mm up and 100 mm (half the height + the half width) over
+    np.testing.assert_allclose(landed[:, 2, 3], 0.025, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(landed[:, :2, 3] - start[:2, 3], axis=1), 0.1, atol=1e-12)
+    # each over the edge it pivots on: two corners of the start's base keep their place
+    before = HULL @ start[:3, :3].T + start[:3, 3]
+    for T in landed:
+        after = HULL @ T[:3, :3].T + T[:3, 3]
+        kept = np.min(np.linalg.norm(after[:, None] - before[None], axis=-1), axis=1) < 1e-9
+        assert kept.sum() == 2
+    # a yaw turns the landed pose about its own vertical, in place
+    yawed = fallen_poses(start, np.c_[falls[2:3], [[0.3]]], HULL)[0]
+    np.testing.assert_allclose(yawed[:3, 3], landed[0, :3, 3], atol=1e-12)
+    assert np.isclose(np.arccos((np.trace(yawed[:3, :3] @ landed[0, :3, :3].T) - 1) / 2), 0.3)
+
+
+def test_the_search_finds_a_box_that_fell_all_the_way_only_with_the_falls_tried_first():
+    start = _standing()
+    edge = support_edge(start, HULL, np.zeros(3), np.array([1.0, 0.0]), band=0.002)
+    fallen = tipped_poses(start, edge, np.array([np.pi / 2]))[0]
+    fallen[0, 3] += 0.02  # and slid on
+    fallen[:3, :3] = rotation_from_rotvec(np.array([0.0, 0.0, 0.2])) @ fallen[:3, :3]
+    normals = np.unique(np.round(np.asarray(TALLBOX.convex_hull.face_normals), 6), axis=0)
+    corners = lambda T: HULL @ T[:3, :3].T + T[:3, 3]  # noqa: E731
+    with_falls = dataclasses.replace(SEARCH, fall_steps=3, fall_max_angle=np.radians(120.0), fall_reach=0.04,
+                                     fall_yaw=np.radians(20.0))
+    found, _ = relocate(_points_likelihood(fallen), start, HULL, with_falls, rng=np.random.default_rng(1),
+                        n_object_faces=normals)
+    assert np.linalg.norm(corners(found) - corners(fallen), axis=1).mean() < 0.006
+    found, _ = relocate(_points_likelihood(fallen), start, HULL, SEARCH, rng=np.random.default_rng(1))
+    assert np.linalg.norm(corners(found) - corners(fallen), axis=1).mean() > 0.02

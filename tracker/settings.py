@@ -104,7 +104,7 @@ class ShadingSettings:
         spacing: metres between the surface's samples.
     """
 
-    weight: float = 0.3
+    weight: float = 0.0
     cap: float = 30.0
     prior_samples: float = 4.0
     spacing: float = 0.004
@@ -201,7 +201,7 @@ class RelocationSettings:
     sigma_tilt: float = 0.35
     sigma_yaw: float = 0.15
     sigma_shift: float = 0.01
-    fall_steps: int = 3
+    fall_steps: int = 0
     fall_max_angle_deg: float = 120.0
     fall_reach: float = 0.04
     fall_yaw_deg: float = 20.0
