@@ -81,6 +81,8 @@ class ParticleFilter:
         retry_window: informative frames in the reference median.
         retry_simulated: retry first around the motion model's simulated step, when it has one (its
             ``simulates`` is true; ``propose_simulated``), before widening.
+        retry_while_falling: try every retry, whatever the fit, in a step whose first proposal found the
+            object tipping or falling (the motion model's ``falling``).
         relocation: when the widened proposals too explain the frame worse than that, search the frame for
             the object (:func:`tracker.relocation.relocate`, from the best particle so far) and propose a
             share of the particles around what it finds (``propose_towards``); None: never.
@@ -91,7 +93,7 @@ class ParticleFilter:
     def __init__(self, motion: MotionModel, T_world_object_initial: np.ndarray, *, n_particles: int,
                  rng: np.random.Generator, resample_fraction: float, retry_margin: float | None,
                  retry_spreads: tuple[float, ...], retry_window: int, retry_simulated: bool,
-                 relocation: Relocation | None = None) -> None:
+                 relocation: Relocation | None = None, retry_while_falling: bool = False) -> None:
         if n_particles < 1:
             raise ValueError("n_particles must be positive")
         self.motion = motion
@@ -101,6 +103,7 @@ class ParticleFilter:
         self.retry_spreads = tuple(float(f) for f in retry_spreads)
         self.retry_window = int(retry_window)
         self.retry_simulated = bool(retry_simulated)
+        self.retry_while_falling = bool(retry_while_falling)
         self.relocation = relocation
         self.relocations = 0  # searches of the frame, for the record
         self._recent_best: list[float] = []
@@ -141,8 +144,11 @@ class ParticleFilter:
             # first around a simulated step, where the motion model has a simulator; then wider
             simulates = self.retry_simulated and self.motion.simulates
             retries = ([None] if simulates else []) + list(self.retry_spreads)
+            # while the object falls the motion model lags it (a fall speeds up from frame to frame): every
+            # retry is tried, and kept when its best particle explains the frame better
+            falling = self.retry_while_falling and bool(getattr(self.motion, "falling", False))
             for widening in retries:
-                if fit >= reference - self.retry_margin:
+                if fit >= reference - self.retry_margin and not falling:
                     break
                 self.retries += 1
                 retried += 1

@@ -238,6 +238,7 @@ class PhysicsMotion:
                                      np.broadcast_to(np.asarray(sigma_rotation, dtype=float), (3,))])
         self.own_motion_fraction = float(own_motion_fraction)
         self.steps = {"expert": 0, "both": 0, "tip": 0, "simulated": 0}
+        self.falling = False  # the last proposal found the mean particle tipping or falling (simulated branch)
 
     def propose(self, particles: Particles, T_world_finger: np.ndarray, T_world_finger_next: np.ndarray, *,
                 rng: np.random.Generator, spread: float = 1.0,
@@ -255,7 +256,10 @@ class PhysicsMotion:
                                                                T_world_finger=T_world_finger, window_scale=spread),
                                 dtype=float)
             q_branch = np.broadcast_to(q_star, (n, 6)).copy()
-            if self.simulated is not None and self._tipping(T_mean, q_star):
+            tipping = self.simulated is not None and self._tipping(T_mean, q_star)
+            if spread == 1.0:  # the step's first proposal decides (the filter may then retry it wider)
+                self.falling = tipping
+            if tipping:
                 # the expert has no inertia and may tip what slides: keep the simulated branch alive too
                 self.steps["both"] += 1
                 q_branch[rng.random(n) < self.simulated.share] = self._simulated_motion(

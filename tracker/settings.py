@@ -37,6 +37,7 @@ class FilterSettings:
         retry_window: informative frames in that median.
         retry_spreads: the widening factors of the retries, tried in turn.
         retry_simulated: retry first around one simulated step, where the motion model has a simulator.
+        retry_while_falling: try every retry, whatever the fit, while the object tips or falls.
     """
 
     resample_fraction: float = 0.5
@@ -45,6 +46,7 @@ class FilterSettings:
     retry_window: int = 10
     retry_spreads: tuple[float, ...] = (3.0, 9.0)
     retry_simulated: bool = True
+    retry_while_falling: bool = False
 
 
 @dataclass(frozen=True)

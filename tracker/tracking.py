@@ -145,7 +145,8 @@ def track(frames: list[np.ndarray | None] | None, *, camera: Camera | None, mesh
     pf = ParticleFilter(motion, T_world_object_initial, n_particles=n_particles, rng=rng,
                         resample_fraction=f.resample_fraction, retry_margin=margin,
                         retry_spreads=f.retry_spreads, retry_window=f.retry_window,
-                        retry_simulated=f.retry_simulated, relocation=relocation)
+                        retry_simulated=f.retry_simulated, relocation=relocation,
+                        retry_while_falling=f.retry_while_falling)
     likelihood = segmenter = None
     if frames is not None:
         o, c = s.observation, s.creases
