@@ -256,3 +256,16 @@ def test_the_search_finds_a_box_that_fell_all_the_way_only_with_the_falls_tried_
     assert np.linalg.norm(corners(found) - corners(fallen), axis=1).mean() < 0.006
     found, _ = relocate(_points_likelihood(fallen), start, HULL, SEARCH, rng=np.random.default_rng(1))
     assert np.linalg.norm(corners(found) - corners(fallen), axis=1).mean() > 0.02
+
+
+@pytest.mark.parametrize("falling", [True, False])
+def test_every_retry_is_tried_while_the_motion_model_finds_the_object_falling(falling):
+    motion = ConstantVelocityMotion(np.zeros(3), sigma_translation=0.002, sigma_rotation=0.01)
+    motion.falling = falling  # what PhysicsMotion reports after a step's first proposal
+    start = _standing()
+    # a margin no fit falls by: only a falling object is proposed again, once per widening
+    pf = ParticleFilter(motion, start, n_particles=100, rng=np.random.default_rng(0), resample_fraction=0.5,
+                        retry_margin=1e9, retry_spreads=(3.0, 9.0), retry_window=10, retry_simulated=False,
+                        retry_while_falling=True)
+    results = [pf.step(np.eye(4), np.eye(4), _points_likelihood(start)) for _ in range(4)]
+    assert [r.retries for r in results] == ([2] * 4 if falling else [0] * 4)
