@@ -269,3 +269,18 @@ def test_every_retry_is_tried_while_the_motion_model_finds_the_object_falling(fa
                         retry_while_falling=True)
     results = [pf.step(np.eye(4), np.eye(4), _points_likelihood(start)) for _ in range(4)]
     assert [r.retries for r in results] == ([2] * 4 if falling else [0] * 4)
+
+
+def test_a_search_that_takes_no_particle_leaves_the_set_as_it_was():
+    """A handful of particles and the share's draw takes none of them (a 3-particle track did): no crash."""
+    motion = ConstantVelocityMotion(np.zeros(3), sigma_translation=0.002, sigma_rotation=0.01)
+    start = _standing()
+    pf = ParticleFilter(motion, start, n_particles=3, rng=np.random.default_rng(0), resample_fraction=0.5,
+                        retry_margin=2.0, retry_spreads=(3.0,), retry_window=10, retry_simulated=False,
+                        relocation=Relocation(SEARCH, HULL, share=0.0))
+    for _ in range(5):
+        pf.step(np.eye(4), np.eye(4), _points_likelihood(start))
+    edge = support_edge(start, HULL, np.zeros(3), np.array([1.0, 0.0]), band=0.002)
+    fallen = tipped_poses(start, edge, np.array([np.radians(60.0)]))[0]
+    result = pf.step(np.eye(4), np.eye(4), _points_likelihood(fallen))
+    assert pf.relocations >= 1 and np.all(np.isfinite(result.T_world_object))

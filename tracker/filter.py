@@ -204,9 +204,11 @@ class ParticleFilter:
                                                             rng=self.rng)
         take = self.rng.random(len(p)) < r.share
         T_next, log_weight, bad, ll, fit = T_next.copy(), log_weight.copy(), bad.copy(), ll.copy(), fit.copy()
+        if not take.any():  # a handful of particles, none drawn: the set stays as it was
+            return T_next, log_weight, bad, ll, fit
         T_next[take] = T_new[take]
         log_weight[take] = p.log_weight[take] + np.nan_to_num(log_correction[take], nan=-np.inf)
-        bad[take] = ~np.all(np.isfinite(T_new[take].reshape(int(take.sum()), -1)), axis=1)
+        bad[take] = ~np.all(np.isfinite(T_new[take].reshape(-1, 16)), axis=1)
         T_next[take & bad] = p.T_world_object[take & bad]
         ll[take], fit[take] = _scores(log_likelihood(T_next[take]))
         return T_next, log_weight, bad, ll, fit
