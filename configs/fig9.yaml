@@ -1,5 +1,5 @@
 # pushtrack experiment fig9 / transfer (pushtrack/experiments/fig9.py). Command-line options override these.
-objects: [box]            # fig9: one run of K-fold cross-validation per object
+objects: [box, cylinder, polyflap, tallbox]  # fig9: one run of K-fold cross-validation per object (all four: about 4x the box's time)
 trials: 40                # real-world trials per object (and as many virtual-world ones, same push plans)
 folds: 10                 # section IV-B: 10-fold cross-validation
 seed: 0                   # folds, bandwidth fits, differential evolution

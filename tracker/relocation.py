@@ -6,10 +6,11 @@ that the finger still holds; the track trails a fall that took three frames) eve
 it, and a wider spread around it finds the object only by chance. :func:`relocate` asks the frame
 instead: a cross-entropy search, by the observation's log-likelihood alone, over *supported* poses near
 a start — poses resting on the table, turned about the object's lowest point, so a tilt is a tip about an
-edge and not a lift — and returns the best pose found. The search starts from the best of the start and of
-the falls the start could be in: turned onto each face of the object's convex hull, part of the way and all of
-it, since a fall the track trailed has gone farther than any spread around the track reaches. The filter then proposes part of its particles
-around that pose (``tracker.filter.ParticleFilter``; settings: configs/tracking.yaml ``relocation``).
+edge and not a lift — and returns the best pose found. With ``fall_steps`` it starts from the best of the
+start and of the falls the start could be in (turned onto each face of the object's convex hull, part of the
+way and all of it), since a fall the track trailed has gone farther than any spread around the track reaches.
+The filter then proposes part of its particles around that pose (``tracker.filter.ParticleFilter``;
+settings: configs/tracking.yaml ``relocation``).
 
 Nothing here is particular to an object: the search needs the mesh's hull vertices and the likelihood.
 """
@@ -70,7 +71,8 @@ def falls_from_start(T_world_start: np.ndarray, n_object_faces: np.ndarray, *, s
         max_angle: radians: faces that need more are left out (as are faces already down, within 1e-3 rad).
 
     Returns:
-        array, shape (M, 5): rotation vectors (world frame) and zero shifts, for :func:`supported_poses`.
+        array, shape (M, 5): rotation vectors (world frame) and zero shifts (:func:`fallen_poses` takes them
+        with a yaw column).
     """
     if steps <= 0 or len(n_object_faces) == 0:
         return np.zeros((0, 5))
@@ -141,11 +143,12 @@ def fallen_poses(T_world_start: np.ndarray, params: np.ndarray, p_object_hull: n
     pivot = p0[np.argmin(early[..., 2], axis=1)]  # (S, 3)
     yaw = np.zeros((len(params), 3))
     yaw[:, 2] = params[:, 5]
-    R = rotation_from_rotvec(yaw) @ rotation_from_rotvec(params[:, :3])
+    R_fall, R_yaw = rotation_from_rotvec(params[:, :3]), rotation_from_rotvec(yaw)
+    R = R_yaw @ R_fall
     # the fall about the pivot, then the yaw about the landed hull's centre: one rotation R and a translation
-    fallen = np.einsum("sij,svj->svi", rotation_from_rotvec(params[:, :3]), p0[None] - pivot[:, None]) + pivot[:, None]
+    fallen = np.einsum("sij,svj->svi", R_fall, p0[None] - pivot[:, None]) + pivot[:, None]
     centre = fallen.mean(axis=1)  # (S, 3)
-    p = np.einsum("sij,svj->svi", rotation_from_rotvec(yaw), fallen - centre[:, None]) + centre[:, None]
+    p = np.einsum("sij,svj->svi", R_yaw, fallen - centre[:, None]) + centre[:, None]
     t = p[:, 0] - np.einsum("sij,j->si", R, p0[0])  # the translation that, with R, gives p
     t[:, :2] += params[:, 3:5]
     t[:, 2] -= p[..., 2].min(axis=1)  # the lowest point on the table

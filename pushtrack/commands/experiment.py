@@ -30,7 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("name", choices=["fig9", "transfer"], help="which experiment")
     p.add_argument("--config", default=None, metavar="YAML", help="default: configs/fig9.yaml")
     p.add_argument("--objects", type=_objects, default=None, metavar="A,B",
-                   help="fig9: objects (default from the config: box)")
+                   help="fig9: objects (default from the config: box, cylinder, polyflap, tallbox)")
     p.add_argument("--trials", type=int, default=None, metavar="N", help="fig9: real trials per object")
     p.add_argument("--folds", type=int, default=None, metavar="K", help="fig9: cross-validation folds")
     p.add_argument("--physics-config", default=None, metavar="YAML",
