@@ -77,24 +77,13 @@ class SilhouetteLikelihood:
     def log_likelihood_and_fit(self, T_world_object: np.ndarray, observation: Observation
                                ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`log_likelihood` and a fit without the crease term: the IoU plus the shading term over the
-        sharpness (in IoU units; the IoU alone without the shading term). One rendering.
+        sharpness (IoU units). One rendering.
 
         Returns:
             Two arrays, shape (N,) each; zeros for an uninformative frame.
         """
-        if not observation.informative:
-            return np.zeros(len(T_world_object)), np.zeros(len(T_world_object))
-        iou = self.iou(T_world_object, observation)
-        ll = self.sharpness * iou
-        fit = iou
-        if self.creases is not None and observation.edge_distance is not None:
-            ll = ll + self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
-        if self.shading is not None and observation.brightness is not None:
-            shading = self.shading.log_likelihood(T_world_object, observation.brightness, observation.object_mask,
-                                                  observation.unknown)
-            ll = ll + shading
-            fit = iou + shading / self.sharpness
-        return ll, fit
+        iou, creases, shading = self._terms(T_world_object, observation)
+        return self.sharpness * iou + creases + shading, iou + shading / self.sharpness
 
     def log_likelihood_and_iou(self, T_world_object: np.ndarray, observation: Observation
                                ) -> tuple[np.ndarray, np.ndarray]:
@@ -103,13 +92,21 @@ class SilhouetteLikelihood:
         Returns:
             Two arrays, shape (N,) each; zeros for an uninformative frame.
         """
+        iou, creases, shading = self._terms(T_world_object, observation)
+        return self.sharpness * iou + creases + shading, iou
+
+    def _terms(self, T_world_object: np.ndarray, observation: Observation
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The IoU, the crease term and the shading term (nats; 0 without them), arrays of shape (N,); all
+        zeros for an uninformative frame."""
+        zeros = np.zeros(len(T_world_object))
         if not observation.informative:
-            return np.zeros(len(T_world_object)), np.zeros(len(T_world_object))
+            return zeros, zeros, zeros
         iou = self.iou(T_world_object, observation)
-        ll = self.sharpness * iou
+        creases = shading = zeros
         if self.creases is not None and observation.edge_distance is not None:
-            ll = ll + self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
+            creases = self.creases.log_likelihood(T_world_object, observation.edge_distance, observation.unknown)
         if self.shading is not None and observation.brightness is not None:
-            ll = ll + self.shading.log_likelihood(T_world_object, observation.brightness, observation.object_mask,
+            shading = self.shading.log_likelihood(T_world_object, observation.brightness, observation.object_mask,
                                                   observation.unknown)
-        return ll, iou
+        return iou, creases, shading

@@ -9,6 +9,10 @@ pixels that a pose puts on one plane of the object (its samples of one normal) s
 a wrong pose lays one plane over pixels of differently lit faces. :class:`ShadingLikelihood` scores the spread
 of the frame's brightness within each of the pose's visible planes. It needs no model of the light, nor of the
 camera's response: only that the light is distant and the colour uniform (what the segmentation assumes too).
+
+The tracker ships it off (configs/tracking.yaml ``shading.weight: 0``): on 40 development tallboxes it, with the
+retry and the search that use it, kept no more tracks (docs/track.md, "The shading term and the falls tried
+first").
 """
 
 from __future__ import annotations
