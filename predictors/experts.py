@@ -38,7 +38,9 @@ def _normalise(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def frames_from_normals(origin: np.ndarray, z: np.ndarray, hint: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Frames with a given z axis and x along ``hint`` projected onto the plane ⟂ z (``fallback`` if parallel).
+    """Frames with a given z axis and x along ``hint`` projected onto the plane ⟂ z (``fallback`` if parallel;
+    if both are, the world axis least aligned with z: a lying tall box touched on a face whose normal is its own
+    x axis and the world's up).
 
     Args:
         origin: array, shape (..., 3).
@@ -49,7 +51,10 @@ def frames_from_normals(origin: np.ndarray, z: np.ndarray, hint: np.ndarray, fal
         array, shape (..., 4, 4).
     """
     x, size = _normalise(hint - (hint * z).sum(-1, keepdims=True) * z)
-    x_fb, _ = _normalise(fallback - (fallback * z).sum(-1, keepdims=True) * z)
+    x_fb, size_fb = _normalise(fallback - (fallback * z).sum(-1, keepdims=True) * z)
+    axis = np.eye(3)[np.argmin(np.abs(z), axis=-1)]
+    x_last, _ = _normalise(axis - (axis * z).sum(-1, keepdims=True) * z)
+    x_fb = np.where((size_fb > 1e-6)[..., None], x_fb, x_last)  # (only where it was no frame at all)
     x = np.where((size > 0.2)[..., None], x, x_fb)
     y = np.cross(z, x)
     shape = np.broadcast_shapes(origin.shape, z.shape)[:-1]

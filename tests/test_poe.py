@@ -225,3 +225,19 @@ def test_physics_seed_makes_the_product_no_worse_than_the_boltzmann_minimum(mode
             q_phys = physics.most_likely_motion(truth[t], truth[t - 1], Tf[t + 1], q_start=q_prev,
                                                 T_world_finger=Tf[t])
             assert fx.max() >= f(q_phys[None])[0] - 1e-9
+
+
+def test_a_contact_frame_exists_when_the_normal_is_vertical_and_along_the_object_s_x_axis():
+    """A lying tall box touched on top, its own x axis pointing up: neither the world's up nor the object's x
+    gives the frame an x axis (a fig9 tallbox trial's training features failed there)."""
+    from predictors.experts import frames_from_normals
+
+    up = np.array([[0.0, 0.0, 1.0], [0.0, 0.1, 1.0] / np.hypot(0.1, 1.0)])
+    T = frames_from_normals(np.zeros((2, 3)), up, np.broadcast_to([0.0, 0.0, 1.0], (2, 3)),
+                            np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]))
+    for R in T[:, :3, :3]:
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.isclose(np.linalg.det(R), 1.0)
+    np.testing.assert_allclose(T[:, :3, 2], up)
+    # where the fallback gives an x axis, it is the one used, as before
+    np.testing.assert_allclose(T[1, :3, 0], [1.0, 0.0, 0.0])
