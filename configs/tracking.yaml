@@ -22,7 +22,7 @@ filter:                       # the particle filter (tracker/filter.py)
                               # retry_simulated: false never retry)
   retry_simulated: true       # retry first around one simulated step (simulation: below), for any object tracked
                               # with its arm's joints
-  retry_while_falling: false   # try every retry, whatever the fit, while the object tips or falls (the simulated
+  retry_while_falling: false  # try every retry, whatever the fit, while the object tips or falls (the simulated
                               # branch's test): the motion model lags a fall, which speeds up from frame to frame
 
 observation:                  # segmentation and the silhouette likelihood (tracker/observation/)
