@@ -119,18 +119,9 @@ class CreaseLikelihood:
         p_object_camera = np.einsum("nji,nj->ni", R, self.p_world_camera - t)  # (N, 3)
         seen = ((_times(p_object_camera, self.n_object_a.T) > self._offset_a)
                 & (_times(p_object_camera, self.n_object_b.T) > self._offset_b))  # (N, S)
-        T_camera_object = self.T_camera_world @ T
-        p_camera = (_times(T_camera_object[:, :3, :3].reshape(-1, 3), self.p_object_samples.T).reshape(len(T), 3, -1)
-                    + T_camera_object[:, :3, 3:])  # (N, 3, S)
-        z = p_camera[:, 2]
-        inverse_z = 1.0 / np.maximum(z, 1e-6)
-        K = self.camera.K
-        x = K[0, 0] * p_camera[:, 0] * inverse_z + K[0, 2]
-        y = K[1, 1] * p_camera[:, 1] * inverse_z + K[1, 2]
-        h, w = edge_distance.shape
-        inside = (z > 0) & (x > -0.5) & (x < w - 0.5) & (y > -0.5) & (y < h - 0.5)
-        # the nearest pixel (truncation is rounding inside the image); hidden pixels read as NaN
-        pixel = np.where(inside, (y + 0.5).astype(np.int64) * w + (x + 0.5).astype(np.int64), 0)
+        pixel, inside = sample_pixels(self.camera, self.T_camera_world @ T, self.p_object_samples,
+                                      edge_distance.shape)
+        # hidden pixels read as NaN
         value = np.where(unknown, np.nan, edge_distance).ravel()[pixel]
         counted = seen & inside & ~np.isnan(value)
         d = np.where(counted, value, 0.0)
@@ -140,6 +131,35 @@ class CreaseLikelihood:
     def log_likelihood(self, T_world_object: np.ndarray, edge_distance: np.ndarray, unknown: np.ndarray) -> np.ndarray:
         """array, shape (N,): −weight × :meth:`mean_distance`."""
         return -self.weight * self.mean_distance(T_world_object, edge_distance, unknown)
+
+
+def sample_pixels(camera: Camera, T_camera_object: np.ndarray, p_object_samples: np.ndarray,
+                  shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Each pose's object-frame samples projected to their nearest pixel (the crease and shading terms).
+
+    Args:
+        camera: the camera (its K).
+        T_camera_object: array, shape (N, 4, 4).
+        p_object_samples: array, shape (S, 3).
+        shape: the image's (H, W).
+
+    Returns:
+        pixel: array, shape (N, S), int, the flat index of the nearest pixel (0 outside the image).
+        inside: array, shape (N, S), bool, in front of the camera and inside the image.
+    """
+    n = len(T_camera_object)
+    p_camera = (_times(T_camera_object[:, :3, :3].reshape(-1, 3), p_object_samples.T).reshape(n, 3, -1)
+                + T_camera_object[:, :3, 3:])  # (N, 3, S)
+    z = p_camera[:, 2]
+    inverse_z = 1.0 / np.maximum(z, 1e-6)
+    K = camera.K
+    x = K[0, 0] * p_camera[:, 0] * inverse_z + K[0, 2]
+    y = K[1, 1] * p_camera[:, 1] * inverse_z + K[1, 2]
+    h, w = shape
+    inside = (z > 0) & (x > -0.5) & (x < w - 0.5) & (y > -0.5) & (y < h - 0.5)
+    # the nearest pixel (truncation is rounding inside the image)
+    pixel = np.where(inside, (y + 0.5).astype(np.int64) * w + (x + 0.5).astype(np.int64), 0)
+    return pixel, inside
 
 
 def _times(a: np.ndarray, b: np.ndarray) -> np.ndarray:

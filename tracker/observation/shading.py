@@ -23,7 +23,7 @@ import trimesh
 
 from predictors.formats.trial import Camera
 from predictors.se3 import invert_transform
-from tracker.observation.creases import _times
+from tracker.observation.creases import _times, sample_pixels
 
 # the R2 low-discrepancy sequence's generators (Roberts 2018: the plastic number's powers)
 _PLASTIC = 1.32471795724474602596
@@ -102,17 +102,7 @@ class ShadingLikelihood:
         # objects: exactly the visible ones; others: also the faces the object itself hides)
         p_object_camera = np.einsum("nji,nj->ni", R, self.p_world_camera - t)  # (N, 3)
         facing = _times(p_object_camera, self.n_object_samples.T) > self._offset
-        T_camera_object = self.T_camera_world @ T
-        p_camera = (_times(T_camera_object[:, :3, :3].reshape(-1, 3), self.p_object_samples.T).reshape(len(T), 3, -1)
-                    + T_camera_object[:, :3, 3:])  # (N, 3, S)
-        z = p_camera[:, 2]
-        inverse_z = 1.0 / np.maximum(z, 1e-6)
-        K = self.camera.K
-        x = K[0, 0] * p_camera[:, 0] * inverse_z + K[0, 2]
-        y = K[1, 1] * p_camera[:, 1] * inverse_z + K[1, 2]
-        h, w = brightness.shape
-        inside = (z > 0) & (x > -0.5) & (x < w - 0.5) & (y > -0.5) & (y < h - 0.5)
-        pixel = np.where(inside, (y + 0.5).astype(np.int64) * w + (x + 0.5).astype(np.int64), 0)
+        pixel, inside = sample_pixels(self.camera, self.T_camera_world @ T, self.p_object_samples, brightness.shape)
         counted = facing & inside & (object_mask & ~unknown).ravel()[pixel]
         return counted, brightness.ravel()[pixel]
 
