@@ -3,6 +3,7 @@
 Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
                              [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."]
                              [--physics-variant "KEY=VALUE ..."] [--penetration shift|keep]
+                             [--fit [--coverage K]] [--experts]
                              [--jobs J] [--seed S] [--out DIR] [--save R.json]
 
 Imports each log with ``pushtrack import zhou`` (into DIR, or a temporary directory), predicts every push with
@@ -16,6 +17,9 @@ add engine columns with other constants, each compared push by push with the eng
 ``--physics-variant`` physics columns with other constants (``"solver=de particle_placement=random"`` is the
 expert as it was before the deterministic solver: the same final poses as that commit's code, checked on 3 pushes). A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
+``--fit`` (physics fitted per file) and ``--experts`` (the learned experts trained per file, with and without
+physics) train on every fifth push of each file, the first, the sixth, ..., and every column is scored on the
+other pushes.
 
 Trial i of file f is predicted with ``default_rng([seed, f, i])``. Each push is a piece of a
 :class:`predictors.sweep.Sweep` (``--jobs N``: a local Dask cluster of N workers; default 1, in this process;
@@ -135,6 +139,20 @@ class FittedPerFile:
         return self.predictors[trial.meta["source"]["file"]].predict(trial, rng=rng, samples=samples)
 
 
+class ExpertsPerFile:
+    """``--experts``' columns: the learned experts trained on the training pushes of the push's own file
+    (meta.json ``source.file``; the steady motion between each push's first and last pose, predictors.poe.gaps),
+    with physics (eq. 20) or alone (eq. 11)."""
+
+    def __init__(self, models: dict, *, with_physics: bool) -> None:
+        from predictors.poe import PoEPredictor
+
+        self.predictors = {f: PoEPredictor(m, with_physics=with_physics) for f, m in models.items()}
+
+    def predict(self, trial, *, rng: np.random.Generator, samples: int = 0):
+        return self.predictors[trial.meta["source"]["file"]].predict(trial, rng=rng, samples=samples)
+
+
 def coverage_push(configs: dict, trial_data, seed: list[int], samples: int) -> dict[str, tuple[float, float]]:
     """A piece of ``--coverage K``: K trajectories of one push per configuration (a PhysicsConfig, or one per
     file as :class:`FittedPerFile` takes them): name -> (the true final position's distance from the samples'
@@ -198,6 +216,10 @@ def main() -> None:
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
     parser.add_argument("--fit-kt-passes", type=int, default=3, metavar="N", help="pushtrack fit --kt-passes")
     parser.add_argument("--fit-jobs", type=int, default=1, metavar="N", help="pushtrack fit --jobs (default: 1)")
+    parser.add_argument("--experts", action="store_true",
+                        help="train the learned experts on every fifth push of each file (the steady motion"
+                             " between its first and last pose) and add their columns, with and without physics;"
+                             " every column is then scored on the other pushes")
     parser.add_argument("--coverage", type=int, default=0, metavar="K",
                         help="with --fit: also draw K trajectories of each scored push with the shipped and the"
                              " fitted constants and report how often the samples' central 90 %% disc holds the"
@@ -230,15 +252,15 @@ def main() -> None:
             logs.append(log)
             sets.append(paths[: args.limit] if args.limit else paths)
         fitted = {}
-        if args.fit:  # every fifth push trains, the others score (the issue's fixed 20 %)
+        train_sets = [paths[0::5] for paths in sets]  # --fit, --experts: every fifth push trains, the others score
+        if args.fit:
             from predictors.io import atomic_write_text, config_path, read_yaml_mapping
             from predictors.physics import load_physics_config
             from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
 
             shipped = config_path("predictors", "physics.yaml")
             base, base_raw = load_physics_config(shipped), read_yaml_mapping(shipped, what="physics configuration")
-            for fi, (f, paths) in enumerate(zip(files, sets)):
-                train = paths[0::5]
+            for f, train in zip(files, train_sets):
                 trials = load_fit_trials(train)
                 print(f"bench/zhou: fitting physics on {len(train)} pushes of {f.name}", file=sys.stderr, flush=True)
                 result = fit(trials, base, evaluations=args.fit_evaluations, samples=args.fit_samples,
@@ -248,8 +270,23 @@ def main() -> None:
                     base_raw, result, object_name=object_name(trials[0].trial), sets=[str(p) for p in train],
                     trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(shipped)))
                 fitted[f.name] = result.config
-                sets[fi] = [p for k, p in enumerate(paths) if k % 5]
             columns["fitted"] = ("fitted physics", functools.partial(FittedPerFile, fitted))
+        if args.experts:
+            from predictors.formats.trial import load_trial
+            from predictors.poe import load_poe_settings, train
+
+            settings = load_poe_settings()
+            models = {}
+            for f, train_paths in zip(files, train_sets):
+                print(f"bench/zhou: training the experts on {len(train_paths)} pushes of {f.name} (steady motion"
+                      " between each push's first and last pose)", file=sys.stderr, flush=True)
+                models[f.name] = train([load_trial(p) for p in train_paths], rng=np.random.default_rng(args.seed),
+                                       settings=settings)
+            columns["experts+physics"] = ("experts + physics",
+                                          functools.partial(ExpertsPerFile, models, with_physics=True))
+            columns["experts"] = ("experts alone", functools.partial(ExpertsPerFile, models, with_physics=False))
+        if args.fit or args.experts:
+            sets = [[p for k, p in enumerate(paths) if k % 5] for paths in sets]
         makers = {name: make for name, (_, make) in columns.items()}
         tasks = [(str(p), [args.seed, fi, i]) for fi, paths in enumerate(sets) for i, p in enumerate(paths)]
         bar = Progress(len(tasks) * (2 if args.fit and args.coverage > 0 else 1), "bench/zhou")
@@ -352,7 +389,7 @@ def main() -> None:
                       if "avg_diff_disp" in s and "avg_diff_angle" in s else "-")
             log_static = (f"{1000 * s['avg_disp_change_norm_gt']:.2f} / {deg * s['avg_angle_change_gt']:.2f}"
                           if "avg_disp_change_norm_gt" in s and "avg_angle_change_gt" in s else "-")
-            whole = (args.limit is None or args.limit >= len(log)) and not args.fit
+            whole = (args.limit is None or args.limit >= len(log)) and not (args.fit or args.experts)
             ours_ls = cell(scores["limit_surface"][fi]) if "limit_surface" in columns and whole else "-"
             ours_static = cell(scores["static"][fi]) if "static" in columns and whole else "-"
             print(f"| {f.stem.replace('_quadratic_v10', '')} | {log_ls} | {ours_ls} | {log_static} | {ours_static} |")

@@ -43,3 +43,6 @@ physics_seed: true      # the Boltzmann expert's own minimum (its deterministic 
                         # alone lost it (dev, 40 training trials, temperature 0.2: E_av 0.365 unseeded, 0.211 seeded)
 finger_friction: true   # the Boltzmann factor counts friction with the finger as physics alone does (0.211 -> 0.210)
 experts: [global, local, environment]  # the learned experts that enter the product (with physics: no global)
+gap_fill: steady        # a trial whose object.txt holds some steps only (pushtrack import zhou: the first and the
+                        # last) trains with the steady motion between them from the finger's first touch
+                        # (predictors/poe/gaps.py; docs/poe.md "Learning from the first and last poses"); refuse: an error

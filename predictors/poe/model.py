@@ -16,12 +16,17 @@ from predictors.experts import TrainingData, expert_layout, surface_patches, tra
 from predictors.formats.trial import FingerGeometry, Trial
 from predictors.io import atomic_savez, config_path, dataclass_from_mapping, read_npz, read_yaml_mapping
 from predictors.kde import BandwidthBounds, ConditionalMotionKDE
+from predictors.poe.gaps import steady_ground_truth
 
 
 MODEL_FORMAT = "pushtrack-poe/1"
 
 
 EXPERTS = ("global", "local", "environment")
+
+#: How a trial that knows the object's pose at some steps only trains: ``steady`` fills the steps between with
+#: the steady motion of predictors.poe.gaps; ``refuse`` rejects it.
+GAP_FILLS = ("steady", "refuse")
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,7 @@ class PoESettings:
     physics_seed: bool = False  # the Boltzmann expert's own minimum (its deterministic solver) joins the DE's seeds
     finger_friction: bool = False  # the Boltzmann factor counts friction with the finger, as physics alone does
     experts: tuple[str, ...] = EXPERTS  # the learned experts that enter the product (with physics: no global)
+    gap_fill: str = "steady"  # a trial known at some steps only: "steady" motion between them, or "refuse" it
 
     def replace(self, **changes: Any) -> "PoESettings":
         return PoESettings(**{**asdict(self), **changes})
@@ -77,9 +83,11 @@ def load_poe_settings(path: str | os.PathLike | None = None, **overrides: Any) -
         raise BadInput(where, f"experts must be a list of distinct names among {', '.join(EXPERTS)}, got {experts!r}")
     # every number must be positive, but the environment expert's weight may be 0 (leave it out), and so may the
     # finger's inflation
-    may_be_zero = ("environment_weight", "physics_finger_margin", "experts")
+    may_be_zero = ("environment_weight", "physics_finger_margin", "experts", "gap_fill")
     positive = frozenset(f.name for f in fields(PoESettings) if f.name not in may_be_zero)
     settings = dataclass_from_mapping(PoESettings, raw, where, positive=positive, exclude=frozenset({"experts"}))
+    if settings.gap_fill not in GAP_FILLS:
+        raise BadInput(where, f"gap_fill must be one of {', '.join(GAP_FILLS)}, got {settings.gap_fill!r}")
     return settings.replace(experts=tuple(experts))
 
 
@@ -137,9 +145,22 @@ class PoEModel:
             raise BadInput(path, f"malformed model file: {exc}") from None
 
 
+def trial_training_poses(trial: Trial, settings: PoESettings) -> np.ndarray:
+    """The object poses a trial trains with, array, shape (T+1, 4, 4): its object.txt when that holds every
+    step, else (``gap_fill: steady``) the known poses and the steady motion between them.
+
+    Raises:
+        BadInput: object.txt holds some steps only and ``gap_fill`` is ``refuse``; a malformed object.txt.
+    """
+    if trial.ground_truth_complete or settings.gap_fill == "refuse":
+        return trial.ground_truth()
+    return steady_ground_truth(trial, radius=contact_radius(trial.finger))
+
+
 def trial_training_data(trial: Trial, settings: PoESettings) -> TrainingData:
-    """The experts' samples from one recorded trial: its finger.txt and its whole object.txt."""
-    return training_data(trial.mesh, trial.ground_truth(), trial.T_world_finger,
+    """The experts' samples from one recorded trial: its finger.txt and its object.txt
+    (:func:`trial_training_poses`)."""
+    return training_data(trial.mesh, trial_training_poses(trial, settings), trial.T_world_finger,
                          tip_radius=contact_radius(trial.finger), T_object_patch=object_patches(trial.mesh, settings),
                          contact_distance=settings.contact_distance, previous_motion=settings.previous_motion,
                          residual=settings.residual, lever=settings.local_lever)

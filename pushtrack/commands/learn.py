@@ -13,7 +13,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "Fit the kernel-density experts of the product of experts -- global (eq. 5), local contact (eq. 6)"
             " and environment contact (eq. 10) -- to the recorded finger.txt and object.txt of every trial in"
             " the given sets, with bandwidths chosen by leave-one-trial-out likelihood, and save them as an"
-            " .npz model file (no pickle) that records the objects, the world and the number of trials."))
+            " .npz model file (no pickle) that records the objects, the world and the number of trials. A trial"
+            " known at its first and last steps only (pushtrack import zhou) trains with the steady motion"
+            " between them, from the step the finger first touches (gap_fill in the settings; docs/poe.md)."))
     p.add_argument("sets", nargs="+", metavar="SET", help="sets (directories of trials) or single trials")
     p.add_argument("--out", required=True, metavar="M.npz", help="the model file")
     p.add_argument("--config", default=None, metavar="YAML",
@@ -31,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
     from predictors.errors import BadInput
     from predictors.io import check_output_files
-    from predictors.poe import load_poe_settings, train, trial_training_data
+    from predictors.poe import load_poe_settings, train, trial_training_data, trial_training_poses
     from predictors.formats.trial import load_trial, trial_dirs
     from pushtrack.progress import Progress
 
@@ -43,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     for trial in trials:
         if not trial.has_ground_truth:
             raise BadInput(trial.path / "object.txt", "no such file (training needs the recorded object motion)")
-        trial.ground_truth()
+        trial_training_poses(trial, settings)  # every file checked before the long part starts
     start = time.perf_counter()
     data = []
     with Progress(len(trials), "learn: features") as bar:
