@@ -3,7 +3,7 @@
 Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
                              [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."]
                              [--physics-variant "KEY=VALUE ..."] [--penetration shift|keep]
-                             [--fit [--coverage K]] [--experts]
+                             [--fit|--fitted DIR [--coverage K [--coverage-every M]]] [--experts]
                              [--jobs J] [--seed S] [--out DIR] [--save R.json]
 
 Imports each log with ``pushtrack import zhou`` (into DIR, or a temporary directory), predicts every push with
@@ -216,12 +216,17 @@ def main() -> None:
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
     parser.add_argument("--fit-kt-passes", type=int, default=3, metavar="N", help="pushtrack fit --kt-passes")
     parser.add_argument("--fit-jobs", type=int, default=1, metavar="N", help="pushtrack fit --jobs (default: 1)")
+    parser.add_argument("--coverage-every", type=int, default=1, metavar="M",
+                        help="--coverage on every M-th scored push only (default: 1, all)")
+    parser.add_argument("--fitted", default=None, metavar="DIR",
+                        help="instead of --fit, the fitted_<log name>.yaml files an earlier --fit wrote into DIR"
+                             " (its --out); each must have been fitted on every fifth push of its file")
     parser.add_argument("--experts", action="store_true",
                         help="train the learned experts on every fifth push of each file (the steady motion"
                              " between its first and last pose) and add their columns, with and without physics;"
                              " every column is then scored on the other pushes")
     parser.add_argument("--coverage", type=int, default=0, metavar="K",
-                        help="with --fit: also draw K trajectories of each scored push with the shipped and the"
+                        help="with --fit or --fitted: also draw K trajectories of each scored push with the shipped and the"
                              " fitted constants and report how often the samples' central 90 %% disc holds the"
                              " true final position")
     args = parser.parse_args()
@@ -253,8 +258,10 @@ def main() -> None:
             sets.append(paths[: args.limit] if args.limit else paths)
         fitted = {}
         train_sets = [paths[0::5] for paths in sets]  # --fit, --experts: every fifth push trains, the others score
+        from predictors.io import config_path
+
         if args.fit:
-            from predictors.io import atomic_write_text, config_path, read_yaml_mapping
+            from predictors.io import atomic_write_text, read_yaml_mapping
             from predictors.physics import load_physics_config
             from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
 
@@ -271,8 +278,19 @@ def main() -> None:
                     trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(shipped)))
                 fitted[f.name] = result.config
             columns["fitted"] = ("fitted physics", functools.partial(FittedPerFile, fitted))
+        elif args.fitted:  # an earlier --fit's files, each checked to have been fitted on this split
+            from predictors.io import read_yaml_mapping
+            from predictors.physics import load_physics_config
+
+            base = load_physics_config(config_path("predictors", "physics.yaml"))
+            for f, train in zip(files, train_sets):
+                path = Path(args.fitted) / f"fitted_{f.stem}.yaml"
+                sets_fitted = read_yaml_mapping(path, what="fitted physics").get("fitted", {}).get("sets", [])
+                if [Path(q).name for q in sets_fitted] != [q.name for q in train]:
+                    sys.exit(f"bench/zhou.py: {path} was not fitted on every fifth push of {f.name}")
+                fitted[f.name] = load_physics_config(path)
+            columns["fitted"] = ("fitted physics", functools.partial(FittedPerFile, fitted))
         if args.experts:
-            from predictors.formats.trial import load_trial
             from predictors.poe import load_poe_settings, train
 
             settings = load_poe_settings()
@@ -285,22 +303,23 @@ def main() -> None:
             columns["experts+physics"] = ("experts + physics",
                                           functools.partial(ExpertsPerFile, models, with_physics=True))
             columns["experts"] = ("experts alone", functools.partial(ExpertsPerFile, models, with_physics=False))
-        if args.fit or args.experts:
+        if args.fit or args.fitted or args.experts:
             sets = [[p for k, p in enumerate(paths) if k % 5] for paths in sets]
         makers = {name: make for name, (_, make) in columns.items()}
         tasks = [(str(p), [args.seed, fi, i]) for fi, paths in enumerate(sets) for i, p in enumerate(paths)]
-        bar = Progress(len(tasks) * (2 if args.fit and args.coverage > 0 else 1), "bench/zhou")
+        covered_tasks = tasks[::args.coverage_every]
+        bar = Progress(len(tasks) + (len(covered_tasks) if fitted and args.coverage > 0 else 0), "bench/zhou")
         with Sweep(jobs=None if args.scheduler else args.jobs, scheduler=args.scheduler) as sweep:
             shared = sweep.share(makers)
             pieces = [Piece(f"bench/zhou {path}", predict_push, (shared, pack_directory(path), seed))
                       for path, seed in tasks]
             results = sweep.run(pieces, on_done=lambda i, piece, result: bar.advance())
             covered = None
-            if args.fit and args.coverage > 0:
+            if fitted and args.coverage > 0:
                 configs = {"physics": base, "fitted": fitted}
                 pieces = [Piece(f"bench/zhou coverage {path}", coverage_push,
                                 (sweep.share(configs), pack_directory(path), seed, args.coverage))
-                          for path, seed in tasks]
+                          for path, seed in covered_tasks]
                 covered = sweep.run(pieces, on_done=lambda i, piece, result: bar.advance())
         bar.close()
         # per column and file: (position error, yaw error, E_f or None, CPU seconds, |turn|) of each push
@@ -389,7 +408,7 @@ def main() -> None:
                       if "avg_diff_disp" in s and "avg_diff_angle" in s else "-")
             log_static = (f"{1000 * s['avg_disp_change_norm_gt']:.2f} / {deg * s['avg_angle_change_gt']:.2f}"
                           if "avg_disp_change_norm_gt" in s and "avg_angle_change_gt" in s else "-")
-            whole = (args.limit is None or args.limit >= len(log)) and not (args.fit or args.experts)
+            whole = (args.limit is None or args.limit >= len(log)) and not (args.fit or args.fitted or args.experts)
             ours_ls = cell(scores["limit_surface"][fi]) if "limit_surface" in columns and whole else "-"
             ours_static = cell(scores["static"][fi]) if "static" in columns and whole else "-"
             print(f"| {f.stem.replace('_quadratic_v10', '')} | {log_ls} | {ours_ls} | {log_static} | {ours_static} |")
@@ -420,10 +439,10 @@ def main() -> None:
     if covered is not None:
         print(f"\nCoverage: how often the true final position lies in the samples' central 90 % disc ({args.coverage}"
               " trajectories per push; the disc about their median holding ceil(0.9 K) of them), and the median"
-              " disc radius (mm):\n")
+              f" disc radius (mm){f'; one scored push in {args.coverage_every}' if args.coverage_every > 1 else ''}:\n")
         print("| file | pushes | shipped kT | fitted kT |")
         print("| --- | ---: | ---: | ---: |")
-        by_file = [[c for (path, (_, fj, _)), c in zip(tasks, covered) if fj == fi] for fi in range(len(files))]
+        by_file = [[c for (path, (_, fj, _)), c in zip(covered_tasks, covered) if fj == fi] for fi in range(len(files))]
         for f, rows in list(zip([f.stem.replace('_quadratic_v10', '') for f in files], by_file)) + [
                 ("**all**", [c for rows in by_file for c in rows])]:
             cells = []
