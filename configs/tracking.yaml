@@ -103,6 +103,10 @@ simulation:                   # one step of the push simulated from the estimate
                               # facets' angle
   share: 0.5                  # the share of the particles proposed around the simulated step then, the rest
                               # around the expert's most likely motion (0: only the retry simulates)
+  speed_spread: 1.0           # each of those particles' simulated motion is scaled by 1 + speed_spread u, u uniform
+                              # in [0, 1]: a fall speeds up from frame to frame, and a step simulated from a track
+                              # that trails it is too slow. Development tallboxes (seeds 500 / 501), never lost:
+                              # 0: 29 of 40, 1: 32, 2: 32 (docs/track.md); 0 proposes the simulated step as it is
 
 tipping:                      # the onset of a fall: a push either slides an object standing on a face or tips it
                               # over the support edge it points at (tracker/tipping.py), and which depends on the

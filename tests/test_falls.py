@@ -284,3 +284,33 @@ def test_a_search_that_takes_no_particle_leaves_the_set_as_it_was():
     fallen = tipped_poses(start, edge, np.array([np.radians(60.0)]))[0]
     result = pf.step(np.eye(4), np.eye(4), _points_likelihood(fallen))
     assert pf.relocations >= 1 and np.all(np.isfinite(result.T_world_object))
+
+
+class _FallingSimulation:
+    """A stand-in for one simulated step: the box turns a fixed 0.1 rad further about +y, about its origin."""
+
+    def step(self, T_prev, T, T_world_finger, T_world_finger_next):
+        return _turned(T, [0.0, 0.1, 0.0])
+
+
+@pytest.mark.parametrize("speed_spread", [0.0, 1.0])
+def test_a_falling_box_is_proposed_around_the_simulated_step_sped_up_by_the_spread(speed_spread):
+    """While the box is off its faces, every particle (share 1) is proposed around the simulated step's motion,
+    scaled by 1 + speed_spread u: with 0 all turn 0.1 rad, with 1 they spread over 0.1-0.2 rad."""
+    from tracker.motion import Particles, PhysicsMotion, SimulatedBranch
+
+    branch = SimulatedBranch(_FallingSimulation(), support_normals_from_mesh(TALLBOX), tilt=np.radians(3.0),
+                             share=1.0, speed_spread=speed_spread)
+    motion = PhysicsMotion(_SlidingExpert(), np.zeros(3), sigma_translation=1e-6, sigma_rotation=1e-6,
+                           simulated=branch)
+    T = _turned(_standing(), [0.0, 0.3, 0.0])  # tipped 17 degrees: off every face
+    n = 200
+    particles = Particles(np.repeat(T[None], n, axis=0), np.repeat(T[None], n, axis=0), np.full(n, -np.log(n)))
+    T_next, _ = motion.propose(particles, np.eye(4), np.eye(4), rng=np.random.default_rng(2))
+    assert motion.steps["both"] == 1
+    turn = np.arctan2(T_next[:, 0, 2], T_next[:, 2, 2]) - 0.3
+    if speed_spread == 0.0:
+        np.testing.assert_allclose(turn, 0.1, atol=1e-4)
+    else:
+        assert turn.min() >= 0.1 - 1e-4 and turn.max() <= 0.2 + 1e-4
+        assert turn.min() < 0.11 and turn.max() > 0.19  # uniform over the range, 200 draws

@@ -182,12 +182,16 @@ class SimulatedBranch:
         tilt: radians: the branch is proposed when the estimate, or the pose the expert's most likely motion
             gives it, lies this far off every such face (it is tipping over an edge or falling).
         share: the share of the particles proposed around the simulated step then.
+        speed_spread: each of those particles' simulated motion is scaled by 1 + speed_spread u, u uniform in
+            [0, 1]: a fall speeds up from frame to frame, and the step simulated from a track that trails it
+            is too slow (0: the simulated motion as it is).
     """
 
     simulation: TrialSimulation
     n_object_faces: np.ndarray
     tilt: float
     share: float
+    speed_spread: float = 0.0
 
 
 class PhysicsMotion:
@@ -262,8 +266,11 @@ class PhysicsMotion:
             if tipping:
                 # the expert has no inertia and may tip what slides: keep the simulated branch alive too
                 self.steps["both"] += 1
-                q_branch[rng.random(n) < self.simulated.share] = self._simulated_motion(
-                    T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
+                simulated = rng.random(n) < self.simulated.share
+                q_simulated = self._simulated_motion(T_mean_prev, T_mean, T_world_finger, T_world_finger_next)
+                if self.simulated.speed_spread > 0:
+                    q_simulated = q_simulated * (1.0 + self.simulated.speed_spread * rng.random((n, 1)))[simulated]
+                q_branch[simulated] = q_simulated
             elif (q_tip := self._tip(T_mean, T_mean_prev, T_world_finger, T_world_finger_next)) is not None:
                 # standing, pushed high enough to tip it: the tip about the edge the push points at too
                 self.steps["tip"] += 1

@@ -159,11 +159,13 @@ class SimulationSettings:
         tipping_tilt_deg: degrees: the simulated branch is proposed when the estimate, or the expert's most
             likely next pose, lies this far off every face of the object's convex hull.
         share: the share of the particles proposed around the simulated step then (0: never).
+        speed_spread: those particles' simulated motion scaled by 1 + speed_spread u, u uniform in [0, 1].
     """
 
     world: str = "virtual"
     tipping_tilt_deg: float = 3.0
     share: float = 0.5
+    speed_spread: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -342,7 +342,8 @@ def motion_model(kind: str, mesh: trimesh.Trimesh, finger: FingerGeometry, *, rn
     branch = None
     if simulation is not None:
         branch = SimulatedBranch(simulation, support_normals_from_mesh(mesh),
-                                 tilt=float(np.radians(s.simulation.tipping_tilt_deg)), share=s.simulation.share)
+                                 tilt=float(np.radians(s.simulation.tipping_tilt_deg)), share=s.simulation.share,
+                                 speed_spread=s.simulation.speed_spread)
     tipping = None
     if s.tipping.share > 0:
         from tracker.tipping import TippingBranch
