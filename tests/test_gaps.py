@@ -77,7 +77,9 @@ def test_learn_trains_on_endpoint_only_pushes(pushes: list[Path], tmp_path: Path
     assert np.all(np.diff(np.linalg.norm(T[:, :2, 3] - T[0, :2, 3], axis=1)) >= -1e-12)  # no back and forth
     model = tmp_path / "m.npz"
     assert main(["learn", *map(str, pushes), "--out", str(model)]) == 0
-    assert "trained on 6 trials of tri1 (imported)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "trained on 6 trials of tri1 (imported)" in out
+    assert "6 of 6 trials know the object's pose at some steps only: trained with the steady motion" in out
     refuse = tmp_path / "refuse.yaml"
     refuse.write_text(yaml.safe_dump({"gap_fill": "refuse"}))
     assert main(["learn", *map(str, pushes), "--config", str(refuse), "--out", str(tmp_path / "r.npz")]) == 2

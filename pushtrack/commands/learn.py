@@ -58,5 +58,9 @@ def run(args: argparse.Namespace) -> int:
                       f" {kde.bandwidths.ang:.0f}, h {np.array2string(np.unique(kde.bandwidths.h), precision=3)})" for name, kde in model.experts.items())
     print(f"trained on {model.n_trials} trials of {', '.join(model.objects)} ({model.world}) in"
           f" {time.perf_counter() - start:.1f} s: {sizes}", file=sys.stdout)
+    filled = sum(not t.ground_truth_complete for t in trials)
+    if filled:
+        print(f"{filled} of {len(trials)} trials know the object's pose at some steps only: trained with the steady"
+              " motion between their known poses (gap_fill: steady, docs/poe.md)")
     print(f"wrote {out}")
     return 0
