@@ -17,9 +17,9 @@ add engine columns with other constants, each compared push by push with the eng
 ``--physics-variant`` physics columns with other constants (``"solver=de particle_placement=random"`` is the
 expert as it was before the deterministic solver: the same final poses as that commit's code, checked on 3 pushes). A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
-``--fit`` (physics fitted per file) and ``--experts`` (the learned experts trained per file, with and without
-physics) train on every fifth push of each file, the first, the sixth, ..., and every column is scored on the
-other pushes.
+``--fit`` (physics fitted per file; ``--fitted DIR`` reuses an earlier ``--fit``'s files) and ``--experts`` (the
+learned experts trained per file, with and without physics) train on every fifth push of each file, the first,
+the sixth, ..., and every column is scored on the other pushes.
 
 Trial i of file f is predicted with ``default_rng([seed, f, i])``. Each push is a piece of a
 :class:`predictors.sweep.Sweep` (``--jobs N``: a local Dask cluster of N workers; default 1, in this process;

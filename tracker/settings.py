@@ -165,7 +165,7 @@ class SimulationSettings:
     world: str = "virtual"
     tipping_tilt_deg: float = 3.0
     share: float = 0.5
-    speed_spread: float = 0.0
+    speed_spread: float = 1.0
 
 
 @dataclass(frozen=True)
