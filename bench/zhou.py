@@ -124,38 +124,35 @@ def predict_push(columns: dict[str, Callable[[], object]], trial_data, seed: lis
     return out
 
 
-class FittedPerFile:
-    """``--fit``'s column: physics with the constants fitted on the training pushes of the push's own file
-    (meta.json ``source.file``)."""
+class PerFile:
+    """A column whose predictor was trained on the training pushes of the push's own file (meta.json
+    ``source.file``): ``make(value)`` for each file's value, made once per worker."""
 
-    name = "fitted"
-
-    def __init__(self, configs: dict) -> None:
-        from predictors.rollout import PhysicsPredictor
-
-        self.predictors = {f: PhysicsPredictor(config=c) for f, c in configs.items()}
+    def __init__(self, make: Callable[[object], object], values: dict) -> None:
+        self.predictors = {f: make(v) for f, v in values.items()}
 
     def predict(self, trial, *, rng: np.random.Generator, samples: int = 0):
         return self.predictors[trial.meta["source"]["file"]].predict(trial, rng=rng, samples=samples)
 
 
-class ExpertsPerFile:
-    """``--experts``' columns: the learned experts trained on the training pushes of the push's own file
-    (meta.json ``source.file``; the steady motion between each push's first and last pose, predictors.poe.gaps),
-    with physics (eq. 20) or alone (eq. 11)."""
+def fitted_physics(config) -> object:
+    """``--fit``'s and ``--fitted``'s column for one file: physics with the constants fitted there."""
+    from predictors.rollout import PhysicsPredictor
 
-    def __init__(self, models: dict, *, with_physics: bool) -> None:
-        from predictors.poe import PoEPredictor
+    return PhysicsPredictor(config=config)
 
-        self.predictors = {f: PoEPredictor(m, with_physics=with_physics) for f, m in models.items()}
 
-    def predict(self, trial, *, rng: np.random.Generator, samples: int = 0):
-        return self.predictors[trial.meta["source"]["file"]].predict(trial, rng=rng, samples=samples)
+def learned_experts(model, *, with_physics: bool) -> object:
+    """``--experts``' columns for one file: the experts trained there (the steady motion between each push's
+    first and last pose, predictors.poe.gaps), with physics (eq. 20) or alone (eq. 11)."""
+    from predictors.poe import PoEPredictor
+
+    return PoEPredictor(model, with_physics=with_physics)
 
 
 def coverage_push(configs: dict, trial_data, seed: list[int], samples: int) -> dict[str, tuple[float, float]]:
     """A piece of ``--coverage K``: K trajectories of one push per configuration (a PhysicsConfig, or one per
-    file as :class:`FittedPerFile` takes them): name -> (the true final position's distance from the samples'
+    file as ``--fit`` fitted them): name -> (the true final position's distance from the samples'
     median, the central 90 % disc's radius), metres (predictors.physics.fit.central_region)."""
     from predictors.physics.fit import central_region, load_fit_trials, trial_samples
     from predictors.physics.particles import object_particles
@@ -277,7 +274,6 @@ def main() -> None:
                     base_raw, result, object_name=object_name(trials[0].trial), sets=[str(p) for p in train],
                     trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(shipped)))
                 fitted[f.name] = result.config
-            columns["fitted"] = ("fitted physics", functools.partial(FittedPerFile, fitted))
         elif args.fitted:  # an earlier --fit's files, each checked to have been fitted on this split
             from predictors.io import read_yaml_mapping
             from predictors.physics import load_physics_config
@@ -289,7 +285,8 @@ def main() -> None:
                 if [Path(q).name for q in sets_fitted] != [q.name for q in train]:
                     sys.exit(f"bench/zhou.py: {path} was not fitted on every fifth push of {f.name}")
                 fitted[f.name] = load_physics_config(path)
-            columns["fitted"] = ("fitted physics", functools.partial(FittedPerFile, fitted))
+        if fitted:
+            columns["fitted"] = ("fitted physics", functools.partial(PerFile, fitted_physics, fitted))
         if args.experts:
             from predictors.poe import load_poe_settings, train
 
@@ -300,9 +297,10 @@ def main() -> None:
                       " between each push's first and last pose)", file=sys.stderr, flush=True)
                 models[f.name] = train([load_trial(p) for p in train_paths], rng=np.random.default_rng(args.seed),
                                        settings=settings)
-            columns["experts+physics"] = ("experts + physics",
-                                          functools.partial(ExpertsPerFile, models, with_physics=True))
-            columns["experts"] = ("experts alone", functools.partial(ExpertsPerFile, models, with_physics=False))
+            columns["experts+physics"] = ("experts + physics", functools.partial(
+                PerFile, functools.partial(learned_experts, with_physics=True), models))
+            columns["experts"] = ("experts alone", functools.partial(
+                PerFile, functools.partial(learned_experts, with_physics=False), models))
         if args.fit or args.fitted or args.experts:
             sets = [[p for k, p in enumerate(paths) if k % 5] for paths in sets]
         makers = {name: make for name, (_, make) in columns.items()}
