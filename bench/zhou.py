@@ -3,7 +3,8 @@
 Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
                              [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."]
                              [--physics-variant "KEY=VALUE ..."] [--penetration shift|keep]
-                             [--fit|--fitted DIR [--coverage K [--coverage-every M]]] [--experts]
+                             [--fit [--fit-from DIR]|--fitted DIR [--coverage K [--coverage-every M]]]
+                             [--experts]
                              [--jobs J] [--seed S] [--out DIR] [--save R.json]
 
 Imports each log with ``pushtrack import zhou`` (into DIR, or a temporary directory), predicts every push with
@@ -17,7 +18,8 @@ add engine columns with other constants, each compared push by push with the eng
 ``--physics-variant`` physics columns with other constants (``"solver=de particle_placement=random"`` is the
 expert as it was before the deterministic solver: the same final poses as that commit's code, checked on 3 pushes). A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
-``--fit`` (physics fitted per file; ``--fitted DIR`` reuses an earlier ``--fit``'s files) and ``--experts`` (the
+``--fit`` (physics fitted per file, from the shipped constants or, ``--fit-from DIR``, from an earlier ``--fit``'s
+files; ``--fitted DIR`` reuses an earlier ``--fit``'s files as they are) and ``--experts`` (the
 learned experts trained per file, with and without physics) train on every fifth push of each file, the first,
 the sixth, ..., and every column is scored on the other pushes.
 
@@ -135,6 +137,18 @@ class PerFile:
         return self.predictors[trial.meta["source"]["file"]].predict(trial, rng=rng, samples=samples)
 
 
+def earlier_fit(directory: Path, log: Path, train: list[Path]) -> Path:
+    """An earlier ``--fit``'s file for one log (``--fitted``, ``--fit-from``), checked to have been fitted on
+    the same pushes, every fifth; exits with a message otherwise."""
+    from predictors.io import read_yaml_mapping
+
+    path = directory / f"fitted_{log.stem}.yaml"
+    sets_fitted = read_yaml_mapping(path, what="fitted physics").get("fitted", {}).get("sets", [])
+    if [Path(q).name for q in sets_fitted] != [q.name for q in train]:
+        sys.exit(f"bench/zhou.py: {path} was not fitted on every fifth push of {log.name}")
+    return path
+
+
 def fitted_physics(config) -> object:
     """``--fit``'s and ``--fitted``'s column for one file: physics with the constants fitted there."""
     from predictors.rollout import PhysicsPredictor
@@ -208,10 +222,14 @@ def main() -> None:
                         help="per file: fit physics (pushtrack fit) on every fifth push, the first, the sixth, ..."
                              " (after --limit), add a 'fitted physics' column and score every column on the"
                              " other pushes only; the fitted files go to DIR/fitted_<log name>.yaml")
+    parser.add_argument("--fit-from", default=None, metavar="DIR",
+                        help="with --fit: start each file's fit from the fitted_<log name>.yaml an earlier --fit wrote"
+                             " into DIR (on the same pushes) instead of the shipped constants; with"
+                             " --fit-evaluations 1 only kT is fitted again")
     parser.add_argument("--fit-evaluations", type=int, default=100, metavar="N", help="pushtrack fit --evaluations")
     parser.add_argument("--fit-samples", type=int, default=16, metavar="K", help="pushtrack fit --samples")
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
-    parser.add_argument("--fit-kt-passes", type=int, default=3, metavar="N", help="pushtrack fit --kt-passes")
+    parser.add_argument("--fit-kt-passes", type=int, default=5, metavar="N", help="pushtrack fit --kt-passes")
     parser.add_argument("--fit-jobs", type=int, default=1, metavar="N", help="pushtrack fit --jobs (default: 1)")
     parser.add_argument("--coverage-every", type=int, default=1, metavar="M",
                         help="--coverage on every M-th scored push only (default: 1, all)")
@@ -263,8 +281,9 @@ def main() -> None:
             from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
 
             shipped = config_path("predictors", "physics.yaml")
-            base, base_raw = load_physics_config(shipped), read_yaml_mapping(shipped, what="physics configuration")
             for f, train in zip(files, train_sets):
+                start = earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
+                base, base_raw = load_physics_config(start), read_yaml_mapping(start, what="physics configuration")
                 trials = load_fit_trials(train)
                 print(f"bench/zhou: fitting physics on {len(train)} pushes of {f.name}", file=sys.stderr, flush=True)
                 result = fit(trials, base, evaluations=args.fit_evaluations, samples=args.fit_samples,
@@ -272,19 +291,14 @@ def main() -> None:
                              jobs=args.fit_jobs)
                 atomic_write_text(root / f"fitted_{f.stem}.yaml", fitted_yaml(
                     base_raw, result, object_name=object_name(trials[0].trial), sets=[str(p) for p in train],
-                    trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(shipped)))
+                    trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(start)))
                 fitted[f.name] = result.config
         elif args.fitted:  # an earlier --fit's files, each checked to have been fitted on this split
-            from predictors.io import read_yaml_mapping
             from predictors.physics import load_physics_config
 
             base = load_physics_config(config_path("predictors", "physics.yaml"))
             for f, train in zip(files, train_sets):
-                path = Path(args.fitted) / f"fitted_{f.stem}.yaml"
-                sets_fitted = read_yaml_mapping(path, what="fitted physics").get("fitted", {}).get("sets", [])
-                if [Path(q).name for q in sets_fitted] != [q.name for q in train]:
-                    sys.exit(f"bench/zhou.py: {path} was not fitted on every fifth push of {f.name}")
-                fitted[f.name] = load_physics_config(path)
+                fitted[f.name] = load_physics_config(earlier_fit(Path(args.fitted), f, train))
         if fitted:
             columns["fitted"] = ("fitted physics", functools.partial(PerFile, fitted_physics, fitted))
         if args.experts:

@@ -15,7 +15,7 @@ import yaml
 from predictors.formats.trial import FingerGeometry
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
-from predictors.physics.fit import central_region
+from predictors.physics.fit import central_region, next_log_kT
 from predictors.se3 import transform_from_rotation_translation
 from pushtrack.cli import main
 from tests.conftest import truncate_trial
@@ -68,6 +68,20 @@ def test_the_central_region_holds_ninety_percent():
     assert (np.linalg.norm(p - centre, axis=1) <= radius).sum() == 18
 
 
+@pytest.mark.parametrize("q_of_kT", [
+    lambda kT: (kT / 0.0045) ** -2.6,  # steeper than a Gaussian's spread (the Zhou pushes' first two passes)
+    lambda kT: (kT / 0.02) ** -0.3,  # flatter
+    lambda kT: 0.4 + 0.6 * np.exp(-(kT - 0.003) / 0.002) if kT > 0.003 else 1.0 + (0.003 - kT) * 300,  # no power law
+])
+def test_the_kT_search_finds_where_the_percentile_is_one(q_of_kT):
+    tried = [(np.log(0.01), np.log(q_of_kT(0.01)))]
+    for _ in range(5):
+        x = next_log_kT(tried)
+        tried.append((x, np.log(q_of_kT(np.exp(x)))))
+    best = min(abs(y) for _, y in tried)
+    assert best < 0.02  # within 2 % of the 90th percentile's goal after 6 passes
+
+
 @pytest.fixture(scope="module")
 def short_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The three committed box trials cut to 40 steps (each is pushed 3-27 mm by then)."""
@@ -93,6 +107,14 @@ def test_fit_writes_a_physics_configuration_that_predict_reads(short_set: Path, 
     again = tmp_path / "again.yaml"
     assert main(args[:3] + [str(again)] + args[4:]) == 0
     assert again.read_text() == out.read_text()  # the same seed, the same file
+    # a fitted file of the same object is a warm start: one evaluation keeps the first stage's constants
+    warm = tmp_path / "warm.yaml"
+    assert main(["fit", str(short_set), "--out", str(warm), "--physics-config", str(out), "--evaluations", "1",
+                 "--samples", "2", "--kt-trials", "2", "--kt-passes", "2", "--jobs", "1"]) == 0
+    warm_raw = yaml.safe_load(warm.read_text())
+    assert [warm_raw[k] for k in ("C_f", "C_ff", "C_a", "com_offset")] == [raw[k] for k in ("C_f", "C_ff", "C_a",
+                                                                                            "com_offset")]
+    assert warm_raw["fitted"]["base"] == str(out) and len(warm_raw["fitted"]["kT"]["passes"]) == 2
     prediction = tmp_path / "p.txt"
     assert main(["predict", str(short_set / "trial_0001"), "--predictor", "physics", "--physics-config", str(out),
                  "--out", str(prediction)]) == 0
@@ -106,6 +128,14 @@ def test_fit_writes_a_physics_configuration_that_predict_reads(short_set: Path, 
                  "--out", str(prediction)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "fitted on 'box'" in err
+    # nor does a fit start from it
+    moving = truncate_trial(short_set / "trial_0001", tmp_path / "moving", 40)
+    moving_meta = json.loads((moving / "meta.json").read_text())
+    moving_meta["object"]["name"] = "cylinder"
+    (moving / "meta.json").write_text(json.dumps(moving_meta))
+    assert main(["fit", str(moving), "--out", str(tmp_path / "f.yaml"), "--physics-config", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "was fitted on 'box', but the training pushes are of 'cylinder'" in err
     # a fitted file of another format
     raw["fitted"]["format"] = "pushtrack-physics-fit/0"
     (tmp_path / "old.yaml").write_text(yaml.safe_dump(raw))

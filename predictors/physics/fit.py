@@ -14,9 +14,9 @@ Two stages:
 2. **The temperature.** kT does not move the most likely trajectory; it sets the spread of ``--samples``.
    It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
    position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
-   final position's distance from the samples' median to the region's radius, then kT scaled by the 90th
-   percentile of z to the power 1/p (p, how the radius grows with kT, measured between the passes), a few
-   passes with the same draws (common random numbers).
+   final position's distance from the samples' median to the region's radius, and kT found where z's 90th
+   percentile is 1 by secant steps in (log kT, log z) kept inside a bracket, a few passes with the same draws
+   (common random numbers; ``_fit_kT``).
 
 The rollouts of one evaluation run in ``jobs`` worker processes (each rollout is deterministic, so the
 result does not depend on how they are shared out).
@@ -201,6 +201,78 @@ def central_region(p_samples: np.ndarray, *, coverage: float = COVERAGE) -> tupl
     return centre, float(d[min(len(d), math.ceil(coverage * len(d))) - 1])
 
 
+def next_log_kT(tried: Sequence[tuple[float, float]]) -> float:
+    """The kT stage's next log kT from the passes so far, (log kT, log q) each, q the 90th percentile of
+    distance / radius, which falls as kT grows.
+
+    Once passes on both sides of q = 1 are known, false position between the nearest two (kept a tenth of the
+    bracket from its ends, so that a curved q cannot stall it at one end); before that, a secant step through
+    the last two passes (a slope of −1/2 from one, a Gaussian's spread), by at most a factor 4, since q can
+    be flat over one range of kT and steep over the next.
+    """
+    above = [(x, y) for x, y in tried if y > 0]  # too narrow: kT must grow beyond these
+    below = [(x, y) for x, y in tried if y <= 0]
+    if above and below:
+        (x_lo, y_lo), (x_hi, y_hi) = max(above), min(below)
+        share = float(np.clip(y_lo / (y_lo - y_hi), 0.1, 0.9)) if y_lo != y_hi else 0.5
+        return x_lo + share * (x_hi - x_lo)
+    x1, y1 = tried[-1]
+    slope = -0.5
+    if len(tried) > 1:
+        x0, y0 = tried[-2]
+        if x1 != x0 and y1 != y0:
+            slope = (y1 - y0) / (x1 - x0)
+    slope = min(slope, -0.1)  # a flat or rising pair (sampling noise) takes the bounded step
+    return x1 + float(np.clip(-y1 / slope, -math.log(4.0), math.log(4.0)))
+
+
+def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samples: int, passes: int,
+            entropy: tuple[int, ...], pool: "Rollouts", say: Callable[[str], None],
+            record: list[tuple[float, float]]) -> tuple[float, float]:
+    """The second stage: the kT at which the 90th percentile q of z (the true final position's distance from
+    the samples' median over the central region's radius) is 1, so that the region holds the truth in 90 % of
+    the training trials.
+
+    q falls as kT grows, steeply and not as a power law (a larger temperature also moves the samples' median
+    and lets them drift further each step), so each pass takes a step of :func:`next_log_kT`. Each pass's samples
+    use the same draws (common random numbers), so q changes with kT only. The pass whose q lies nearest 1
+    (in log) is kept; its coverage is q's step function, 0.05 wide for 20 trials.
+
+    Args:
+        config: the first stage's configuration, with the starting kT.
+        chosen: indices of the training trials used.
+        truth: array, shape (len(chosen), 2), their true final horizontal positions.
+        samples, passes: K trajectories per trial; passes.
+        entropy: the seed's words (trial i's draws: ``default_rng([*entropy, i])``).
+        pool: the rollouts' workers.
+        say: progress.
+        record: receives (kT, training coverage) of each pass.
+
+    Returns:
+        The chosen kT and its training coverage.
+    """
+    kT = config.kT
+    tried: list[tuple[float, float, float]] = []  # (log kT, log q, coverage)
+    for k in range(passes):
+        finals = pool.map(_samples_task, [(i, config.replace(kT=kT), samples, (*entropy, i)) for i in chosen])
+        regions = [central_region(f) for f in finals]
+        r = np.array([max(radius, 1e-9) for _, radius in regions])
+        z = np.array([np.linalg.norm(t - c) for t, (c, _) in zip(truth, regions)]) / r
+        coverage = float(np.mean(z <= 1.0))
+        q = max(float(np.quantile(z, COVERAGE)), 1e-6)
+        record.append((kT, coverage))
+        tried.append((math.log(kT), math.log(q), coverage))
+        say(f"fit: kT pass {k + 1}/{passes}: kT {kT:.4g}, training coverage {coverage:.2f} of {len(chosen)}"
+            f" trials, 90th percentile of distance / radius {q:.3f}, median region radius"
+            f" {np.median(r) * 1000:.1f} mm")
+        if k + 1 == passes or abs(math.log(q)) < 1e-3:
+            break
+        x = next_log_kT([(x, y) for x, y, _ in tried])
+        kT = math.exp(x)
+    x, _, coverage = min(tried, key=lambda t: abs(t[1]))
+    return math.exp(x), coverage
+
+
 # -- the worker processes -----------------------------------------------------------------------------------
 
 _WORKER: dict[str, Any] = {}
@@ -352,29 +424,9 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, 
         chosen = [moved[int(j)] for j in np.unique(np.linspace(0, len(moved) - 1, min(kT_trials, len(moved)))
                                                               .round().astype(int))]
         if samples > 0 and kT_passes > 0:
-            kT, exponent = config.kT, 1.0
             truth = np.array([trials[i].T_world_object_known[-1, :2, 3] for i in chosen])
-            last = None
-            for k in range(kT_passes):
-                trial_config = config.replace(kT=kT)
-                finals = pool.map(_samples_task, [(i, trial_config, samples, (*entropy, i)) for i in chosen])
-                regions = [central_region(f) for f in finals]
-                r = np.array([max(radius, 1e-9) for _, radius in regions])
-                z = np.array([np.linalg.norm(t - c) for t, (c, _) in zip(truth, regions)]) / r
-                coverage = float(np.mean(z <= 1.0))
-                passes.append((kT, coverage))
-                say(f"fit: kT pass {k + 1}/{kT_passes}: kT {kT:.4g}, training coverage {coverage:.2f} of"
-                    f" {len(chosen)} trials, median region radius {np.median(r) * 1000:.1f} mm")
-                if last is not None and last[0] != kT:  # how the region's radius grows with kT
-                    ratio = np.median(r / last[1])
-                    if ratio > 1.0 + 1e-6 and kT > last[0] or ratio < 1.0 - 1e-6 and kT < last[0]:
-                        exponent = float(np.clip(math.log(ratio) / math.log(kT / last[0]), 0.2, 3.0))
-                last = (kT, r)
-                if k + 1 < kT_passes:
-                    q = float(np.quantile(z, COVERAGE))
-                    kT = float(kT * np.clip(max(q, 1e-3) ** (1.0 / exponent), 1.0 / 30.0, 30.0))
-            # the pass whose coverage came nearest the goal (the earlier on a tie)
-            kT, coverage = min(passes, key=lambda kc: abs(kc[1] - COVERAGE))
+            kT, coverage = _fit_kT(config, chosen, truth, samples=samples, passes=kT_passes, entropy=entropy,
+                                   pool=pool, say=say, record=passes)
             config = config.replace(kT=kT)
     per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, best["errors"])]
     return FitResult(config=config, values=best["values"], start_value=history[0], value=best["value"],
@@ -419,8 +471,9 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         "evaluations": result.evaluations,
         "method": "Nelder-Mead (scipy) on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base",
         "kT": {
-            "method": ("scaled until the samples' central 90 % disc (about their median, radius the"
-                       " ceil(0.9 K)-th distance) holds the true final position in 90 % of the training trials"),
+            "method": ("secant steps in log kT to where the samples' central 90 % disc (about their median, radius"
+                       " the ceil(0.9 K)-th distance) holds the true final position in 90 % of the training trials"
+                       " (the 90th percentile of distance / radius is 1)"),
             "samples": samples,
             "trials": result.kT_trials,
             "seed": seed,

@@ -19,14 +19,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("sets", nargs="+", metavar="SET", help="sets (directories of trials) or single trials")
     p.add_argument("--out", required=True, metavar="FITTED.yaml", help="the fitted physics configuration")
     p.add_argument("--physics-config", default=None, metavar="YAML",
-                   help="where to start and the constants not fitted (default: configs/predictors/physics.yaml)")
+                   help="where to start and the constants not fitted (default: configs/predictors/physics.yaml); a"
+                        " file fitted on the same object is a warm start (with --evaluations 1, kT alone is fitted"
+                        " again)")
     p.add_argument("--evaluations", type=int, default=100, metavar="N",
                    help="objective evaluations of the first stage at most (default: 100)")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
                    help="moved trials used for kT at most (default: 20)")
-    p.add_argument("--kt-passes", type=int, default=3, metavar="N", help="passes of the kT fit (default: 3)")
+    p.add_argument("--kt-passes", type=int, default=5, metavar="N", help="passes of the kT fit (default: 5)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="worker processes for the rollouts (default: one per core); 1 runs here")
     p.add_argument("--seed", type=int, default=0, help="random seed of the kT fit's draws (default: 0)")
@@ -54,9 +56,6 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--jobs", f"must be at least 1, got {jobs}")
     base_path = Path(args.physics_config) if args.physics_config else config_path("predictors", "physics.yaml")
     base = load_physics_config(base_path)
-    if base.fitted_object is not None:
-        raise BadInput(base_path, "is a fitted file; start from a configuration of one's own (its fitted:"
-                                  " section says what it was fitted on)")
     if base.solver != "local":
         raise BadInput(base_path, "fitting needs solver: local (deterministic rollouts)")
     base_raw = read_yaml_mapping(base_path, what="physics configuration")
@@ -64,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_files([out], inputs=[base_path, *paths])  # before the fit: not a directory, not one of the inputs
     trials = load_fit_trials(paths)
     name = object_name(trials[0].trial)
+    if base.fitted_object is not None and base.fitted_object != name:  # a fitted file of the same one: a warm start
+        raise BadInput(base_path, f"was fitted on {base.fitted_object!r}, but the training pushes are of {name!r}")
     start = time.perf_counter()
     result = fit(trials, base, evaluations=args.evaluations, samples=args.samples, kT_trials=args.kt_trials,
                  kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)))
