@@ -71,7 +71,8 @@ def test_the_central_region_holds_ninety_percent():
 @pytest.mark.parametrize("q_of_kT", [
     lambda kT: (kT / 0.0045) ** -2.6,  # steeper than a Gaussian's spread (the Zhou pushes' first two passes)
     lambda kT: (kT / 0.02) ** -0.3,  # flatter
-    lambda kT: 0.4 + 0.6 * np.exp(-(kT - 0.003) / 0.002) if kT > 0.003 else 1.0 + (0.003 - kT) * 300,  # no power law
+    # no power law: flat above kT = 0.003, steep below
+    lambda kT: 0.4 + 0.6 * np.exp(-(kT - 0.003) / 0.002) if kT > 0.003 else 1.0 + (0.003 - kT) * 300,
 ])
 def test_the_kT_search_finds_where_the_percentile_is_one(q_of_kT):
     tried = [(np.log(0.01), np.log(q_of_kT(0.01)))]

@@ -15,8 +15,8 @@ Two stages:
    It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
    position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
    final position's distance from the samples' median to the region's radius, and kT found where z's 90th
-   percentile is 1 by secant steps in (log kT, log z) kept inside a bracket, a few passes with the same draws
-   (common random numbers; ``_fit_kT``).
+   percentile is 1 by secant steps in (log kT, log z), then false position once a bracket is known, a few
+   passes with the same draws (common random numbers; ``_fit_kT``).
 
 The rollouts of one evaluation run in ``jobs`` worker processes (each rollout is deterministic, so the
 result does not depend on how they are shared out).
@@ -236,7 +236,7 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
     q falls as kT grows, steeply and not as a power law (a larger temperature also moves the samples' median
     and lets them drift further each step), so each pass takes a step of :func:`next_log_kT`. Each pass's samples
     use the same draws (common random numbers), so q changes with kT only. The pass whose q lies nearest 1
-    (in log) is kept; its coverage is q's step function, 0.05 wide for 20 trials.
+    (in log) is kept, and its training coverage (in steps of one trial) reported.
 
     Args:
         config: the first stage's configuration, with the starting kT.
