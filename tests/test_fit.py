@@ -80,7 +80,24 @@ def test_the_kT_search_finds_where_the_percentile_is_one(q_of_kT):
         x = next_log_kT(tried)
         tried.append((x, np.log(q_of_kT(np.exp(x)))))
     best = min(abs(y) for _, y in tried)
-    assert best < 0.02  # within 2 % of the 90th percentile's goal after 6 passes
+    # within 10 % of the 90th percentile's goal after 6 passes (the 90th percentile of 20 trials' ratios is
+    # itself no better known)
+    assert best < 0.1
+
+
+@pytest.mark.parametrize("start", [0.01, 0.0058, 0.03])
+def test_the_kT_search_closes_in_on_a_cliff(start):
+    """The Zhou pushes' shape: q flat about 0.5 above a kT where the samples collapse onto the most likely motion
+    and q jumps to 100 or more; after 6 passes the search has been within 15 % of that kT (above it, q < 1)."""
+    def q_of_kT(kT):
+        return 0.5 + 0.1 * (kT - 0.007) / 0.01 if kT > 0.007 else 150.0
+
+    tried = [(np.log(start), np.log(q_of_kT(start)))]
+    for _ in range(5):
+        x = next_log_kT(tried)
+        tried.append((x, np.log(q_of_kT(np.exp(x)))))
+    nearest_above = min(np.exp(x) for x, y in tried if y < 0)
+    assert nearest_above < 1.15 * 0.007
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,8 @@ Two stages:
    It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
    position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
    final position's distance from the samples' median to the region's radius, and kT found where z's 90th
-   percentile is 1 by secant steps in (log kT, log z), then false position once a bracket is known, a few
-   passes with the same draws (common random numbers; ``_fit_kT``).
+   percentile is 1 by secant steps in (log kT, log z), then bisection once a bracket is known, a few passes
+   with the same draws (common random numbers; ``_fit_kT``).
 
 The rollouts of one evaluation run in ``jobs`` worker processes (each rollout is deterministic, so the
 result does not depend on how they are shared out).
@@ -205,17 +205,16 @@ def next_log_kT(tried: Sequence[tuple[float, float]]) -> float:
     """The kT stage's next log kT from the passes so far, (log kT, log q) each, q the 90th percentile of
     distance / radius, which falls as kT grows.
 
-    Once passes on both sides of q = 1 are known, false position between the nearest two (kept a tenth of the
-    bracket from its ends, so that a curved q cannot stall it at one end); before that, a secant step through
-    the last two passes (a slope of −1/2 from one, a Gaussian's spread), by at most a factor 4, since q can
-    be flat over one range of kT and steep over the next.
+    Before passes on both sides of q = 1 are known, a secant step through the last two passes (a slope of
+    −1/2 from one, a Gaussian's spread), by at most a factor 4; then the middle (in log) of the nearest two
+    that bracket it. Bisection rather than false position because q can be flat over a range of kT and drop
+    like a cliff at its end, where the samples' spread collapses onto the most likely motion (the Zhou
+    pushes), and false position then crawls along the flat side.
     """
-    above = [(x, y) for x, y in tried if y > 0]  # too narrow: kT must grow beyond these
-    below = [(x, y) for x, y in tried if y <= 0]
+    above = [x for x, y in tried if y > 0]  # too narrow: kT must grow beyond these
+    below = [x for x, y in tried if y <= 0]
     if above and below:
-        (x_lo, y_lo), (x_hi, y_hi) = max(above), min(below)
-        share = float(np.clip(y_lo / (y_lo - y_hi), 0.1, 0.9)) if y_lo != y_hi else 0.5
-        return x_lo + share * (x_hi - x_lo)
+        return 0.5 * (max(above) + min(below))
     x1, y1 = tried[-1]
     slope = -0.5
     if len(tried) > 1:
@@ -471,7 +470,7 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         "evaluations": result.evaluations,
         "method": "Nelder-Mead (scipy) on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base",
         "kT": {
-            "method": ("secant steps in log kT to where the samples' central 90 % disc (about their median, radius"
+            "method": ("secant steps, then bisection, in log kT to where the samples' central 90 % disc (about their median, radius"
                        " the ceil(0.9 K)-th distance) holds the true final position in 90 % of the training trials"
                        " (the 90th percentile of distance / radius is 1)"),
             "samples": samples,
