@@ -15,7 +15,7 @@ import yaml
 from predictors.formats.trial import FingerGeometry
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
-from predictors.physics.fit import central_region, next_log_kT
+from predictors.physics.fit import central_region, chosen_pass, next_log_kT
 from predictors.se3 import transform_from_rotation_translation
 from pushtrack.cli import main
 from tests.conftest import truncate_trial
@@ -98,6 +98,15 @@ def test_the_kT_search_closes_in_on_a_cliff(start):
         tried.append((x, np.log(q_of_kT(np.exp(x)))))
     nearest_above = min(np.exp(x) for x, y in tried if y < 0)
     assert nearest_above < 1.15 * 0.007
+
+
+def test_the_kT_pass_kept_is_the_one_whose_coverage_is_nearest_ninety_percent():
+    # the box's passes at 60 evaluations: q = 1.30 covered 75 % of the training trials, q = 0.75 all of them
+    tried = [(np.log(0.01), np.log(0.748), 1.0), (np.log(0.0014), np.log(51.4), 0.1),
+             (np.log(0.0028), np.log(1.302), 0.75), (np.log(0.0033), np.log(0.95), 0.95),
+             (np.log(0.0036), np.log(0.90), 0.85)]
+    assert chosen_pass(tried) == 3  # 0.95 and 0.85 tie on coverage; q 0.95 is nearer 1
+    assert chosen_pass(tried[:3]) == 0
 
 
 @pytest.fixture(scope="module")

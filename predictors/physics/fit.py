@@ -234,8 +234,8 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
 
     q falls as kT grows, steeply and not as a power law (a larger temperature also moves the samples' median
     and lets them drift further each step), so each pass takes a step of :func:`next_log_kT`. Each pass's samples
-    use the same draws (common random numbers), so q changes with kT only. The pass whose q lies nearest 1
-    (in log) is kept, and its training coverage (in steps of one trial) reported.
+    use the same draws (common random numbers), so q changes with kT only. The pass kept is
+    :func:`chosen_pass`'s.
 
     Args:
         config: the first stage's configuration, with the starting kT.
@@ -268,8 +268,15 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
             break
         x = next_log_kT([(x, y) for x, y, _ in tried])
         kT = math.exp(x)
-    x, _, coverage = min(tried, key=lambda t: abs(t[1]))
+    x, _, coverage = tried[chosen_pass(tried)]
     return math.exp(x), coverage
+
+
+def chosen_pass(tried: Sequence[tuple[float, float, float]]) -> int:
+    """The kT pass to keep, from (log kT, log q, training coverage) each: the training coverage nearest 90 %,
+    then q nearest 1. The coverage decides because near the cliff (:func:`next_log_kT`) the ratios split into
+    trials well inside and trials far outside, and q crosses 1 in a jump: a pass with q = 1.3 can cover 75 %."""
+    return min(range(len(tried)), key=lambda k: (round(abs(tried[k][2] - COVERAGE), 9), abs(tried[k][1])))
 
 
 # -- the worker processes -----------------------------------------------------------------------------------
