@@ -281,12 +281,14 @@ def main() -> None:
             from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
 
             shipped = config_path("predictors", "physics.yaml")
+            base = load_physics_config(shipped)  # the coverage's shipped column
             for f, train in zip(files, train_sets):
                 start = earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
-                base, base_raw = load_physics_config(start), read_yaml_mapping(start, what="physics configuration")
+                start_config = load_physics_config(start)
+                base_raw = read_yaml_mapping(start, what="physics configuration")
                 trials = load_fit_trials(train)
                 print(f"bench/zhou: fitting physics on {len(train)} pushes of {f.name}", file=sys.stderr, flush=True)
-                result = fit(trials, base, evaluations=args.fit_evaluations, samples=args.fit_samples,
+                result = fit(trials, start_config, evaluations=args.fit_evaluations, samples=args.fit_samples,
                              kT_trials=args.fit_kt_trials, kT_passes=args.fit_kt_passes, seed=args.seed,
                              jobs=args.fit_jobs)
                 atomic_write_text(root / f"fitted_{f.stem}.yaml", fitted_yaml(
