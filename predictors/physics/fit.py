@@ -367,7 +367,7 @@ class FitResult:
     kT_trials: int = 0
 
 
-def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 100, samples: int = 16,
+def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, samples: int = 16,
         kT_trials: int = 20, kT_passes: int = 3, seed: int | Sequence[int] = 0, jobs: int = 1,
         log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).

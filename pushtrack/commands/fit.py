@@ -22,8 +22,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="where to start and the constants not fitted (default: configs/predictors/physics.yaml); a"
                         " file fitted on the same object is a warm start (with --evaluations 1, kT alone is fitted"
                         " again)")
-    p.add_argument("--evaluations", type=int, default=100, metavar="N",
-                   help="objective evaluations of the first stage at most (default: 100)")
+    p.add_argument("--evaluations", type=int, default=50, metavar="N",
+                   help="objective evaluations of the first stage at most (default: 50: 60 pushes in 7.5 minutes on"
+                        " 2 cores; more fit better, docs/physics.md)")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
