@@ -14,9 +14,10 @@ Two stages:
 2. **The temperature.** kT does not move the most likely trajectory; it sets the spread of ``--samples``.
    It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
    position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
-   final position's distance from the samples' median to the region's radius, and kT found where z's 90th
-   percentile is 1 by secant steps in (log kT, log z), then bisection once a bracket is known, a few passes
-   with the same draws (common random numbers; ``_fit_kT``).
+   final position's distance from the samples' median to the region's radius, and kT searched for where z's
+   90th percentile is 1 by secant steps in (log kT, log z), then bisection once a bracket is known, a few
+   passes with the same draws (common random numbers); the pass kept is the one whose training coverage is
+   nearest 90 % (``_fit_kT``, ``chosen_pass``).
 
 The rollouts of one evaluation run in ``jobs`` worker processes (each rollout is deterministic, so the
 result does not depend on how they are shared out).
@@ -232,10 +233,9 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
     the samples' median over the central region's radius) is 1, so that the region holds the truth in 90 % of
     the training trials.
 
-    q falls as kT grows, steeply and not as a power law (a larger temperature also moves the samples' median
-    and lets them drift further each step), so each pass takes a step of :func:`next_log_kT`. Each pass's samples
-    use the same draws (common random numbers), so q changes with kT only. The pass kept is
-    :func:`chosen_pass`'s.
+    q falls as kT grows, but not as a power law (flat, then a cliff: :func:`next_log_kT`, which takes each
+    step). Each pass's samples use the same draws (common random numbers), so q changes with kT only. The
+    pass kept is :func:`chosen_pass`'s.
 
     Args:
         config: the first stage's configuration, with the starting kT.
@@ -477,9 +477,10 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         "evaluations": result.evaluations,
         "method": "Nelder-Mead (scipy) on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base",
         "kT": {
-            "method": ("secant steps, then bisection, in log kT to where the samples' central 90 % disc (about their median, radius"
-                       " the ceil(0.9 K)-th distance) holds the true final position in 90 % of the training trials"
-                       " (the 90th percentile of distance / radius is 1)"),
+            "method": ("secant steps, then bisection, in log kT to where the samples' central 90 % disc (about"
+                       " their median, radius the ceil(0.9 K)-th distance) holds the true final position in 90 % of"
+                       " the training trials (the 90th percentile of distance / radius is 1); the pass whose"
+                       " training coverage is nearest 90 % kept"),
             "samples": samples,
             "trials": result.kT_trials,
             "seed": seed,
