@@ -140,10 +140,14 @@ class PerFile:
 def earlier_fit(directory: Path, log: Path, train: list[Path]) -> Path:
     """An earlier ``--fit``'s file for one log (``--fitted``, ``--fit-from``), checked to have been fitted on
     the same pushes, every fifth; exits with a message otherwise."""
+    from predictors.errors import BadInput
     from predictors.io import read_yaml_mapping
 
     path = directory / f"fitted_{log.stem}.yaml"
-    sets_fitted = read_yaml_mapping(path, what="fitted physics").get("fitted", {}).get("sets", [])
+    try:
+        sets_fitted = read_yaml_mapping(path, what="fitted physics").get("fitted", {}).get("sets", [])
+    except BadInput as e:  # a missing or malformed file: one line
+        sys.exit(f"bench/zhou.py: {e}")
     if [Path(q).name for q in sets_fitted] != [q.name for q in train]:
         sys.exit(f"bench/zhou.py: {path} was not fitted on every fifth push of {log.name}")
     return path
@@ -257,6 +261,10 @@ def main() -> None:
     unknown = [c for c in names if c not in COLUMNS]
     if unknown:
         sys.exit(f"bench/zhou.py: unknown column(s) {', '.join(unknown)}; known: {', '.join(COLUMNS)}")
+    if args.fit_from and not args.fit:
+        sys.exit("bench/zhou.py: --fit-from DIR starts --fit's fits; give --fit too (--fitted DIR reuses fits as they are)")
+    if args.fit_from and args.out and Path(args.fit_from).resolve() == Path(args.out).resolve():
+        sys.exit("bench/zhou.py: --out would overwrite the fits --fit-from starts from; give another directory")
     with tempfile.TemporaryDirectory(prefix="pushtrack-zhou-") as tmp:
         root = Path(args.out) if args.out else Path(tmp)
         columns = {name: COLUMNS[name] for name in names}
@@ -282,8 +290,10 @@ def main() -> None:
 
             shipped = config_path("predictors", "physics.yaml")
             base = load_physics_config(shipped)  # the coverage's shipped column
-            for f, train in zip(files, train_sets):
-                start = earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
+            # every file's start checked before the first fit (a fit of seven files takes an hour or more)
+            starts = [earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
+                      for f, train in zip(files, train_sets)]
+            for f, train, start in zip(files, train_sets, starts):
                 start_config = load_physics_config(start)
                 base_raw = read_yaml_mapping(start, what="physics configuration")
                 trials = load_fit_trials(train)
