@@ -227,8 +227,8 @@ def next_log_kT(tried: Sequence[tuple[float, float]]) -> float:
 
 
 def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samples: int, passes: int,
-            entropy: tuple[int, ...], pool: "Rollouts", say: Callable[[str], None],
-            record: list[tuple[float, float]]) -> tuple[float, float]:
+            entropy: tuple[int, ...], pool: "Rollouts",
+            say: Callable[[str], None]) -> tuple[float, float, list[tuple[float, float]]]:
     """The second stage: the kT at which the 90th percentile q of z (the true final position's distance from
     the samples' median over the central region's radius) is 1, so that the region holds the truth in 90 % of
     the training trials.
@@ -245,13 +245,13 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
         entropy: the seed's words (trial i's draws: ``default_rng([*entropy, i])``).
         pool: the rollouts' workers.
         say: progress.
-        record: receives (kT, training coverage) of each pass.
 
     Returns:
-        The chosen kT and its training coverage.
+        The chosen kT, its training coverage, and (kT, training coverage) of every pass.
     """
     kT = config.kT
     tried: list[tuple[float, float, float]] = []  # (log kT, log q, coverage)
+    history: list[tuple[float, float]] = []  # (kT, coverage), as tried
     for k in range(passes):
         finals = pool.map(_samples_task, [(i, config.replace(kT=kT), samples, (*entropy, i)) for i in chosen])
         regions = [central_region(f) for f in finals]
@@ -259,8 +259,8 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
         z = np.array([np.linalg.norm(t - c) for t, (c, _) in zip(truth, regions)]) / r
         coverage = float(np.mean(z <= 1.0))
         q = max(float(np.quantile(z, COVERAGE)), 1e-6)
-        record.append((kT, coverage))
         tried.append((math.log(kT), math.log(q), coverage))
+        history.append((kT, coverage))
         say(f"fit: kT pass {k + 1}/{passes}: kT {kT:.4g}, training coverage {coverage:.2f} of {len(chosen)}"
             f" trials, 90th percentile of distance / radius {q:.3f}, median region radius"
             f" {np.median(r) * 1000:.1f} mm")
@@ -269,7 +269,7 @@ def _fit_kT(config: PhysicsConfig, chosen: list[int], truth: np.ndarray, *, samp
         x = next_log_kT([(x, y) for x, y, _ in tried])
         kT = math.exp(x)
     x, _, coverage = tried[chosen_pass(tried)]
-    return math.exp(x), coverage
+    return math.exp(x), coverage, history
 
 
 def chosen_pass(tried: Sequence[tuple[float, float, float]]) -> int:
@@ -431,8 +431,8 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
                                                               .round().astype(int))]
         if samples > 0 and kT_passes > 0:
             truth = np.array([trials[i].T_world_object_known[-1, :2, 3] for i in chosen])
-            kT, coverage = _fit_kT(config, chosen, truth, samples=samples, passes=kT_passes, entropy=entropy,
-                                   pool=pool, say=say, record=passes)
+            kT, coverage, passes = _fit_kT(config, chosen, truth, samples=samples, passes=kT_passes,
+                                           entropy=entropy, pool=pool, say=say)
             config = config.replace(kT=kT)
     per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, best["errors"])]
     return FitResult(config=config, values=best["values"], start_value=history[0], value=best["value"],
