@@ -71,7 +71,7 @@ def main() -> None:
     parser.add_argument("--evaluations", type=int, default=60, help="pushtrack fit --evaluations")
     parser.add_argument("--fit-samples", type=int, default=16, help="pushtrack fit --samples")
     parser.add_argument("--kt-trials", type=int, default=20)
-    parser.add_argument("--kt-passes", type=int, default=5)
+    parser.add_argument("--kt-passes", type=int, default=8)
     parser.add_argument("--coverage", nargs="*", default=["box"], help="objects whose coverage is measured")
     parser.add_argument("--samples", type=int, default=16, help="trajectories per trial for the coverage")
     parser.add_argument("--worlds", nargs="+", default=["real", "virtual"], help="the fits' training worlds")

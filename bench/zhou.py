@@ -233,7 +233,7 @@ def main() -> None:
     parser.add_argument("--fit-evaluations", type=int, default=100, metavar="N", help="pushtrack fit --evaluations")
     parser.add_argument("--fit-samples", type=int, default=16, metavar="K", help="pushtrack fit --samples")
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
-    parser.add_argument("--fit-kt-passes", type=int, default=5, metavar="N", help="pushtrack fit --kt-passes")
+    parser.add_argument("--fit-kt-passes", type=int, default=8, metavar="N", help="pushtrack fit --kt-passes")
     parser.add_argument("--fit-jobs", type=int, default=1, metavar="N", help="pushtrack fit --jobs (default: 1)")
     parser.add_argument("--coverage-every", type=int, default=1, metavar="M",
                         help="--coverage on every M-th scored push only (default: 1, all)")

@@ -29,7 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
                    help="moved trials used for kT at most (default: 20)")
-    p.add_argument("--kt-passes", type=int, default=5, metavar="N", help="passes of the kT fit (default: 5)")
+    p.add_argument("--kt-passes", type=int, default=8, metavar="N", help="passes of the kT fit (default: 8)")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="worker processes for the rollouts (default: one per core); 1 runs here")
     p.add_argument("--seed", type=int, default=0, help="random seed of the kT fit's draws (default: 0)")
