@@ -15,7 +15,7 @@ import yaml
 from predictors.formats.trial import FingerGeometry
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
-from predictors.physics.fit import central_region, chosen_pass, next_log_kT
+from predictors.physics.fit import balanced_mean, central_region, chosen_pass, load_fit_trials, next_log_kT
 from predictors.se3 import transform_from_rotation_translation
 from pushtrack.cli import main
 from tests.conftest import truncate_trial
@@ -117,6 +117,28 @@ def short_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for src in sorted(SAMPLE.iterdir()):
         truncate_trial(src, out / src.name, 40)
     return out
+
+
+def test_the_objective_weighs_toppled_and_sliding_trials_alike():
+    errors = [0.2, 0.2, 0.2, 0.2, 3.0]
+    assert balanced_mean(errors, [True, True, True, True, False]) == pytest.approx((0.2 + 3.0) / 2)
+    assert balanced_mean(errors, [False] * 5) == pytest.approx(np.mean(errors))  # one kind: the plain mean
+
+
+def test_a_trial_toppled_when_its_object_tilts_not_when_it_turns(short_set: Path, tmp_path: Path):
+    def with_last_pose(name: str, quaternion_xyzw: tuple[float, float, float, float]) -> Path:
+        trial = truncate_trial(short_set / "trial_0000", tmp_path / name, 40)
+        lines = (trial / "object.txt").read_text().splitlines()
+        last = lines[-1].split()
+        lines[-1] = " ".join(last[:4] + [f"{v:.9f}" for v in quaternion_xyzw])
+        (trial / "object.txt").write_text("\n".join(lines) + "\n")
+        return trial
+
+    half = np.sqrt(0.5)
+    tipped = with_last_pose("tipped", (half, 0.0, 0.0, half))  # 90 deg about x
+    turned = with_last_pose("turned", (0.0, 0.0, half, half))  # 90 deg about the vertical
+    trials = load_fit_trials([short_set / "trial_0000", tipped, turned])
+    assert [t.toppled for t in trials] == [False, True, False]
 
 
 def test_fit_writes_a_physics_configuration_that_predict_reads(short_set: Path, tmp_path: Path, capsys):

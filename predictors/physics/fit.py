@@ -8,7 +8,8 @@ Two stages:
    :func:`predictors.physics.energy.support_weights`) minimise the open-loop error of the deterministic most
    likely rollout (eq. 12 at every step, from the initial pose and the finger motion alone), averaged over
    the training trials that moved: E_av (eq. 23) when the trial knows the object's pose at every step,
-   E_f (eq. 24) when it knows the first and the last only. Nelder-Mead (scipy) in coordinates scaled to
+   E_f (eq. 24) when it knows the first and the last only; the trials that toppled and those that did not
+   weigh alike (:func:`balanced_mean`). Nelder-Mead (scipy) in coordinates scaled to
    [0, 1] (log-scaled for the constants), from the starting configuration, within a budget of evaluations.
    Nothing is drawn: the objective is a deterministic function of the constants.
 2. **The temperature.** kT does not move the most likely trajectory; it sets the spread of ``--samples``.
@@ -46,6 +47,7 @@ from predictors.physics.particles import object_particles
 from predictors.rollout import rollout_most_likely, rollout_samples
 
 COVERAGE = 0.9  # the central region's probability
+TOPPLE_TILT = math.radians(45.0)  # a trial whose object tilts this far from its start has toppled
 COM_BOUND = 0.6  # the centre of mass is searched within this share of the mesh's half extents about its centroid
 
 
@@ -108,6 +110,9 @@ class FitTrial:
         T_world_object_known: array, shape (K, 4, 4), the poses there.
         complete: whether every step is known (E_av) or not (E_f from the endpoints).
         moved: whether the object moved ``MIN_RANGE`` by any known step.
+        toppled: whether it fell over: the world's vertical, seen from the object, turned more than
+            ``TOPPLE_TILT`` from where it started at some known step (the outcome group of
+            :func:`balanced_mean`).
     """
 
     path: Path
@@ -117,6 +122,7 @@ class FitTrial:
     complete: bool
     moved: bool
     p_object_metric: np.ndarray = field(repr=False)
+    toppled: bool = False
 
 
 def object_name(trial: Trial) -> str:
@@ -151,8 +157,10 @@ def load_fit_trials(paths: Sequence[Path], *, require_motion: bool = True) -> li
         p = points[name]
         _, R = errors_and_ranges(T, T, p)  # the range of each known pose from the first
         complete = len(steps) == trial.steps + 1
+        up = T[:, 2, :3] @ T[0, 2, :3]  # the world's up in the object frame, against its start: no yaw in it
         out.append(FitTrial(path=trial.path, trial=trial, steps=np.asarray(steps), T_world_object_known=T,
-                            complete=complete, moved=bool((R[1:] >= MIN_RANGE).any()), p_object_metric=p))
+                            complete=complete, moved=bool((R[1:] >= MIN_RANGE).any()), p_object_metric=p,
+                            toppled=bool((up < math.cos(TOPPLE_TILT)).any())))
     if not out:
         raise BadInput("SET", "no trials given")
     if require_motion and not any(t.moved for t in out):
@@ -160,6 +168,22 @@ def load_fit_trials(paths: Sequence[Path], *, require_motion: bool = True) -> li
         raise BadInput(where, f"none of its {len(out)} trials moves the object {MIN_RANGE * 1000:.0f} mm:"
                               " nothing to fit")
     return out
+
+
+def balanced_mean(errors: Sequence[float], toppled: Sequence[bool]) -> float:
+    """The first stage's objective: the mean of the errors of the trials that toppled and the mean of those
+    that did not, averaged (the plain mean when every trial is of one kind).
+
+    A push either slides a tall object or topples it, and a rollout on the wrong branch errs an order of
+    magnitude more than one on the right branch (a wrongly toppled tallbox ends far from where a slide
+    leaves it). With the plain mean over 16 trials that topple and 4 that slide, the fit bought its gain on
+    the majority with constants that topple the sliders (docs/physics.md, "Why the tallbox's fit generalises
+    badly"); weighing the two outcomes alike asks for constants that get both right. The outcome is the
+    data's (:attr:`FitTrial.toppled`), not the rollout's.
+    """
+    e = np.asarray(errors, dtype=float)
+    kinds = np.asarray(toppled, dtype=bool)
+    return float(np.mean([e[kinds == k].mean() for k in (False, True) if (kinds == k).any()]))
 
 
 def trial_error(config: PhysicsConfig, ft: FitTrial, p_object_particles: np.ndarray) -> tuple[float, np.ndarray]:
@@ -368,7 +392,7 @@ class FitResult:
 
 
 def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, samples: int = 16,
-        kT_trials: int = 20, kT_passes: int = 3, seed: int | Sequence[int] = 0, jobs: int = 1,
+        kT_trials: int = 20, kT_passes: int = 8, seed: int | Sequence[int] = 0, jobs: int = 1,
         log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).
 
@@ -405,7 +429,7 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
             values = {p.name: p.from_unit(x) for p, x in zip(params, u)}
             config = config_with(base, values)
             errors = [e for e, _ in pool.map(_error_task, [(i, config) for i in moved])]
-            value = float(np.mean(errors))
+            value = balanced_mean(errors, [trials[i].toppled for i in moved])
             history.append(value)
             if value < best["value"]:
                 best.update(value=value, values=values, errors=errors)
@@ -462,7 +486,8 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
                support_rim=cfg.support_rim)
     n_complete = sum(t.complete for t in trials)
     objective = ("mean over the moved trials of the most likely open-loop rollout's E_av (eq. 23) where every"
-                 " pose is known, E_f (eq. 24) where only the first and last are")
+                 " pose is known, E_f (eq. 24) where only the first and last are; the trials that toppled (tilted 45 deg"
+                 " from the start) and those that did not weighed alike, each kind's mean averaged")
     out["fitted"] = {
         "format": FORMAT,
         "object": object_name,
@@ -470,6 +495,7 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         "trials": len(trials),
         "trials_moved": sum(t.moved for t in trials),
         "trials_every_pose": n_complete,
+        "trials_toppled": sum(t.toppled for t in trials if t.moved),
         "base": base_source,
         "objective": objective,
         "start_value": result.start_value,
