@@ -179,7 +179,9 @@ def balanced_mean(errors: Sequence[float], toppled: Sequence[bool]) -> float:
     leaves it). With the plain mean over 16 trials that topple and 4 that slide, the fit bought its gain on
     the majority with constants that topple the sliders (docs/physics.md, "Why the tallbox's fit generalises
     badly"); weighing the two outcomes alike asks for constants that get both right. The outcome is the
-    data's (:attr:`FitTrial.toppled`), not the rollout's.
+    data's (:attr:`FitTrial.toppled`), not the rollout's. The price: a kind with few trials weighs as much as
+    the other, so a single toppled push among many pulls the fit as hard as all the rest (``pushtrack fit``
+    says when the kinds are mixed).
     """
     e = np.asarray(errors, dtype=float)
     kinds = np.asarray(toppled, dtype=bool)
@@ -413,6 +415,9 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
     """
     say = log or (lambda line: print(line, file=sys.stderr, flush=True))
     moved = [i for i, t in enumerate(trials) if t.moved]
+    toppled = sum(trials[i].toppled for i in moved)
+    if 0 < toppled < len(moved):
+        say(f"fit: {toppled} of the {len(moved)} moved trials toppled; the two kinds weigh alike in the objective")
     mesh = trials[0].trial.mesh
     params = parameters(mesh.bounding_box.extents)
     start = start_values(base)

@@ -513,7 +513,7 @@ def bar_chart(path: Path, groups: dict[str, dict[str, dict]], order: tuple[str, 
             ax.set_title(f"{name}: {metric}", fontsize=9)
             ax.set_xlim(0, max([v + e for v, e in zip(values, errs)] + [1.0]) * 1.18)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.4 / fig.get_figheight()))  # room for the title above the first row
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
