@@ -491,8 +491,8 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
                support_rim=cfg.support_rim)
     n_complete = sum(t.complete for t in trials)
     objective = ("mean over the moved trials of the most likely open-loop rollout's E_av (eq. 23) where every"
-                 " pose is known, E_f (eq. 24) where only the first and last are; the trials that toppled (tilted 45 deg"
-                 " from the start) and those that did not weighed alike, each kind's mean averaged")
+                 " pose is known, E_f (eq. 24) where only the first and last are; the trials that toppled"
+                 " (tilted 45 deg from the start) and those that did not weighed alike, each kind's mean averaged")
     out["fitted"] = {
         "format": FORMAT,
         "object": object_name,
