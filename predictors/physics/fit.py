@@ -415,9 +415,10 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
     """
     say = log or (lambda line: print(line, file=sys.stderr, flush=True))
     moved = [i for i, t in enumerate(trials) if t.moved]
-    toppled = sum(trials[i].toppled for i in moved)
-    if 0 < toppled < len(moved):
-        say(f"fit: {toppled} of the {len(moved)} moved trials toppled; the two kinds weigh alike in the objective")
+    toppled = [trials[i].toppled for i in moved]
+    if 0 < sum(toppled) < len(moved):
+        say(f"fit: {sum(toppled)} of the {len(moved)} moved trials toppled; the two kinds weigh alike in the"
+            " objective")
     mesh = trials[0].trial.mesh
     params = parameters(mesh.bounding_box.extents)
     start = start_values(base)
@@ -434,7 +435,7 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
             values = {p.name: p.from_unit(x) for p, x in zip(params, u)}
             config = config_with(base, values)
             errors = [e for e, _ in pool.map(_error_task, [(i, config) for i in moved])]
-            value = balanced_mean(errors, [trials[i].toppled for i in moved])
+            value = balanced_mean(errors, toppled)
             history.append(value)
             if value < best["value"]:
                 best.update(value=value, values=values, errors=errors)

@@ -23,8 +23,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         " file fitted on the same object is a warm start (with --evaluations 1, kT alone is fitted"
                         " again)")
     p.add_argument("--evaluations", type=int, default=50, metavar="N",
-                   help="objective evaluations of the first stage at most (default: 50: 60 pushes in 7.5 minutes on"
-                        " 2 cores; more fit better, docs/physics.md)")
+                   help="objective evaluations of the first stage at most (default: 50: 60 pushes in about 6 minutes"
+                        " on 2 cores; more fit better, docs/physics.md)")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
