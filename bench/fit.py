@@ -4,7 +4,7 @@ constants and the engine; the fitted centre of mass against configs/worlds/real.
 reads); the samples' 90 % coverage of the true final position with the fitted and the shipped kT.
 
 Usage:  python bench/fit.py --out DIR [--objects box cylinder polyflap tallbox] [--worlds real virtual]
-                         [--coverage box] [--samples 16] [--jobs 2] [--evaluations 60] ...
+                         [--coverage box] [--samples 16] [--jobs 2] [--evaluations 60] [--method compass] ...
 
 Records DIR/train_{real,virtual}_OBJECT (seed 500, 20 trials) and DIR/eval_real_OBJECT (seed 100, 30
 trials) with `pushtrack record --no-video` unless there, fits DIR/fitted_WORLD_OBJECT.yaml with `pushtrack
@@ -72,6 +72,8 @@ def main() -> None:
     parser.add_argument("--fit-samples", type=int, default=16, help="pushtrack fit --samples")
     parser.add_argument("--kt-trials", type=int, default=20)
     parser.add_argument("--kt-passes", type=int, default=8)
+    parser.add_argument("--method", choices=("nelder-mead", "compass"), default="nelder-mead",
+                        help="pushtrack fit --method")
     parser.add_argument("--coverage", nargs="*", default=["box"], help="objects whose coverage is measured")
     parser.add_argument("--samples", type=int, default=16, help="trajectories per trial for the coverage")
     parser.add_argument("--worlds", nargs="+", default=["real", "virtual"], help="the fits' training worlds")
@@ -92,7 +94,8 @@ def main() -> None:
             if not fitted.exists():
                 run(["fit", str(out / f"train_{world}_{obj}"), "--out", str(fitted), "--evaluations",
                      str(args.evaluations), "--samples", str(args.fit_samples), "--kt-trials", str(args.kt_trials),
-                     "--kt-passes", str(args.kt_passes), "--jobs", str(args.jobs), "--seed", "0"])
+                     "--kt-passes", str(args.kt_passes), "--method", args.method, "--jobs", str(args.jobs),
+                     "--seed", "0"])
         trials = out / f"eval_real_{obj}"
         rows[obj] = {"shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None, args.jobs)}
         for world in args.worlds:

@@ -230,7 +230,13 @@ def main() -> None:
                         help="with --fit: start each file's fit from the fitted_<log name>.yaml an earlier --fit wrote"
                              " into DIR (on the same pushes) instead of the shipped constants; with"
                              " --fit-evaluations 1 only kT is fitted again")
+    parser.add_argument("--fit-variant", default=None, metavar='"KEY=VALUE ..."',
+                        help="with --fit: these top-level keys changed in each file's start (the shipped constants"
+                             " or --fit-from's), e.g. the particle sample's resolution for thin plates:"
+                             ' "n_particles=1024 surface_fraction=0.8 finger_margin=0.0007" (docs/physics.md)')
     parser.add_argument("--fit-evaluations", type=int, default=100, metavar="N", help="pushtrack fit --evaluations")
+    parser.add_argument("--fit-method", choices=("nelder-mead", "compass"), default="nelder-mead",
+                        help="pushtrack fit --method")
     parser.add_argument("--fit-samples", type=int, default=16, metavar="K", help="pushtrack fit --samples")
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
     parser.add_argument("--fit-kt-passes", type=int, default=8, metavar="N", help="pushtrack fit --kt-passes")
@@ -261,6 +267,8 @@ def main() -> None:
     unknown = [c for c in names if c not in COLUMNS]
     if unknown:
         sys.exit(f"bench/zhou.py: unknown column(s) {', '.join(unknown)}; known: {', '.join(COLUMNS)}")
+    if args.fit_variant and not args.fit:
+        sys.exit("bench/zhou.py: --fit-variant changes --fit's starts; give --fit too")
     if args.fit_from and not args.fit:
         sys.exit("bench/zhou.py: --fit-from DIR starts --fit's fits; give --fit too (--fitted DIR reuses fits as they are)")
     if args.fit_from and args.out and Path(args.fit_from).resolve() == Path(args.out).resolve():
@@ -284,6 +292,7 @@ def main() -> None:
         from predictors.io import config_path
 
         if args.fit:
+            from predictors.errors import BadInput
             from predictors.io import atomic_write_text, read_yaml_mapping
             from predictors.physics import load_physics_config
             from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
@@ -293,17 +302,36 @@ def main() -> None:
             # every file's start checked before the first fit (a fit of seven files takes an hour or more)
             starts = [earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
                       for f, train in zip(files, train_sets)]
-            for f, train, start in zip(files, train_sets, starts):
+            if args.fit_variant:  # each start with the keys changed, checked before the first fit too
+                import yaml
+
+                changes = {key: yaml.safe_load(value) for key, value in _pairs(args.fit_variant, "--fit-variant")}
+                varied = []
+                for f, start in zip(files, starts):
+                    raw = dict(read_yaml_mapping(start, what="physics configuration"))
+                    raw.update(changes)
+                    path = Path(tmp) / f"start_{f.stem}.yaml"
+                    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+                    try:
+                        load_physics_config(path)
+                    except BadInput as e:
+                        sys.exit(f"bench/zhou.py: --fit-variant {args.fit_variant!r}: {e}")
+                    varied.append(path)
+                sources = [f"{start} with {args.fit_variant}" for start in starts]
+                starts = varied
+            else:
+                sources = [str(start) for start in starts]
+            for f, train, start, source in zip(files, train_sets, starts, sources):
                 start_config = load_physics_config(start)
                 base_raw = read_yaml_mapping(start, what="physics configuration")
                 trials = load_fit_trials(train)
                 print(f"bench/zhou: fitting physics on {len(train)} pushes of {f.name}", file=sys.stderr, flush=True)
                 result = fit(trials, start_config, evaluations=args.fit_evaluations, samples=args.fit_samples,
                              kT_trials=args.fit_kt_trials, kT_passes=args.fit_kt_passes, seed=args.seed,
-                             jobs=args.fit_jobs)
+                             jobs=args.fit_jobs, method=args.fit_method)
                 atomic_write_text(root / f"fitted_{f.stem}.yaml", fitted_yaml(
                     base_raw, result, object_name=object_name(trials[0].trial), sets=[str(p) for p in train],
-                    trials=trials, seed=args.seed, samples=args.fit_samples, base_source=str(start)))
+                    trials=trials, seed=args.seed, samples=args.fit_samples, base_source=source))
                 fitted[f.name] = result.config
         elif args.fitted:  # an earlier --fit's files, each checked to have been fitted on this split
             from predictors.physics import load_physics_config

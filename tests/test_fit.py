@@ -15,7 +15,8 @@ import yaml
 from predictors.formats.trial import FingerGeometry
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
-from predictors.physics.fit import balanced_mean, central_region, chosen_pass, load_fit_trials, next_log_kT
+from predictors.physics.fit import (balanced_mean, central_region, chosen_pass, compass_search, load_fit_trials,
+                                    next_log_kT)
 from predictors.se3 import transform_from_rotation_translation
 from pushtrack.cli import main
 from tests.conftest import truncate_trial
@@ -109,6 +110,25 @@ def test_the_kT_pass_kept_is_the_one_whose_coverage_is_nearest_ninety_percent():
     assert chosen_pass(tried[:3]) == 0
 
 
+def test_the_compass_search_steps_each_constant_both_ways_within_its_budget():
+    rng = np.random.default_rng(7)
+    target = np.array([0.0, 0.83, rng.uniform(0.2, 0.8)])  # the first at its bound, below the start
+    scale = np.array([1.0, 3.0, 0.5])
+    points: list[np.ndarray] = []
+
+    def objective(u: np.ndarray) -> float:
+        points.append(u.copy())
+        return float(np.sum(scale * np.abs(u - target)))  # not smooth at the minimum, like the rollouts' error
+
+    u, value = compass_search(objective, np.full(3, 0.5), max_evaluations=60)
+    assert len(points) <= 60 and all(((0.0 <= q) & (q <= 1.0)).all() for q in points)
+    np.testing.assert_allclose(u, target, atol=1.0 / 64.0)
+    assert value == pytest.approx(min(float(np.sum(scale * np.abs(q - target))) for q in points))
+    points.clear()
+    compass_search(objective, np.full(3, 0.5), max_evaluations=3)
+    assert len(points) == 3
+
+
 @pytest.fixture(scope="module")
 def short_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The three committed box trials cut to 40 steps (each is pushed 3-27 mm by then)."""
@@ -192,6 +212,15 @@ def test_fit_writes_a_physics_configuration_that_predict_reads(short_set: Path, 
                  str(tmp_path / "old.yaml"), "--out", str(prediction)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "another format" in err
+
+
+def test_fit_by_compass_search_records_its_method(short_set: Path, tmp_path: Path):
+    out = tmp_path / "compass.yaml"
+    assert main(["fit", str(short_set), "--out", str(out), "--method", "compass", "--evaluations", "5", "--samples",
+                 "0", "--jobs", "1"]) == 0
+    fitted = yaml.safe_load(out.read_text())["fitted"]
+    assert fitted["method"].startswith("compass search") and fitted["evaluations"] == 5
+    assert fitted["value"] <= fitted["start_value"]
 
 
 def test_fit_refuses_mixed_objects_and_sets_that_never_move(short_set: Path, tmp_path: Path, capsys):

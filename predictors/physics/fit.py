@@ -9,9 +9,9 @@ Two stages:
    likely rollout (eq. 12 at every step, from the initial pose and the finger motion alone), averaged over
    the training trials that moved: E_av (eq. 23) when the trial knows the object's pose at every step,
    E_f (eq. 24) when it knows the first and the last only; the trials that toppled and those that did not
-   weigh alike (:func:`balanced_mean`). Nelder-Mead (scipy) in coordinates scaled to
-   [0, 1] (log-scaled for the constants), from the starting configuration, within a budget of evaluations.
-   Nothing is drawn: the objective is a deterministic function of the constants.
+   weigh alike (:func:`balanced_mean`). Nelder-Mead (scipy) or a compass search (:func:`compass_search`) in
+   coordinates scaled to [0, 1] (log-scaled for the constants), from the starting configuration, within a
+   budget of evaluations. Nothing is drawn: the objective is a deterministic function of the constants.
 2. **The temperature.** kT does not move the most likely trajectory; it sets the spread of ``--samples``.
    It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
    position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
@@ -49,6 +49,9 @@ from predictors.rollout import rollout_most_likely, rollout_samples
 COVERAGE = 0.9  # the central region's probability
 TOPPLE_TILT = math.radians(45.0)  # a trial whose object tilts this far from its start has toppled
 COM_BOUND = 0.6  # the centre of mass is searched within this share of the mesh's half extents about its centroid
+METHODS = ("nelder-mead", "compass")  # the first stage's search (fit's ``method``)
+COMPASS_STEP = 0.25  # the compass search's first step, in the [0, 1]-scaled coordinates ...
+COMPASS_MIN_STEP = 1.0 / 64.0  # ... halved after a sweep that moves nowhere, down to this
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,48 @@ def start_values(base: PhysicsConfig) -> dict[str, float]:
     com = base.com_offset if base.com_offset is not None else (0.0, 0.0, 0.0)
     return {"C_f": base.C_f, "C_ff": base.C_ff, "C_a": base.C_a, "com_x": com[0], "com_y": com[1],
             "com_z": com[2], "support_rim": base.support_rim}
+
+
+def compass_search(objective: Callable[[np.ndarray], float], u0: np.ndarray, *, max_evaluations: int,
+                   step: float = COMPASS_STEP, min_step: float = COMPASS_MIN_STEP) -> tuple[np.ndarray, float]:
+    """Minimise ``objective`` over the unit cube by a compass search (Kolda, Lewis and Torczon, "Optimization by
+    direct search", SIAM Review 45, 2003, section 3.3), from ``u0``.
+
+    One coordinate at a time, a step forward or back (the way that last succeeded on it first); a step that
+    lowers the objective is taken at once. A sweep over every coordinate that takes no step halves the step,
+    down to ``min_step``. Nelder-Mead's first simplex steps each coordinate to one side only and then moves as
+    a whole; this tries both sides of every constant, one or two evaluations each, and so finds a constant
+    that is better far from where it stands (docs/physics.md, the real pushes).
+
+    Args:
+        objective: of an array, shape (n,), in [0, 1].
+        u0: the start, array, shape (n,).
+        max_evaluations: the budget, the start's evaluation included.
+        step, min_step: the first and the smallest step.
+
+    Returns:
+        The best point, array, shape (n,), and its value.
+    """
+    u = np.clip(np.asarray(u0, dtype=float), 0.0, 1.0)
+    value = objective(u)
+    evaluations = 1
+    forward = np.ones(len(u))
+    while evaluations < max_evaluations and step >= min_step:
+        moved = False
+        for j in range(len(u)):
+            for sign in (forward[j], -forward[j]):
+                v = u.copy()
+                v[j] = min(max(u[j] + sign * step, 0.0), 1.0)
+                if v[j] == u[j] or evaluations >= max_evaluations:
+                    continue
+                trial = objective(v)
+                evaluations += 1
+                if trial < value:
+                    u, value, forward[j], moved = v, trial, sign, True
+                    break
+        if not moved:
+            step /= 2.0
+    return u, value
 
 
 # -- the training trials -------------------------------------------------------------------------------------
@@ -380,6 +425,8 @@ class FitResult:
         kT_passes: (kT, training coverage) of each pass of the second stage.
         coverage: the training coverage at the chosen kT.
         per_trial: each moved trial's error at the end (its path, the error).
+        kT_trials: how many moved trials the second stage used (0: kT was not fitted).
+        method: the first stage's search.
     """
 
     config: PhysicsConfig
@@ -391,11 +438,12 @@ class FitResult:
     coverage: float | None
     per_trial: list[tuple[str, float]]
     kT_trials: int = 0
+    method: str = "nelder-mead"
 
 
 def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, samples: int = 16,
         kT_trials: int = 20, kT_passes: int = 8, seed: int | Sequence[int] = 0, jobs: int = 1,
-        log: Callable[[str], None] | None = None) -> FitResult:
+        method: str = "nelder-mead", log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).
 
     Args:
@@ -408,12 +456,16 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
         seed: the second stage's draws: trial i's samples draw from ``default_rng([seed, i])``, or
             ``default_rng([*seed, i])`` for a sequence (a sweep's piece: ``experiment fig9``'s fits).
         jobs: worker processes.
+        method: the first stage's search, one of :data:`METHODS`: ``"nelder-mead"`` (scipy) or ``"compass"``
+            (:func:`compass_search`).
         log: receives a line of progress now and then (stderr by default).
 
     Returns:
         The result.
     """
     say = log or (lambda line: print(line, file=sys.stderr, flush=True))
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     moved = [i for i, t in enumerate(trials) if t.moved]
     toppled = [trials[i].toppled for i in moved]
     if 0 < sum(toppled) < len(moved):
@@ -445,7 +497,9 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
             return value
 
         u0 = np.array([p.to_unit(start[p.name]) for p in params])
-        if evaluations > 1:
+        if evaluations > 1 and method == "compass":
+            compass_search(objective, u0, max_evaluations=evaluations)
+        elif evaluations > 1:
             # the first simplex: a step of 0.1 along each coordinate, into the range
             simplex = [u0] + [u0 + np.where(np.arange(len(u0)) == j, 0.1 if u0[j] <= 0.9 else -0.1, 0.0)
                               for j in range(len(u0))]
@@ -467,7 +521,7 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
     per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, best["errors"])]
     return FitResult(config=config, values=best["values"], start_value=history[0], value=best["value"],
                      evaluations=len(history), kT_passes=passes, coverage=coverage, per_trial=per_trial,
-                     kT_trials=len(chosen) if samples > 0 else 0)
+                     kT_trials=len(chosen) if samples > 0 else 0, method=method)
 
 
 def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str, sets: Sequence[str],
@@ -507,7 +561,9 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         "start_value": result.start_value,
         "value": result.value,
         "evaluations": result.evaluations,
-        "method": "Nelder-Mead (scipy) on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base",
+        "method": (("Nelder-Mead (scipy)" if result.method == "nelder-mead" else
+                    f"compass search (first step {COMPASS_STEP:g}, halved to {COMPASS_MIN_STEP:g})")
+                   + " on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base"),
         "kT": {
             "method": ("secant steps, then bisection, in log kT to where the samples' central 90 % disc (about"
                        " their median, radius the ceil(0.9 K)-th distance) holds the true final position in 90 % of"

@@ -25,6 +25,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--evaluations", type=int, default=50, metavar="N",
                    help="objective evaluations of the first stage at most (default: 50: 60 pushes in about 6 minutes"
                         " on 2 cores; more fit better, docs/physics.md)")
+    p.add_argument("--method", choices=("nelder-mead", "compass"), default="nelder-mead",
+                   help="the search of the first stage (default: nelder-mead; compass: a compass search, each"
+                        " constant stepped both ways in turn, docs/physics.md)")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
@@ -68,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(base_path, f"was fitted on {base.fitted_object!r}, but the training pushes are of {name!r}")
     start = time.perf_counter()
     result = fit(trials, base, evaluations=args.evaluations, samples=args.samples, kT_trials=args.kt_trials,
-                 kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)))
+                 kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)),
+                 method=args.method)
     text = fitted_yaml(base_raw, result, object_name=name, sets=args.sets, trials=trials, seed=args.seed,
                        samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml"))
     atomic_write_text(out, text)  # a write error is bad input naming the file
