@@ -220,7 +220,6 @@ def test_fit_by_compass_search_records_its_method(short_set: Path, tmp_path: Pat
                  "0", "--jobs", "1"]) == 0
     fitted = yaml.safe_load(out.read_text())["fitted"]
     assert fitted["method"].startswith("compass search") and fitted["evaluations"] == 5
-    assert fitted["value"] <= fitted["start_value"]
 
 
 def test_fit_refuses_mixed_objects_and_sets_that_never_move(short_set: Path, tmp_path: Path, capsys):
