@@ -94,17 +94,24 @@ def _engine_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Ca
 def _physics_variant(variant: str, config_dir: Path, index: int) -> tuple[str, Callable[[], object]]:
     """A physics column whose configuration is the shipped physics.yaml with ``variant``'s "KEY=VALUE ..."
     (top-level keys; YAML values) in place, e.g. "solver=de particle_placement=random"."""
+    from predictors.io import config_path
+
+    path = _physics_with(config_path("predictors", "physics.yaml"), variant, "--physics-variant",
+                         config_dir / f"physics_variant_{index}.yaml")
+    return f"physics {variant}", functools.partial(registered, "physics", config_path=str(path))
+
+
+def _physics_with(source: Path, variant: str, option: str, path: Path) -> Path:
+    """Write to ``path`` the physics configuration ``source`` with ``variant``'s "KEY=VALUE ..." (top-level
+    keys; YAML values) in place."""
     import yaml
 
-    from predictors.io import config_path, read_yaml_mapping
+    from predictors.io import read_yaml_mapping
 
-    pairs = _pairs(variant, "--physics-variant")
-    shipped = config_path("predictors", "physics.yaml")
-    raw = dict(read_yaml_mapping(shipped, what="physics configuration"))
-    raw.update({key: yaml.safe_load(value) for key, value in pairs})
-    path = config_dir / f"physics_variant_{index}.yaml"
+    raw = dict(read_yaml_mapping(source, what="physics configuration"))
+    raw.update({key: yaml.safe_load(value) for key, value in _pairs(variant, option)})
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
-    return f"physics {variant}", functools.partial(registered, "physics", config_path=str(path))
+    return path
 
 
 def predict_push(columns: dict[str, Callable[[], object]], trial_data, seed: list[int]) -> dict[str, tuple]:
@@ -303,15 +310,9 @@ def main() -> None:
             starts = [earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
                       for f, train in zip(files, train_sets)]
             if args.fit_variant:  # each start with the keys changed, checked before the first fit too
-                import yaml
-
-                changes = {key: yaml.safe_load(value) for key, value in _pairs(args.fit_variant, "--fit-variant")}
                 varied = []
                 for f, start in zip(files, starts):
-                    raw = dict(read_yaml_mapping(start, what="physics configuration"))
-                    raw.update(changes)
-                    path = Path(tmp) / f"start_{f.stem}.yaml"
-                    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+                    path = _physics_with(start, args.fit_variant, "--fit-variant", Path(tmp) / f"start_{f.stem}.yaml")
                     try:
                         load_physics_config(path)
                     except BadInput as e:
