@@ -12,6 +12,7 @@ import pytest
 import trimesh
 import yaml
 
+from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
@@ -40,6 +41,26 @@ def test_the_centre_of_pressure_lies_under_the_centre_of_mass():
     r = np.linalg.norm(p[:80, :2] - p[:80, :2].mean(axis=0), axis=1)
     assert np.corrcoef(r, w[:80])[0, 1] > 0.9
     np.testing.assert_array_equal(support_weights(p + [0, 0, 0.1], com, contact_distance=0.002, rim=0.5), 1.0)
+
+
+def test_the_support_profile_spans_a_central_disc_to_a_rim_ring(tmp_path: Path):
+    """The fitted range of ``support_rim`` (±8) reaches past ±1, where the profile is clipped to a disc in the
+    middle (< −1) or a ring at the rim (> 1): the mean distance of the pressure from the patch's centre, the
+    torque it resists per unit force, falls and rises monotonically through it."""
+    rng = np.random.default_rng(5)
+    p = np.column_stack([rng.uniform(-0.045, 0.045, 4000), rng.uniform(-0.056, 0.056, 4000), np.zeros(4000)])
+    r = np.linalg.norm(p[:, :2] - p[:, :2].mean(axis=0), axis=1)
+    ratio = []
+    for rim in (-8.0, -4.0, -1.0, 0.0, 1.0, 4.0, 8.0):
+        w = support_weights(p, None, contact_distance=0.002, rim=rim)
+        ratio.append((w * r).sum() / w.sum() / r.mean())
+    assert np.all(np.diff(ratio) > 0)
+    assert ratio[0] < 0.65 and ratio[2] > 0.75  # below −1 the pressure gathers where −1 cannot put it
+    assert ratio[-1] > 1.4 and ratio[4] < 1.3
+    bad = tmp_path / "physics.yaml"
+    bad.write_text("support_rim: 9.0\n")
+    with pytest.raises(BadInput, match=r"support_rim must be a number in \[-8, 8\], got 9.0"):
+        load_physics_config(bad)
 
 
 def test_an_offset_centre_of_mass_tips_the_box_towards_itself():

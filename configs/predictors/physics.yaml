@@ -28,7 +28,7 @@ finger_model: particles  # E_r and friction with the finger over the particles (
                          # measured on a dense surface sample (predictors/finger_contact.py; the tracker's choice)
 com_offset: null         # the centre of mass, m from the mesh's volume centroid (object frame): eq. 15 at it, and the
                          # table's support pressure centred under it; null: the particles' centroid, uniform support
-support_rim: 0.0         # the support pressure's radial slope in [-1, 1]: > 0 towards the rim, < 0 the centre
+support_rim: 0.0         # the support pressure's radial slope in [-8, 8]: > 0 towards the rim, < 0 the centre
                          # (predictors/physics/energy.py support_weights; pushtrack fit fits both, docs/physics.md)
 acceleration: rms        # eq. 14 per particle, sqrt(mean |a_i|^2), so spin changes cost too; "sum": the paper's |sum a_i|
 particle_placement: even # deterministic (predictors/physics/particles.py): Lloyd-relaxed Halton points inside, farthest-

@@ -16,6 +16,9 @@ FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file writte
 # the constants pushtrack fit estimates (predictors/physics/fit.py): what a physics file given to the tracker
 # brings to its expert over configs/tracking.yaml's physics: section (tracker.tracking.tracker_physics_config)
 FITTED_KEYS = ("C_f", "C_ff", "C_a", "kT", "com_offset", "support_rim")
+# support_rim's range: at ±8 the profile's torque-to-force ratio (the mean distance of the pressure from the patch's
+# centre) is within 5 % of the family's limits, a disc pressed in the middle and a ring at the rim (docs/physics.md)
+SUPPORT_RIM_RANGE = (-8.0, 8.0)
 
 
 def check_fitted_object(config: "PhysicsConfig", trial: Any) -> None:
@@ -148,8 +151,9 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
             raise BadInput(where, f"com_offset must be null or a list of 3 numbers (metres), got {com_offset!r}")
         com_offset = tuple(float(v) for v in com_offset)
     rim = raw.pop("support_rim", 0.0)
-    if isinstance(rim, bool) or not isinstance(rim, (int, float)) or not -1.0 <= rim <= 1.0:
-        raise BadInput(where, f"support_rim must be a number in [-1, 1], got {rim!r}")
+    lo, hi = SUPPORT_RIM_RANGE
+    if isinstance(rim, bool) or not isinstance(rim, (int, float)) or not lo <= rim <= hi:
+        raise BadInput(where, f"support_rim must be a number in [{lo:g}, {hi:g}], got {rim!r}")
     fitted = raw.pop("fitted", None)
     if fitted is not None:
         if not isinstance(fitted, dict) or fitted.get("format") != FIT_FORMAT:

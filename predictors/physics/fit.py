@@ -41,7 +41,7 @@ import scipy.optimize
 from predictors.errors import BadInput
 from predictors.formats.trial import Trial, load_trial
 from predictors.metrics import errors_and_ranges, metric_points, score_trial, MIN_RANGE
-from predictors.physics.config import FIT_FORMAT as FORMAT, PhysicsConfig
+from predictors.physics.config import FIT_FORMAT as FORMAT, SUPPORT_RIM_RANGE, PhysicsConfig
 from predictors.physics.expert import PhysicsExpert
 from predictors.physics.particles import object_particles
 from predictors.rollout import rollout_most_likely, rollout_samples
@@ -82,7 +82,7 @@ def parameters(mesh_extents: np.ndarray) -> tuple[Parameter, ...]:
     return (Parameter("C_f", 0.4, 40.0, True), Parameter("C_ff", 0.02, 20.0, True),
             Parameter("C_a", 0.05, 20.0, True),
             Parameter("com_x", -half[0], half[0], False), Parameter("com_y", -half[1], half[1], False),
-            Parameter("com_z", -half[2], half[2], False), Parameter("support_rim", -1.0, 1.0, False))
+            Parameter("com_z", -half[2], half[2], False), Parameter("support_rim", *SUPPORT_RIM_RANGE, False))
 
 
 def config_with(base: PhysicsConfig, values: dict[str, float]) -> PhysicsConfig:
