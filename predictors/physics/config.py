@@ -16,8 +16,9 @@ FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file writte
 # the constants pushtrack fit estimates (predictors/physics/fit.py): what a physics file given to the tracker
 # brings to its expert over configs/tracking.yaml's physics: section (tracker.tracking.tracker_physics_config)
 FITTED_KEYS = ("C_f", "C_ff", "C_a", "kT", "com_offset", "support_rim")
-# support_rim's range: at ±8 the profile's torque-to-force ratio (the mean distance of the pressure from the patch's
-# centre) is within 5 % of the family's limits, a disc pressed in the middle and a ring at the rim (docs/physics.md)
+# support_rim's range: at ±8 the pressure's mean distance from the patch's centre (the moment it resists per unit of
+# force) is 0.61 and 1.44 of the uniform pressure's on a rectangle, near the family's limits, 0.57 (a disc pressed in
+# the middle) and 1.46 (a ring at the rim); ±1 reaches 0.78 and 1.24 only (docs/physics.md)
 SUPPORT_RIM_RANGE = (-8.0, 8.0)
 
 
