@@ -44,9 +44,9 @@ def test_the_centre_of_pressure_lies_under_the_centre_of_mass():
 
 
 def test_the_support_profile_spans_a_central_disc_to_a_rim_ring(tmp_path: Path):
-    """The fitted range of ``support_rim`` (±8) reaches past ±1, where the profile is clipped to a disc in the
-    middle (< −1) or a ring at the rim (> 1): the mean distance of the pressure from the patch's centre, the
-    torque it resists per unit force, falls and rises monotonically through it."""
+    """The fitted range of ``support_rim`` (±8) reaches past ±1: below, the pressure gathers into a shrinking disc
+    in the middle, above, into a ring at the rim; the mean distance of the pressure from the patch's centre (the
+    moment it resists per unit of force) rises monotonically through the range."""
     rng = np.random.default_rng(5)
     p = np.column_stack([rng.uniform(-0.045, 0.045, 4000), rng.uniform(-0.056, 0.056, 4000), np.zeros(4000)])
     r = np.linalg.norm(p[:, :2] - p[:, :2].mean(axis=0), axis=1)
