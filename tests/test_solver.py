@@ -16,10 +16,12 @@ from predictors.formats.trial import FingerGeometry
 from predictors.formats.tum import read_tum
 from predictors.geometry import inside_mesh
 from predictors.physics import PhysicsExpert, load_physics_config
+from predictors.io import config_path
 from predictors.physics import kernels
+from predictors.physics.energy import friction_energy
 from predictors.physics.particles import object_particles, place_surface, place_volume
 from predictors.physics.solver import LocalSolver
-from predictors.se3 import transform_from_rotation_translation
+from predictors.se3 import rotation_from_rotvec, transform_from_rotation_translation
 from pushtrack.cli import main
 
 KATANA = FingerGeometry(shape="sphere_rod", tip_radius=0.015, rod_radius=0.0025, rod_length=0.10)
@@ -79,8 +81,50 @@ def test_the_compiled_energy_is_the_numpy_energy(finger, acceleration, tangentia
 
 @pytest.mark.parametrize("finger", [KATANA, PROBE], ids=["sphere_rod", "cylinder"])
 @pytest.mark.parametrize("support", [{}, OFF_CENTRE], ids=["uniform", "off-centre"])
-def test_the_smoothed_energys_gradient_is_its_derivative(finger, support):
-    expert = PhysicsExpert(BOX, finger, n_particles=96, config=load_physics_config().replace(**support))
+@pytest.mark.parametrize("norm", [1.5, 2.0])
+def test_the_compiled_energy_is_the_numpy_energy_with_the_frictions_power_mean(finger, support, norm):
+    config = load_physics_config().replace(friction_norm=norm, **support)
+    expert = PhysicsExpert(BOX, finger, config=config, n_particles=96)
+    T, T_prev, T_f, T_f_next = pushed_step(finger)
+    rng = np.random.default_rng(2)
+    Q = np.concatenate([rng.normal(scale=0.002, size=(40, 3)), rng.normal(scale=0.03, size=(40, 3))], axis=1)
+    E = kernels.energies(Q, *kernel_args(expert, T, T_prev, T_f, T_f_next, friction=True))
+    np.testing.assert_allclose(E, expert.energy(T, T_prev, T_f_next, Q, T_world_finger=T_f), rtol=1e-10, atol=1e-12)
+
+
+def test_the_frictions_power_mean_charges_a_slide_alike_and_a_turn_more():
+    """A straight slide moves every particle alike, so any power mean of the slides is the slide; a turn
+    moves them unequally, and the mean of order 2 (the root mean square) exceeds the plain one."""
+    rng = np.random.default_rng(3)
+    p = np.concatenate([rng.uniform(-0.05, 0.05, size=(200, 2)), np.zeros((200, 1))], axis=1)
+    slid = p + [0.003, -0.001, 0.0]
+    turned = p @ rotation_from_rotvec(np.array([0.0, 0.0, 0.05])).T
+    common = dict(C_f=4.0, contact_distance=0.002)
+    norms = (1.0, 1.5, 2.0, 4.0)
+    for norm in norms:
+        assert np.isclose(friction_energy(slid, p, norm=norm, **common), friction_energy(slid, p, **common))
+    turning = [friction_energy(turned, p, norm=norm, **common) for norm in norms]
+    assert np.all(np.diff(turning) > 0.01 * turning[0]), turning
+    slide = np.linalg.norm((turned - p)[:, :2], axis=1)
+    assert np.isclose(friction_energy(turned, p, norm=2.0, **common), 4.0 * np.sqrt(np.mean(slide ** 2)))
+
+
+def test_config_rejects_a_friction_norm_out_of_range_or_without_tangential_friction(tmp_path):
+    for text, match in (("friction_norm: 0.5\n", "friction_norm must be in"),
+                        ("friction_norm: 2.0\nfriction_tangential: false\n", "needs friction_tangential")):
+        path = tmp_path / "physics.yaml"
+        path.write_text((config_path("predictors", "physics.yaml").read_text()
+                         .replace("friction_norm: 1.0", "#").replace("friction_tangential: true", "#")) + text)
+        with pytest.raises(BadInput, match=match):
+            load_physics_config(path)
+
+
+@pytest.mark.parametrize("finger", [KATANA, PROBE], ids=["sphere_rod", "cylinder"])
+@pytest.mark.parametrize("support", [{}, OFF_CENTRE], ids=["uniform", "off-centre"])
+@pytest.mark.parametrize("norm", [1.0, 2.0])
+def test_the_smoothed_energys_gradient_is_its_derivative(finger, support, norm):
+    config = load_physics_config().replace(friction_norm=norm, **support)
+    expert = PhysicsExpert(BOX, finger, n_particles=96, config=config)
     args = kernel_args(expert, *pushed_step(finger))
     rng = np.random.default_rng(1)
     grad, H = np.empty(6), np.empty((6, 6))

@@ -22,6 +22,8 @@ finger_margin: 0.003     # m: the finger is inflated by this (particles are a sa
 ground_contact: 0.002    # m: particles this close to the table count as in contact (V_f)
 ground_margin: 0.0       # m: particles below z = ground_margin penetrate the table
 friction_tangential: true  # eq. 16 on the displacement's horizontal part (Coulomb: no friction lifting off)
+friction_norm: 1.0       # eq. 16's mean over V_f as a power mean (mean |slide|^p)^(1/p), p in [1, 4]: 1 sums Coulomb's
+                         # law over the support; 2 gives a planar turn the quadratic limit surface's friction (docs/physics.md)
 C_ff: 1.0                # friction with the finger (section III-A's "two objects in contact"): ~ mu_finger * C_f
 finger_contact: 0.002    # m: particles this close to the (inflated) finger slide against it
 finger_model: particles  # E_r and friction with the finger over the particles (eq. 17); "surface": one contact

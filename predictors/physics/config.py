@@ -15,6 +15,7 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file written by pushtrack fit
 # the constants pushtrack fit estimates (predictors/physics/fit.py): what a physics file given to the tracker
 # brings to its expert over configs/tracking.yaml's physics: section (tracker.tracking.tracker_physics_config)
+FRICTION_NORM_MAX = 4.0  # the friction's power mean: 1 is Coulomb's sum, 2 the quadratic limit surface's form
 FITTED_KEYS = ("C_f", "C_ff", "C_a", "kT", "com_offset", "support_rim")
 # support_rim's range: at ±8 the pressure's mean distance from the patch's centre (the moment it resists per unit of
 # force) is 0.61 and 1.44 of the uniform pressure's on a rectangle, near the family's limits, 0.57 (a disc pressed in
@@ -100,6 +101,7 @@ class PhysicsConfig:
     ground_contact: float = 0.002
     ground_margin: float = 0.0
     friction_tangential: bool = True
+    friction_norm: float = 1.0  # eq. 16's mean over V_f as a power mean with this exponent (energy.friction_energy)
     C_ff: float = 1.0
     finger_contact: float = 0.002
     acceleration: str = "rms"
@@ -175,6 +177,10 @@ def load_physics_config(path: str | os.PathLike | None = None, *, overrides: dic
     if config.finger_model not in ("particles", "surface"):
         raise BadInput(where, f"finger_model must be 'particles' (eq. 17 over the particles) or 'surface', "
                               f"got {config.finger_model!r}")
+    if not 1.0 <= config.friction_norm <= FRICTION_NORM_MAX:
+        raise BadInput(where, f"friction_norm must be in [1, {FRICTION_NORM_MAX:g}], got {config.friction_norm}")
+    if config.friction_norm != 1.0 and not config.friction_tangential:
+        raise BadInput(where, "friction_norm other than 1 needs friction_tangential: true")
     if not 0.0 <= config.surface_fraction <= 1.0:
         raise BadInput(where, f"surface_fraction must be in [0, 1], got {config.surface_fraction}")
     if config.particle_placement not in ("even", "random"):

@@ -47,11 +47,16 @@ def gravity_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_g: float,
 
 
 def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float, contact_distance: float,
-                    tangential: bool = True, weights: np.ndarray | None = None) -> np.ndarray:
+                    tangential: bool = True, weights: np.ndarray | None = None, norm: float = 1.0) -> np.ndarray:
     """E_f (eq. 16) averaged over V_f: the sliding of the particles in contact with the table (z = 0).
 
     V_f holds the particles within ``contact_distance`` of the table now *or* after the motion (so a motion
     cannot escape friction by lifting and sliding in one step).
+
+    With ``norm`` p > 1 the mean is a power mean, C_f (mean_i |slide_i|^p)^(1/p): the same for a slide
+    without a turn, more for a turn. p = 1 is Coulomb's law summed over the support; p = 2 makes the
+    friction of a planar motion (v, ω) about the centre of pressure C_f sqrt(|v|² + ω² mean |r|²), the
+    quadratic limit surface's form (docs/physics.md, "The friction term's form").
 
     Args:
         p_world_next: array, shape (..., N, 3).
@@ -61,6 +66,7 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
         tangential: count only the horizontal part of each displacement (Coulomb friction).
         weights: array, shape (..., N), each particle's share of the support pressure
             (:func:`support_weights`); the mean over V_f is then weighted by it. Uniform when None.
+        norm: the power mean's exponent p, at least 1.
 
     Returns:
         array, shape (...); 0 when no particle touches the table.
@@ -70,12 +76,12 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
         d = d[..., :2]
     slide = np.sqrt(np.einsum("...i,...i->...", d, d))
     contact = (p_world_next[..., 2] < contact_distance) | (p_world[..., 2] < contact_distance)
-    if weights is None:
-        n = contact.sum(axis=-1)
-        return C_f * np.where(contact, slide, 0.0).sum(axis=-1) / np.maximum(n, 1)
-    w = np.where(contact, weights, 0.0)
+    w = contact.astype(float) if weights is None else np.where(contact, weights, 0.0)
     total = w.sum(axis=-1)
-    return C_f * (w * slide).sum(axis=-1) / np.where(total > 0.0, total, 1.0)
+    total = np.where(total > 0.0, total, 1.0)
+    if norm == 1.0:
+        return C_f * (w * slide).sum(axis=-1) / total
+    return C_f * ((w * slide ** norm).sum(axis=-1) / total) ** (1.0 / norm)
 
 
 SUPPORT_REGULARISER = 1e-6  # m^2: added to the contact patch's covariance, so a line or point contact stays solvable

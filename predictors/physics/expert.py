@@ -140,8 +140,9 @@ class PhysicsExpert:
         T_prev = np.asarray(T_world_object_prev, dtype=float)
         q = np.asarray(q, dtype=float)
         Tf = np.asarray(T_world_finger_next, dtype=float)
-        # the compiled kernel knows neither the centre of mass's offset nor the support pressure: numpy for those
-        if compiled and self.surface_contact is not None and self.uniform_support:
+        # the compiled kernel knows neither the centre of mass's offset, the support pressure nor the friction's
+        # power mean: numpy for those
+        if compiled and self.surface_contact is not None and self.uniform_support and cfg.friction_norm == 1.0:
             Tf_one, To_one = _one_pose(Tf), None if T_world_finger is None else _one_pose(T_world_finger)
             if Tf_one is not None and (T_world_finger is None or To_one is not None):
                 return self._surface_energy(T, T_prev, Tf_one, q, subset, To_one)
@@ -181,7 +182,7 @@ class PhysicsExpert:
                 weights = support_weights(p_now, None if m_com is None else c[..., 0, :] + m_com,
                                           contact_distance=cfg.ground_contact, rim=cfg.support_rim)
             E = E + friction_energy(p_next, p_now, C_f=cfg.C_f, contact_distance=cfg.ground_contact,
-                                    tangential=cfg.friction_tangential, weights=weights)
+                                    tangential=cfg.friction_tangential, weights=weights, norm=cfg.friction_norm)
             E = E + penetration_energy(cfg.ground_margin - p_next[..., 2], C_r=cfg.C_r)  # eq. 17, the table
         if self.surface_contact is not None:  # configs: finger_model surface (predictors/finger_contact.py)
             T_next = motion_about_centre(q, c[..., 0, :]) @ T[..., None, :, :]  # (..., S, 4, 4)

@@ -26,7 +26,7 @@ from numba import njit
 
 # layout of the constants vector (see pack_constants)
 C_A, C_GG, C_F, C_R, GROUND_CONTACT, GROUND_MARGIN, C_FF, FINGER_CONTACT, FINGER_MARGIN, SHAPE, \
-    TIP_RADIUS, ROD_RADIUS, ROD_LENGTH, RMS, TANGENTIAL, FINGER_FRICTION = range(16)
+    TIP_RADIUS, ROD_RADIUS, ROD_LENGTH, RMS, TANGENTIAL, FINGER_FRICTION, FRICTION_NORM = range(17)
 SPHERE_ROD, CYLINDER = 0.0, 1.0
 TOUCH = 0.01  # a particle this share of the smoothing width short of contact counts as touching
 
@@ -44,14 +44,14 @@ def scratch(n_finger: int):
 
 
 def pack_constants(config, finger, *, finger_friction: bool) -> np.ndarray:
-    """The constants vector of :func:`energies`, array, shape (16,).
+    """The constants vector of :func:`energies`, array, shape (17,).
 
     Args:
         config: a ``PhysicsConfig``.
         finger: a ``FingerGeometry``.
         finger_friction: whether friction with the finger counts (``C_ff`` > 0 and the finger at t known).
     """
-    k = np.zeros(16)
+    k = np.zeros(17)
     k[C_A], k[C_GG], k[C_F], k[C_R] = config.C_a, config.C_g * config.gravity, config.C_f, config.C_r
     k[GROUND_CONTACT], k[GROUND_MARGIN] = config.ground_contact, config.ground_margin
     k[C_FF], k[FINGER_CONTACT], k[FINGER_MARGIN] = config.C_ff, config.finger_contact, config.finger_margin
@@ -63,6 +63,7 @@ def pack_constants(config, finger, *, finger_friction: bool) -> np.ndarray:
     k[RMS] = 1.0 if config.acceleration == "rms" else 0.0
     k[TANGENTIAL] = 1.0 if config.friction_tangential else 0.0
     k[FINGER_FRICTION] = 1.0 if finger_friction else 0.0
+    k[FRICTION_NORM] = config.friction_norm
     return k
 
 
@@ -338,12 +339,22 @@ def evaluate(q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
     # the table: friction over V_f (eq. 16 / |V_f|) and penetration (eq. 17). V_f is counted first, because
     # each member's friction is divided by its size.
     support = 0.0  # the support weights' sum over V_f (their count when uniform)
+    p_norm = k[FRICTION_NORM]
+    power_sum = 0.0  # with a power mean (p > 1, tangential only): sum_i W_i l_i^p, l_i the smoothed slide
     for i in range(D_ground.shape[0]):
         dx, dy, dz = D_ground[i, 0], D_ground[i, 1], D_ground[i, 2]
         z_next = R[2, 0] * dx + R[2, 1] * dy + R[2, 2] * dz + c[2] + tz
         if z_next < k[GROUND_CONTACT] or dz + c[2] < k[GROUND_CONTACT]:
             support += W_ground[i]
+            if p_norm != 1.0:
+                mx = R[0, 0] * dx + R[0, 1] * dy + R[0, 2] * dz - dx + tx
+                my = R[1, 0] * dx + R[1, 1] * dy + R[1, 2] * dz - dy + ty
+                power_sum += W_ground[i] * (math.sqrt(mx * mx + my * my + eps * eps) - eps) ** p_norm
     c_friction = k[C_F] / (support if support > 0.0 else 1.0)
+    power_mean = 0.0
+    if p_norm != 1.0 and support > 0.0:
+        power_mean = (power_sum / support) ** (1.0 / p_norm)
+        E += k[C_F] * power_mean
     for i in range(3):
         for j in range(3):
             P[i, j] = 0.0
@@ -370,14 +381,25 @@ def evaluate(q: np.ndarray, D_ground: np.ndarray, D_finger: np.ndarray, c: np.nd
                 # the horizontal slide's length: along u and across it, two rank-one curvatures
                 ul = math.sqrt(mx * mx + my * my)
                 sl = math.sqrt(ul * ul + eps * eps)
-                E += w_friction * (sl - eps)
+                curvature = 0.0  # along the slide, beyond the length's own
+                if p_norm == 1.0:
+                    E += w_friction * (sl - eps)
+                elif power_mean > 0.0:
+                    # the power mean's derivative in this slide l: C_f W_i l^(p-1) / (W mean^(p-1)); its own change
+                    # with l (p - 1)/l times that (Gauss-Newton: the cross terms through the mean are left out)
+                    ell = sl - eps
+                    w_friction = w_friction * ell ** (p_norm - 1.0) / power_mean ** (p_norm - 1.0)
+                    if ell > 0.0:
+                        curvature = (p_norm - 1.0) * w_friction / ell * (ul / sl) ** 2
+                else:
+                    w_friction = 0.0
                 if derivatives and sl > 0.0:
                     if ul > 1e-15:
                         ux, uy = mx / ul, my / ul
                     else:
                         ux, uy = 1.0, 0.0
-                    _accumulate_rank1(a, ux, uy, 0.0, w_friction * ul / sl, w_friction * eps * eps / (sl * sl * sl),
-                                      grad, H)
+                    _accumulate_rank1(a, ux, uy, 0.0, w_friction * ul / sl,
+                                      w_friction * eps * eps / (sl * sl * sl) + curvature, grad, H)
                     _accumulate_rank1(a, -uy, ux, 0.0, 0.0, w_friction / sl, grad, H)
             else:
                 E += _length_terms(mx, my, mz, eps, w_friction, P, derivatives, gp, M, hs, Hu, Ts)
