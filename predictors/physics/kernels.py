@@ -63,6 +63,8 @@ def pack_constants(config, finger, *, finger_friction: bool) -> np.ndarray:
     k[RMS] = 1.0 if config.acceleration == "rms" else 0.0
     k[TANGENTIAL] = 1.0 if config.friction_tangential else 0.0
     k[FINGER_FRICTION] = 1.0 if finger_friction else 0.0
+    if config.friction_norm != 1.0 and not config.friction_tangential:
+        raise ValueError("friction_norm other than 1 needs friction_tangential (the kernel's power mean is horizontal)")
     k[FRICTION_NORM] = config.friction_norm
     return k
 
