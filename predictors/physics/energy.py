@@ -55,7 +55,7 @@ def friction_energy(p_world_next: np.ndarray, p_world: np.ndarray, *, C_f: float
 
     With ``norm`` p > 1 the mean is a power mean, C_f (mean_i |slide_i|^p)^(1/p): the same for a slide
     without a turn, more for a turn. p = 1 is Coulomb's law summed over the support; p = 2 makes the
-    friction of a planar motion (v, ω) about the centre of pressure C_f sqrt(|v|² + ω² mean |r|²), the
+    friction of a planar motion (v, ω) about the centre of pressure C_f sqrt(|v|² + ω² mean |r|²), a
     quadratic limit surface's form (docs/physics.md, "The friction term's form").
 
     Args:
