@@ -15,8 +15,8 @@ from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry
 from predictors.formats.tum import read_tum
 from predictors.geometry import inside_mesh
-from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.io import config_path
+from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics import kernels
 from predictors.physics.energy import friction_energy
 from predictors.physics.particles import object_particles, place_surface, place_volume

@@ -15,12 +15,12 @@ from predictors.io import config_path, dataclass_from_mapping, read_yaml_mapping
 FIT_FORMAT = "pushtrack-physics-fit/1"  # the ``fitted.format`` of a file written by pushtrack fit
 # the constants pushtrack fit estimates (predictors/physics/fit.py): what a physics file given to the tracker
 # brings to its expert over configs/tracking.yaml's physics: section (tracker.tracking.tracker_physics_config)
-FRICTION_NORM_MAX = 4.0  # the friction's power mean: 1 is Coulomb's sum, 2 the quadratic limit surface's form
 FITTED_KEYS = ("C_f", "C_ff", "C_a", "kT", "com_offset", "support_rim")
 # support_rim's range: at ±8 the pressure's mean distance from the patch's centre (the moment it resists per unit of
 # force) is 0.61 and 1.44 of the uniform pressure's on a rectangle, near the family's limits, 0.57 (a disc pressed in
 # the middle) and 1.46 (a ring at the rim); ±1 reaches 0.78 and 1.24 only (docs/physics.md)
 SUPPORT_RIM_RANGE = (-8.0, 8.0)
+FRICTION_NORM_MAX = 4.0  # the friction's power mean: 1 is Coulomb's sum, 2 the quadratic limit surface's form
 
 
 def check_fitted_object(config: "PhysicsConfig", trial: Any) -> None:
