@@ -3,7 +3,7 @@
 Usage:  python bench/zhou.py LOG.mat... [--limit N] [--columns physics,limit_surface,engine,static]
                              [--engine-hz 1000] [--engine-variant "KEY=VALUE ..."]
                              [--physics-variant "KEY=VALUE ..."] [--penetration shift|keep]
-                             [--fit [--fit-from DIR]|--fitted DIR [--coverage K [--coverage-every M]]]
+                             [--fit [--fit-from DIR] [--fit-friction-norm]|--fitted DIR [--coverage K [--coverage-every M]]]
                              [--experts]
                              [--jobs J] [--seed S] [--out DIR] [--save R.json]
 
@@ -244,6 +244,7 @@ def main() -> None:
     parser.add_argument("--fit-evaluations", type=int, default=100, metavar="N", help="pushtrack fit --evaluations")
     parser.add_argument("--fit-method", choices=("nelder-mead", "compass"), default="nelder-mead",
                         help="pushtrack fit --method")
+    parser.add_argument("--fit-friction-norm", action="store_true", help="pushtrack fit --fit-friction-norm")
     parser.add_argument("--fit-samples", type=int, default=16, metavar="K", help="pushtrack fit --samples")
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
     parser.add_argument("--fit-kt-passes", type=int, default=8, metavar="N", help="pushtrack fit --kt-passes")
@@ -276,6 +277,8 @@ def main() -> None:
         sys.exit(f"bench/zhou.py: unknown column(s) {', '.join(unknown)}; known: {', '.join(COLUMNS)}")
     if args.fit_variant and not args.fit:
         sys.exit("bench/zhou.py: --fit-variant changes --fit's starts; give --fit too")
+    if args.fit_friction_norm and not args.fit:
+        sys.exit("bench/zhou.py: --fit-friction-norm is an option of --fit; give --fit too")
     if args.fit_from and not args.fit:
         sys.exit("bench/zhou.py: --fit-from DIR starts --fit's fits; give --fit too (--fitted DIR reuses fits as they are)")
     if args.fit_from and args.out and Path(args.fit_from).resolve() == Path(args.out).resolve():
@@ -329,7 +332,7 @@ def main() -> None:
                 print(f"bench/zhou: fitting physics on {len(train)} pushes of {f.name}", file=sys.stderr, flush=True)
                 result = fit(trials, start_config, evaluations=args.fit_evaluations, samples=args.fit_samples,
                              kT_trials=args.fit_kt_trials, kT_passes=args.fit_kt_passes, seed=args.seed,
-                             jobs=args.fit_jobs, method=args.fit_method)
+                             jobs=args.fit_jobs, method=args.fit_method, friction_norm=args.fit_friction_norm)
                 atomic_write_text(root / f"fitted_{f.stem}.yaml", fitted_yaml(
                     base_raw, result, object_name=object_name(trials[0].trial), sets=[str(p) for p in train],
                     trials=trials, seed=args.seed, samples=args.fit_samples, base_source=source))

@@ -14,10 +14,11 @@ import yaml
 
 from predictors.errors import BadInput
 from predictors.formats.trial import FingerGeometry
+from predictors.io import config_path
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
 from predictors.physics.fit import (balanced_mean, central_region, chosen_pass, compass_search, load_fit_trials,
-                                    next_log_kT)
+                                    next_log_kT, parameters)
 from predictors.se3 import transform_from_rotation_translation
 from pushtrack.cli import main
 from tests.conftest import truncate_trial
@@ -272,3 +273,32 @@ def test_compiled_sampling_draws_what_numpy_draws(short_set: Path):
     drawn = [rollout_samples(expert, trial.T_world_object_initial, trial.T_world_finger, qs, samples=3,
                              rng=np.random.default_rng(5), compiled=compiled) for compiled in (False, True)]
     np.testing.assert_allclose(drawn[0], drawn[1], atol=1e-9)
+
+
+def test_fit_can_fit_the_friction_power_mean_too(short_set: Path, tmp_path: Path, capsys):
+    names = [p.name for p in parameters(np.array([0.1, 0.1, 0.05]), friction_norm=True)]
+    assert names[-1] == "friction_norm" and "friction_norm" not in [p.name for p in parameters(np.ones(3))]
+    out = tmp_path / "p.yaml"
+    # 17 evaluations: the compass's first sweep reaches the eighth constant, p, at the latest
+    assert main(["fit", str(short_set), "--out", str(out), "--method", "compass", "--evaluations", "17",
+                 "--fit-friction-norm", "--samples", "0", "--jobs", "1"]) == 0
+    raw = yaml.safe_load(out.read_text())
+    assert raw["fitted"]["constants"][-1] == "friction_norm" and raw["fitted"]["evaluations"] == 17
+    assert 1.0 <= raw["friction_norm"] <= 2.0
+    assert load_physics_config(out).friction_norm == raw["friction_norm"]
+    # without the flag p is the base's, and the file says which constants were fitted
+    plain = tmp_path / "plain.yaml"
+    assert main(["fit", str(short_set), "--out", str(plain), "--evaluations", "2", "--samples", "0",
+                 "--jobs", "1"]) == 0
+    plain_raw = yaml.safe_load(plain.read_text())
+    assert plain_raw["friction_norm"] == 1.0 and "friction_norm" not in plain_raw["fitted"]["constants"]
+    # the power mean needs the horizontal slides
+    base = tmp_path / "normal.yaml"
+    base.write_text(yaml.safe_dump({**yaml.safe_load(config_path("predictors", "physics.yaml").read_text()),
+                                    "friction_tangential": False}))
+    capsys.readouterr()
+    assert main(["fit", str(short_set), "--out", str(tmp_path / "f.yaml"), "--physics-config", str(base),
+                 "--fit-friction-norm", "--evaluations", "1", "--samples", "0", "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "fitting friction_norm needs friction_tangential: true" in err
+    assert not (tmp_path / "f.yaml").exists()

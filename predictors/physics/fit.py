@@ -5,7 +5,8 @@ Two stages:
 1. **The most likely trajectory.** C_f, C_ff, C_a (eq. 14-16 and the finger's friction), the centre of mass's
    offset from the mesh's volume centroid (eq. 15 at the centre of mass, and the centre of the table's
    support pressure under it) and the support pressure's radial slope (``support_rim``,
-   :func:`predictors.physics.energy.support_weights`) minimise the open-loop error of the deterministic most
+   :func:`predictors.physics.energy.support_weights`), and on request the friction's power mean
+   (``friction_norm``, in :data:`FRICTION_NORM_FIT_RANGE`), minimise the open-loop error of the deterministic most
    likely rollout (eq. 12 at every step, from the initial pose and the finger motion alone), averaged over
    the training trials that moved: E_av (eq. 23) when the trial knows the object's pose at every step,
    E_f (eq. 24) when it knows the first and the last only; the trials that toppled and those that did not
@@ -52,6 +53,9 @@ COM_BOUND = 0.6  # the centre of mass is searched within this share of the mesh'
 METHODS = ("nelder-mead", "compass")  # the first stage's search (fit's ``method``)
 COMPASS_STEP = 0.25  # the compass search's first step, in the [0, 1]-scaled coordinates ...
 COMPASS_MIN_STEP = 1.0 / 64.0  # ... halved after a sweep that moves nowhere, down to this
+# the friction's power mean (``friction_norm``), when fitted: from Coulomb's sum over the support (1) to the
+# quadratic limit surface's form (2), the two ends docs/physics.md ("The friction term's form") compares
+FRICTION_NORM_FIT_RANGE = (1.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -75,14 +79,15 @@ class Parameter:
         return self.lo + u * (self.hi - self.lo)
 
 
-def parameters(mesh_extents: np.ndarray) -> tuple[Parameter, ...]:
+def parameters(mesh_extents: np.ndarray, *, friction_norm: bool = False) -> tuple[Parameter, ...]:
     """The fitted constants of the first stage and their ranges (the centre of mass's from the mesh's extents,
-    array, shape (3,), metres)."""
+    array, shape (3,), metres); with ``friction_norm``, the friction's power mean as well, last."""
     half = COM_BOUND * np.asarray(mesh_extents, dtype=float) / 2.0
     return (Parameter("C_f", 0.4, 40.0, True), Parameter("C_ff", 0.02, 20.0, True),
             Parameter("C_a", 0.05, 20.0, True),
             Parameter("com_x", -half[0], half[0], False), Parameter("com_y", -half[1], half[1], False),
-            Parameter("com_z", -half[2], half[2], False), Parameter("support_rim", *SUPPORT_RIM_RANGE, False))
+            Parameter("com_z", -half[2], half[2], False), Parameter("support_rim", *SUPPORT_RIM_RANGE, False),
+            ) + ((Parameter("friction_norm", *FRICTION_NORM_FIT_RANGE, False),) if friction_norm else ())
 
 
 def config_with(base: PhysicsConfig, values: dict[str, float]) -> PhysicsConfig:
@@ -97,7 +102,7 @@ def start_values(base: PhysicsConfig) -> dict[str, float]:
     """Where the first stage starts: the base configuration (the centre of mass at the volume centroid)."""
     com = base.com_offset if base.com_offset is not None else (0.0, 0.0, 0.0)
     return {"C_f": base.C_f, "C_ff": base.C_ff, "C_a": base.C_a, "com_x": com[0], "com_y": com[1],
-            "com_z": com[2], "support_rim": base.support_rim}
+            "com_z": com[2], "support_rim": base.support_rim, "friction_norm": base.friction_norm}
 
 
 def compass_search(objective: Callable[[np.ndarray], float], u0: np.ndarray, *, max_evaluations: int,
@@ -427,6 +432,7 @@ class FitResult:
         per_trial: each moved trial's error at the end (its path, the error).
         kT_trials: how many moved trials the second stage used (0: kT was not fitted).
         method: the first stage's search.
+        constants: the first stage's constants, by name (``com_x``, ``com_y``, ``com_z`` for the centre of mass).
     """
 
     config: PhysicsConfig
@@ -439,11 +445,13 @@ class FitResult:
     per_trial: list[tuple[str, float]]
     kT_trials: int = 0
     method: str = "nelder-mead"
+    constants: tuple[str, ...] = ()
 
 
 def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, samples: int = 16,
         kT_trials: int = 20, kT_passes: int = 8, seed: int | Sequence[int] = 0, jobs: int = 1,
-        method: str = "nelder-mead", log: Callable[[str], None] | None = None) -> FitResult:
+        method: str = "nelder-mead", friction_norm: bool = False,
+        log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).
 
     Args:
@@ -458,6 +466,8 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
         jobs: worker processes.
         method: the first stage's search, one of :data:`METHODS`: ``"nelder-mead"`` (scipy) or ``"compass"``
             (:func:`compass_search`).
+        friction_norm: fit the friction's power mean too, in :data:`FRICTION_NORM_FIT_RANGE` (else the base's
+            is kept); it needs ``friction_tangential``.
         log: receives a line of progress now and then (stderr by default).
 
     Returns:
@@ -471,8 +481,10 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
     if 0 < sum(toppled) < len(moved):
         say(f"fit: {sum(toppled)} of the {len(moved)} moved trials toppled; the two kinds weigh alike in the"
             " objective")
+    if friction_norm and not base.friction_tangential:
+        raise BadInput("--physics-config", "fitting friction_norm needs friction_tangential: true")
     mesh = trials[0].trial.mesh
-    params = parameters(mesh.bounding_box.extents)
+    params = parameters(mesh.bounding_box.extents, friction_norm=friction_norm)
     start = start_values(base)
     for p in params:  # a start outside a range widens it (a base configuration of one's own)
         if not p.lo <= start[p.name] <= p.hi:
@@ -521,7 +533,8 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
     per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, best["errors"])]
     return FitResult(config=config, values=best["values"], start_value=history[0], value=best["value"],
                      evaluations=len(history), kT_passes=passes, coverage=coverage, per_trial=per_trial,
-                     kT_trials=len(chosen) if samples > 0 else 0, method=method)
+                     kT_trials=len(chosen) if samples > 0 else 0, method=method,
+                     constants=tuple(p.name for p in params))
 
 
 def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str, sets: Sequence[str],
@@ -543,7 +556,7 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
     cfg = result.config
     out = dict(base_raw)
     out.update(C_f=cfg.C_f, C_ff=cfg.C_ff, C_a=cfg.C_a, kT=cfg.kT, com_offset=[float(v) for v in cfg.com_offset],
-               support_rim=cfg.support_rim)
+               support_rim=cfg.support_rim, friction_norm=cfg.friction_norm)
     n_complete = sum(t.complete for t in trials)
     objective = ("mean over the moved trials of the most likely open-loop rollout's E_av (eq. 23) where every"
                  " pose is known, E_f (eq. 24) where only the first and last are; the trials that toppled"
@@ -561,6 +574,7 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         "start_value": result.start_value,
         "value": result.value,
         "evaluations": result.evaluations,
+        "constants": list(result.constants),
         "method": (("Nelder-Mead (scipy)" if result.method == "nelder-mead" else
                     f"compass search (first step {COMPASS_STEP:g}, halved to {COMPASS_MIN_STEP:g})")
                    + " on [0, 1]-scaled constants (log for C_f, C_ff, C_a), from the base"),

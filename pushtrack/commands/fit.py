@@ -28,6 +28,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--method", choices=("nelder-mead", "compass"), default="nelder-mead",
                    help="the search of the first stage (default: nelder-mead; compass: a compass search, each"
                         " constant stepped both ways in turn, docs/physics.md)")
+    p.add_argument("--fit-friction-norm", action="store_true",
+                   help="also fit the table friction's power mean (friction_norm) between 1 (Coulomb's sum over the"
+                        " support, eq. 16) and 2 (the quadratic limit surface's form); default: keep the base's")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
@@ -72,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     result = fit(trials, base, evaluations=args.evaluations, samples=args.samples, kT_trials=args.kt_trials,
                  kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)),
-                 method=args.method)
+                 method=args.method, friction_norm=args.fit_friction_norm)
     text = fitted_yaml(base_raw, result, object_name=name, sets=args.sets, trials=trials, seed=args.seed,
                        samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml"))
     atomic_write_text(out, text)  # a write error is bad input naming the file
@@ -83,6 +86,6 @@ def run(args: argparse.Namespace) -> int:
           f" {time.perf_counter() - start:.1f} s: objective {result.start_value:.4f} -> {result.value:.4f}"
           f" ({result.evaluations} evaluations)")
     print(f"C_f {cfg.C_f:.3f}  C_ff {cfg.C_ff:.3f}  C_a {cfg.C_a:.3f}  centre of mass [{com}] mm  support_rim"
-          f" {cfg.support_rim:.2f}  kT {cfg.kT:.4g} (training coverage {cover})")
+          f" {cfg.support_rim:.2f}  friction_norm {cfg.friction_norm:.3g}  kT {cfg.kT:.4g} (training coverage {cover})")
     print(f"wrote {out}")
     return 0
