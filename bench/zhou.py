@@ -18,8 +18,8 @@ add engine columns with other constants, each compared push by push with the eng
 ``--physics-variant`` physics columns with other constants (``"solver=de particle_placement=random"`` is the
 expert as it was before the deterministic solver: the same final poses as that commit's code, checked on 3 pushes). A column is an entry of COLUMNS:
 a label and a picklable function that makes a predictor (anything with ``predict(trial, rng=...)``).
-``--fit`` (physics fitted per file, from the shipped constants or, ``--fit-from DIR``, from an earlier ``--fit``'s
-files; ``--fitted DIR`` reuses an earlier ``--fit``'s files as they are) and ``--experts`` (the
+``--fit`` (physics fitted per file, from the shipped constants at the resolution of ``FIT_VARIANT`` by 40
+evaluations of a compass search, or, ``--fit-from DIR``, from an earlier ``--fit``'s files; ``--fitted DIR`` reuses an earlier ``--fit``'s files as they are) and ``--experts`` (the
 learned experts trained per file, with and without physics) train on every fifth push of each file, the first,
 the sixth, ..., and every column is scored on the other pushes.
 
@@ -39,6 +39,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+
+# --fit's default change to each start: 1024 particles, 80 % of them on the surface and the finger inflated by
+# 0.7 mm rather than 3, so that the 4.75 mm probe neither slips between the side walls' particles of a 13 mm plate
+# nor catches corners the real one slides past (chosen on the training pushes; docs/physics.md, "The particle
+# sample's resolution is what limits it")
+FIT_VARIANT = "n_particles=1024 surface_fraction=0.8 finger_margin=0.0007"
 
 
 class LoggedLimitSurface:
@@ -239,11 +246,12 @@ def main() -> None:
                              " --fit-evaluations 1 only kT is fitted again")
     parser.add_argument("--fit-variant", default=None, metavar='"KEY=VALUE ..."',
                         help="with --fit: these top-level keys changed in each file's start (the shipped constants"
-                             " or --fit-from's), e.g. the particle sample's resolution for thin plates:"
-                             ' "n_particles=1024 surface_fraction=0.8 finger_margin=0.0007" (docs/physics.md)')
-    parser.add_argument("--fit-evaluations", type=int, default=100, metavar="N", help="pushtrack fit --evaluations")
-    parser.add_argument("--fit-method", choices=("nelder-mead", "compass"), default="nelder-mead",
-                        help="pushtrack fit --method")
+                             f" or --fit-from's); default {FIT_VARIANT!r}, the particle sample's resolution for"
+                             ' these thin plates and their probe (docs/physics.md); "" keeps the start\'s')
+    parser.add_argument("--fit-evaluations", type=int, default=40, metavar="N",
+                        help="pushtrack fit --evaluations (default: 40)")
+    parser.add_argument("--fit-method", choices=("nelder-mead", "compass"), default="compass",
+                        help="pushtrack fit --method (default: compass)")
     parser.add_argument("--fit-friction-norm", action="store_true", help="pushtrack fit --fit-friction-norm")
     parser.add_argument("--fit-samples", type=int, default=16, metavar="K", help="pushtrack fit --samples")
     parser.add_argument("--fit-kt-trials", type=int, default=20, metavar="N", help="pushtrack fit --kt-trials")
@@ -275,7 +283,7 @@ def main() -> None:
     unknown = [c for c in names if c not in COLUMNS]
     if unknown:
         sys.exit(f"bench/zhou.py: unknown column(s) {', '.join(unknown)}; known: {', '.join(COLUMNS)}")
-    if args.fit_variant and not args.fit:
+    if args.fit_variant is not None and not args.fit:
         sys.exit("bench/zhou.py: --fit-variant changes --fit's starts; give --fit too")
     if args.fit_friction_norm and not args.fit:
         sys.exit("bench/zhou.py: --fit-friction-norm is an option of --fit; give --fit too")
@@ -312,6 +320,8 @@ def main() -> None:
             # every file's start checked before the first fit (a fit of seven files takes an hour or more)
             starts = [earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
                       for f, train in zip(files, train_sets)]
+            if args.fit_variant is None:
+                args.fit_variant = FIT_VARIANT
             if args.fit_variant:  # each start with the keys changed, checked before the first fit too
                 varied = []
                 for f, start in zip(files, starts):
