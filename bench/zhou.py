@@ -320,18 +320,17 @@ def main() -> None:
             # every file's start checked before the first fit (a fit of seven files takes an hour or more)
             starts = [earlier_fit(Path(args.fit_from), f, train) if args.fit_from else shipped
                       for f, train in zip(files, train_sets)]
-            if args.fit_variant is None:
-                args.fit_variant = FIT_VARIANT
-            if args.fit_variant:  # each start with the keys changed, checked before the first fit too
+            variant = FIT_VARIANT if args.fit_variant is None else args.fit_variant
+            if variant:  # each start with the keys changed, checked before the first fit too
                 varied = []
                 for f, start in zip(files, starts):
-                    path = _physics_with(start, args.fit_variant, "--fit-variant", Path(tmp) / f"start_{f.stem}.yaml")
+                    path = _physics_with(start, variant, "--fit-variant", Path(tmp) / f"start_{f.stem}.yaml")
                     try:
                         load_physics_config(path)
                     except BadInput as e:
-                        sys.exit(f"bench/zhou.py: --fit-variant {args.fit_variant!r}: {e}")
+                        sys.exit(f"bench/zhou.py: --fit-variant {variant!r}: {e}")
                     varied.append(path)
-                sources = [f"{start} with {args.fit_variant}" for start in starts]
+                sources = [f"{start} with {variant}" for start in starts]
                 starts = varied
             else:
                 sources = [str(start) for start in starts]
