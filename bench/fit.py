@@ -74,6 +74,7 @@ def main() -> None:
     parser.add_argument("--kt-passes", type=int, default=8)
     parser.add_argument("--method", choices=("nelder-mead", "compass"), default="nelder-mead",
                         help="pushtrack fit --method")
+    parser.add_argument("--validation", type=float, default=0.0, help="pushtrack fit --validation")
     parser.add_argument("--coverage", nargs="*", default=["box"], help="objects whose coverage is measured")
     parser.add_argument("--samples", type=int, default=16, help="trajectories per trial for the coverage")
     parser.add_argument("--worlds", nargs="+", default=["real", "virtual"], help="the fits' training worlds")
@@ -95,7 +96,7 @@ def main() -> None:
                 run(["fit", str(out / f"train_{world}_{obj}"), "--out", str(fitted), "--evaluations",
                      str(args.evaluations), "--samples", str(args.fit_samples), "--kt-trials", str(args.kt_trials),
                      "--kt-passes", str(args.kt_passes), "--method", args.method, "--jobs", str(args.jobs),
-                     "--seed", "0"])
+                     "--validation", str(args.validation), "--seed", "0"])
         trials = out / f"eval_real_{obj}"
         rows[obj] = {"shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None, args.jobs)}
         for world in args.worlds:

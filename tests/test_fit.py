@@ -5,6 +5,7 @@ centre of mass in the energy, the central region, and the command on three short
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from predictors.io import config_path
 from predictors.physics import PhysicsExpert, load_physics_config
 from predictors.physics.energy import support_weights
 from predictors.physics.fit import (balanced_mean, central_region, chosen_pass, compass_search, load_fit_trials,
-                                    next_log_kT, parameters)
+                                    next_log_kT, parameters, validation_split)
 from predictors.se3 import transform_from_rotation_translation
 from pushtrack.cli import main
 from tests.conftest import truncate_trial
@@ -302,3 +303,32 @@ def test_fit_can_fit_the_friction_power_mean_too(short_set: Path, tmp_path: Path
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "fitting friction_norm needs friction_tangential: true" in err
     assert not (tmp_path / "f.yaml").exists()
+
+
+def test_the_held_out_trials_are_every_kth_of_each_outcome():
+    toppled = [True] * 16 + [False] * 4
+    held = validation_split(toppled, 0.25)
+    assert np.flatnonzero(held).tolist() == [2, 6, 10, 14, 18]  # four topplers and one slider, not the first
+    assert not validation_split([True] * 16 + [False] * 3, 0.25)[16:].any()  # three sliders: all trained on
+    assert not validation_split(toppled, 0.0).any()
+
+
+def test_fit_keeps_the_best_the_held_out_trials_choose(short_set: Path, tmp_path: Path, capsys):
+    out = tmp_path / "v.yaml"
+    assert main(["fit", str(short_set), "--out", str(out), "--method", "compass", "--evaluations", "8",
+                 "--validation", "0.5", "--samples", "0", "--jobs", "1"]) == 0
+    err = capsys.readouterr().err
+    scored = [(int(m[1]), float(m[2])) for m in re.finditer(r"^fit: evaluation (\d+): training \S+, held out (\S+)",
+                                                             err, re.MULTILINE)]
+    assert scored[0][0] == 1  # the start is among the candidates
+    fitted = yaml.safe_load(out.read_text())["fitted"]
+    v = fitted["validation"]
+    assert v["trials"] == 1 and len(fitted["per_trial"]) == 2 and v["per_trial"][0]["trial"].endswith("trial_0001")
+    assert (v["kept_evaluation"], v["value"]) == pytest.approx(min(scored, key=lambda e: e[1]), abs=1e-4)  # as logged
+    assert v["start_value"] == pytest.approx(scored[0][1], abs=1e-4)
+    # a share out of range, and too few trials to hold any out: one line each, exit 2
+    for share, message in (("0.6", "must lie in"), ("0.25", "too few to hold out")):
+        assert main(["fit", str(short_set), "--out", str(tmp_path / "f.yaml"), "--validation", share,
+                     "--evaluations", "2", "--samples", "0", "--jobs", "1"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err

@@ -13,6 +13,9 @@ Two stages:
    weigh alike (:func:`balanced_mean`). Nelder-Mead (scipy) or a compass search (:func:`compass_search`) in
    coordinates scaled to [0, 1] (log-scaled for the constants), from the starting configuration, within a
    budget of evaluations. Nothing is drawn: the objective is a deterministic function of the constants.
+   With ``validation`` > 0 a share of the moved trials (:func:`validation_split`) is held out of the
+   objective, each new best is scored on them, and the constants kept are those they score best (early
+   stopping, against fitting the training trials' noise).
 2. **The temperature.** kT does not move the most likely trajectory; it sets the spread of ``--samples``.
    It is chosen so that the samples' central 90 % region (:func:`central_region`) holds the true final
    position in 90 % of the training trials: K trajectories per trial at a trial kT, the ratio z of the true
@@ -238,6 +241,32 @@ def balanced_mean(errors: Sequence[float], toppled: Sequence[bool]) -> float:
     return float(np.mean([e[kinds == k].mean() for k in (False, True) if (kinds == k).any()]))
 
 
+def validation_split(toppled: Sequence[bool], fraction: float) -> np.ndarray:
+    """Which moved trials the first stage holds out to choose its constants by (``fit``'s ``validation``).
+
+    Within each outcome (toppled or not, as :func:`balanced_mean` groups them), every k-th trial in the given
+    order, k = round(1 / ``fraction``), starting at the (k // 2)-th, so that both kinds are held out in
+    proportion; a kind with fewer than k trials is kept whole for training. Nothing is drawn.
+
+    Args:
+        toppled: array, shape (M,), whether each moved trial toppled.
+        fraction: the share held out, in (0, 0.5]; 0 holds out none.
+
+    Returns:
+        array, shape (M,), bool: held out.
+    """
+    kinds = np.asarray(toppled, dtype=bool)
+    held = np.zeros(len(kinds), dtype=bool)
+    if fraction <= 0:
+        return held
+    k = max(2, int(round(1.0 / fraction)))
+    for kind in (False, True):
+        idx = np.flatnonzero(kinds == kind)
+        if len(idx) >= k:
+            held[idx[k // 2::k]] = True
+    return held
+
+
 def trial_error(config: PhysicsConfig, ft: FitTrial, p_object_particles: np.ndarray) -> tuple[float, np.ndarray]:
     """The open-loop error of one trial's most likely rollout: E_av (eq. 23) if every step is known, else E_f
     (eq. 24) from the endpoints; and the predicted final pose, array, shape (4, 4)."""
@@ -433,6 +462,11 @@ class FitResult:
         kT_trials: how many moved trials the second stage used (0: kT was not fitted).
         method: the first stage's search.
         constants: the first stage's constants, by name (``com_x``, ``com_y``, ``com_z`` for the centre of mass).
+        held_out: each held-out trial's error at the end (its path, the error); empty without ``validation``.
+        held_out_start, held_out_value: the held-out trials' objective at the start and at the end (None
+            without ``validation``).
+        chosen_evaluation: the evaluation whose constants were kept (1: the start).
+        validation: the share held out (``fit``'s ``validation``).
     """
 
     config: PhysicsConfig
@@ -446,11 +480,16 @@ class FitResult:
     kT_trials: int = 0
     method: str = "nelder-mead"
     constants: tuple[str, ...] = ()
+    held_out: list[tuple[str, float]] = field(default_factory=list)
+    held_out_start: float | None = None
+    held_out_value: float | None = None
+    chosen_evaluation: int = 1
+    validation: float = 0.0
 
 
 def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, samples: int = 16,
         kT_trials: int = 20, kT_passes: int = 8, seed: int | Sequence[int] = 0, jobs: int = 1,
-        method: str = "nelder-mead", friction_norm: bool = False,
+        method: str = "nelder-mead", friction_norm: bool = False, validation: float = 0.0,
         log: Callable[[str], None] | None = None) -> FitResult:
     """Fit the constants (both stages, see the module's docstring).
 
@@ -468,6 +507,10 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
             (:func:`compass_search`).
         friction_norm: fit the friction's power mean too, in :data:`FRICTION_NORM_FIT_RANGE` (else the base's
             is kept); it needs ``friction_tangential``.
+        validation: the share of the moved trials held out of the first stage's objective
+            (:func:`validation_split`); the search's successive bests, the start among them, are scored on them
+            too, and the constants of the one they score best are kept (early stopping). 0: none held out, the
+            search's best is kept.
         log: receives a line of progress now and then (stderr by default).
 
     Returns:
@@ -476,11 +519,20 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
     say = log or (lambda line: print(line, file=sys.stderr, flush=True))
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    moved = [i for i, t in enumerate(trials) if t.moved]
+    if not 0.0 <= validation <= 0.5:
+        raise BadInput("--validation", f"must lie in [0, 0.5], got {validation:g}")
+    moved_all = [i for i, t in enumerate(trials) if t.moved]
+    held = validation_split([trials[i].toppled for i in moved_all], validation)
+    if validation > 0 and not held.any():
+        raise BadInput("--validation", f"{len(moved_all)} moved trials are too few to hold out {validation:g} of them")
+    moved = [i for i, h in zip(moved_all, held) if not h]  # the first stage's objective
+    check = [i for i, h in zip(moved_all, held) if h]  # held out: chooses among its successive bests
     toppled = [trials[i].toppled for i in moved]
     if 0 < sum(toppled) < len(moved):
         say(f"fit: {sum(toppled)} of the {len(moved)} moved trials toppled; the two kinds weigh alike in the"
             " objective")
+    if check:
+        say(f"fit: {len(check)} of the {len(moved_all)} moved trials held out to choose the constants by")
     if friction_norm and not base.friction_tangential:
         raise BadInput("--physics-config", "fitting friction_norm needs friction_tangential: true")
     mesh = trials[0].trial.mesh
@@ -492,6 +544,7 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
                                                f" [{p.lo:g}, {p.hi:g}]")
     history: list[float] = []
     best: dict[str, Any] = {"value": math.inf}
+    bests: list[dict[str, Any]] = []  # each new best, scored on the held-out trials too
     entropy = (int(seed),) if isinstance(seed, (int, np.integer)) else tuple(int(s) for s in seed)
 
     with Rollouts(trials, jobs=jobs) as pool:
@@ -503,6 +556,13 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
             history.append(value)
             if value < best["value"]:
                 best.update(value=value, values=values, errors=errors)
+                entry = dict(best, evaluation=len(history), check_errors=[], check_value=None)
+                if check:
+                    entry["check_errors"] = [e for e, _ in pool.map(_error_task, [(i, config) for i in check])]
+                    entry["check_value"] = balanced_mean(entry["check_errors"], [trials[i].toppled for i in check])
+                    say(f"fit: evaluation {len(history)}: training {value:.4f}, held out {entry['check_value']:.4f}"
+                        f" (start {bests[0]['check_value'] if bests else entry['check_value']:.4f})")
+                bests.append(entry)
             if len(history) == 1 or len(history) % 10 == 0 or len(history) == evaluations:
                 say(f"fit: evaluation {len(history)}/{evaluations}: {value:.4f} (best {best['value']:.4f}, start"
                     f" {history[0]:.4f})")
@@ -520,21 +580,31 @@ def fit(trials: list[FitTrial], base: PhysicsConfig, *, evaluations: int = 50, s
                                              "xatol": 1e-3, "fatol": 1e-4})
         else:
             objective(u0)
-        config = config_with(base, best["values"])
+        # early stopping: of the successive bests, the one the held-out trials score best (the first of ties)
+        kept = min(bests, key=lambda b: b["check_value"]) if check else bests[-1]
+        if check:
+            say(f"fit: kept evaluation {kept['evaluation']}'s constants: training {kept['value']:.4f}, held out"
+                f" {kept['check_value']:.4f} (start {bests[0]['value']:.4f}, {bests[0]['check_value']:.4f}; the"
+                f" search's best {bests[-1]['value']:.4f}, {bests[-1]['check_value']:.4f})")
+        config = config_with(base, kept["values"])
         passes: list[tuple[float, float]] = []
         coverage = None
-        chosen = [moved[int(j)] for j in np.unique(np.linspace(0, len(moved) - 1, min(kT_trials, len(moved)))
-                                                              .round().astype(int))]
+        # kT does not move the most likely rollout: it is fitted on every moved trial, held out or not
+        chosen = [moved_all[int(j)] for j in np.unique(np.linspace(0, len(moved_all) - 1,
+                                                                   min(kT_trials, len(moved_all))).round().astype(int))]
         if samples > 0 and kT_passes > 0:
             truth = np.array([trials[i].T_world_object_known[-1, :2, 3] for i in chosen])
             kT, coverage, passes = _fit_kT(config, chosen, truth, samples=samples, passes=kT_passes,
                                            entropy=entropy, pool=pool, say=say)
             config = config.replace(kT=kT)
-    per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, best["errors"])]
-    return FitResult(config=config, values=best["values"], start_value=history[0], value=best["value"],
+    per_trial = [(str(trials[i].path), float(e)) for i, e in zip(moved, kept["errors"])]
+    held_out = [(str(trials[i].path), float(e)) for i, e in zip(check, kept["check_errors"])]
+    return FitResult(config=config, values=kept["values"], start_value=history[0], value=kept["value"],
                      evaluations=len(history), kT_passes=passes, coverage=coverage, per_trial=per_trial,
                      kT_trials=len(chosen) if samples > 0 else 0, method=method,
-                     constants=tuple(p.name for p in params))
+                     constants=tuple(p.name for p in params), held_out=held_out,
+                     held_out_start=bests[0]["check_value"], held_out_value=kept["check_value"],
+                     chosen_evaluation=kept["evaluation"], validation=float(validation))
 
 
 def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str, sets: Sequence[str],
@@ -591,6 +661,18 @@ def fitted_yaml(base_raw: dict[str, Any], result: FitResult, *, object_name: str
         } if result.kT_passes else "not fitted (the base's)",
         "per_trial": [{"trial": p, "error": e} for p, e in result.per_trial],
     }
+    if result.held_out:
+        out["fitted"]["validation"] = {
+            "method": ("early stopping: the search's successive bests, the start among them, scored on trials held"
+                       " out of its objective (within each outcome every k-th, k = round(1 / fraction)); the"
+                       " constants of the one they score best kept"),
+            "fraction": result.validation,
+            "trials": len(result.held_out),
+            "start_value": result.held_out_start,
+            "value": result.held_out_value,
+            "kept_evaluation": result.chosen_evaluation,
+            "per_trial": [{"trial": p, "error": e} for p, e in result.held_out],
+        }
     header = ("# Fitted by pushtrack fit (predictors/physics/fit.py, docs/physics.md \"Fitting the constants\").\n"
               f"# Applies to {object_name}: its centre of mass and support pressure are that object's.\n")
     return header + yaml.safe_dump(out, sort_keys=False, default_flow_style=None, width=110)

@@ -31,6 +31,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--fit-friction-norm", action="store_true",
                    help="also fit the table friction's power mean (friction_norm) between 1 (Coulomb's sum over the"
                         " support, eq. 16) and 2 (the quadratic limit surface's form); default: keep the base's")
+    p.add_argument("--validation", type=float, default=0.0, metavar="F",
+                   help="hold out this share of the moved trials (at most 0.5; within toppled and not alike) and keep"
+                        " the constants of the search's successive bests that they score best, the start among"
+                        " them (early stopping; default: 0, none held out)")
     p.add_argument("--samples", type=int, default=16, metavar="K",
                    help="trajectories per trial for kT (default: 16; 0 keeps the base's kT)")
     p.add_argument("--kt-trials", type=int, default=20, metavar="N",
@@ -75,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     result = fit(trials, base, evaluations=args.evaluations, samples=args.samples, kT_trials=args.kt_trials,
                  kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)),
-                 method=args.method, friction_norm=args.fit_friction_norm)
+                 method=args.method, friction_norm=args.fit_friction_norm, validation=args.validation)
     text = fitted_yaml(base_raw, result, object_name=name, sets=args.sets, trials=trials, seed=args.seed,
                        samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml"))
     atomic_write_text(out, text)  # a write error is bad input naming the file
@@ -85,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"fitted {name} on {len(trials)} trials ({sum(t.moved for t in trials)} moved) in"
           f" {time.perf_counter() - start:.1f} s: objective {result.start_value:.4f} -> {result.value:.4f}"
           f" ({result.evaluations} evaluations)")
+    if result.held_out:
+        print(f"held-out trials ({len(result.held_out)}): objective {result.held_out_start:.4f} ->"
+              f" {result.held_out_value:.4f} (kept evaluation {result.chosen_evaluation}'s constants)")
     print(f"C_f {cfg.C_f:.3f}  C_ff {cfg.C_ff:.3f}  C_a {cfg.C_a:.3f}  centre of mass [{com}] mm  support_rim"
           f" {cfg.support_rim:.2f}  friction_norm {cfg.friction_norm:.3g}  kT {cfg.kT:.4g} (training coverage {cover})")
     print(f"wrote {out}")
