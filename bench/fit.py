@@ -4,11 +4,14 @@ constants and the engine; the fitted centre of mass against configs/worlds/real.
 reads); the samples' 90 % coverage of the true final position with the fitted and the shipped kT.
 
 Usage:  python bench/fit.py --out DIR [--objects box cylinder polyflap tallbox] [--worlds real virtual]
-                         [--coverage box] [--samples 16] [--jobs 2] [--evaluations 60] [--method compass] ...
+                         [--coverage box] [--samples 16] [--jobs 2] [--evaluations 60] [--method compass]
+                         [--resolution fine] ...
 
 Records DIR/train_{real,virtual}_OBJECT (seed 500, 20 trials) and DIR/eval_real_OBJECT (seed 100, 30
 trials) with `pushtrack record --no-video` unless there, fits DIR/fitted_WORLD_OBJECT.yaml with `pushtrack
-fit` unless there (the budget below), and runs `pushtrack evaluate --json` for each predictor.
+fit` unless there (the budget below), and runs `pushtrack evaluate --json` for each predictor. With
+``--resolution fine`` the fits are ``pushtrack fit --resolution fine``'s, and a column scores the shipped
+constants with that particle sample (DIR/shipped_fine.yaml), beside the shipped ones.
 """
 
 from __future__ import annotations
@@ -36,6 +39,20 @@ def evaluate(out: Path, trials: Path, name: str, predictor: str, config: Path | 
         run(["evaluate", str(trials), "--predictor", predictor, "--json", str(report), "--quiet", "--seed", "0",
              "--jobs", str(jobs)] + (["--physics-config", str(config)] if config else []))
     return json.loads(report.read_text())
+
+
+def shipped_fine(out: Path) -> Path:
+    """The shipped constants with ``pushtrack fit --resolution fine``'s particle sample, as a file in ``out``."""
+    import yaml
+
+    from predictors.io import atomic_write_text, config_path
+    from predictors.physics.fit import FINE_SAMPLE
+
+    path = out / "shipped_fine.yaml"
+    if not path.exists():
+        shipped = yaml.safe_load(Path(config_path("predictors", "physics.yaml")).read_text())
+        atomic_write_text(path, yaml.safe_dump({**shipped, **FINE_SAMPLE}, sort_keys=False))
+    return path
 
 
 def coverage(trials: Path, config_path: Path | None, *, samples: int, seed: int, jobs: int) -> dict:
@@ -80,6 +97,7 @@ def main() -> None:
     parser.add_argument("--worlds", nargs="+", default=["real", "virtual"], help="the fits' training worlds")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes of each fit and evaluation")
     parser.add_argument("--no-engine", action="store_true", help="leave the engine's column out")
+    parser.add_argument("--resolution", choices=("base", "fine"), default="base", help="pushtrack fit --resolution")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -96,16 +114,21 @@ def main() -> None:
                 run(["fit", str(out / f"train_{world}_{obj}"), "--out", str(fitted), "--evaluations",
                      str(args.evaluations), "--samples", str(args.fit_samples), "--kt-trials", str(args.kt_trials),
                      "--kt-passes", str(args.kt_passes), "--method", args.method, "--jobs", str(args.jobs),
-                     "--validation", str(args.validation), "--seed", "0"])
+                     "--validation", str(args.validation), "--seed", "0"]
+                    + ["--resolution", args.resolution])
         trials = out / f"eval_real_{obj}"
         rows[obj] = {"shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None, args.jobs)}
+        if args.resolution == "fine":
+            rows[obj]["shipped, fine"] = evaluate(out, trials, f"{obj}_shipped_fine", "physics",
+                                                  shipped_fine(out), args.jobs)
         for world in args.worlds:
             rows[obj][f"{world}+fitted"] = evaluate(out, trials, f"{obj}_{world}_fitted", "physics",
                                                     out / f"fitted_{world}_{obj}.yaml", args.jobs)
         if not args.no_engine:
             rows[obj]["engine"] = evaluate(out, trials, f"{obj}_engine", "engine", None, args.jobs)
     fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
-    names = ("shipped", *(f"{w}+fitted" for w in args.worlds), *(() if args.no_engine else ("engine",)))
+    names = ("shipped", *(("shipped, fine",) if args.resolution == "fine" else ()), *(f"{w}+fitted" for w in args.worlds),
+             *(() if args.no_engine else ("engine",)))
     print(f"Real-world check trials (seed 100, {args.eval_trials} per object); physics fitted on {args.train_trials}"
           " trials per object (seed 500) of the real or the virtual world; E_av / E_f (lower is better)\n")
     print("| object | " + " | ".join(names) + " | real+fitted vs shipped (E_av, E_f) | scored |")

@@ -40,12 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from predictors.physics.fit import FINE_SAMPLE
 
-# --fit's default change to each start: 1024 particles, 80 % of them on the surface and the finger inflated by
-# 0.7 mm rather than 3, so that the 4.75 mm probe neither slips between the side walls' particles of a 13 mm plate
-# nor catches corners the real one slides past (chosen on the training pushes; docs/physics.md, "The particle
-# sample's resolution is what limits it")
-FIT_VARIANT = "n_particles=1024 surface_fraction=0.8 finger_margin=0.0007"
+# --fit's default change to each start, `pushtrack fit --resolution fine`'s sample: 1024 particles, 80 % of them
+# on the surface and the finger inflated by 0.7 mm rather than 3, so that the 4.75 mm probe neither slips
+# between the side walls' particles of a 13 mm plate nor catches corners the real one slides past (chosen on
+# the training pushes; docs/physics.md, "The particle sample's resolution is what limits it")
+FIT_VARIANT = " ".join(f"{key}={value}" for key, value in FINE_SAMPLE.items())
 
 
 class LoggedLimitSurface:

@@ -245,6 +245,21 @@ def test_fit_by_compass_search_records_its_method(short_set: Path, tmp_path: Pat
     assert fitted["method"].startswith("compass search") and fitted["evaluations"] == 5
 
 
+def test_fit_at_the_fine_resolution_fits_and_writes_that_particle_sample(short_set: Path, tmp_path: Path):
+    files = {}
+    for resolution in ("base", "fine"):
+        files[resolution] = tmp_path / f"{resolution}.yaml"
+        assert main(["fit", str(short_set), "--out", str(files[resolution]), "--resolution", resolution,
+                     "--evaluations", "1", "--samples", "0", "--jobs", "1"]) == 0
+    base, fine = (yaml.safe_load(files[r].read_text()) for r in ("base", "fine"))
+    assert [fine[k] for k in ("n_particles", "surface_fraction", "finger_margin")] == [1024, 0.8, 0.0007]
+    assert base["n_particles"] == load_physics_config().n_particles != 1024
+    assert fine["fitted"]["base"].endswith("with --resolution fine") and not base["fitted"]["base"].endswith("fine")
+    # the objective was computed with the fine sample, not only written with it
+    assert fine["fitted"]["start_value"] != pytest.approx(base["fitted"]["start_value"], rel=1e-6)
+    assert load_physics_config(files["fine"]).n_particles == 1024
+
+
 def test_fit_refuses_mixed_objects_and_sets_that_never_move(short_set: Path, tmp_path: Path, capsys):
     other = truncate_trial(short_set / "trial_0001", tmp_path / "cyl" / "trial_0000", 5)
     meta = json.loads((other / "meta.json").read_text())

@@ -51,6 +51,13 @@ from predictors.physics.particles import object_particles
 from predictors.rollout import rollout_most_likely, rollout_samples
 
 COVERAGE = 0.9  # the central region's probability
+# ``pushtrack fit --resolution fine``: a denser particle sample, most of it on the surface, and the finger
+# inflated by 0.7 mm rather than the base's 3 mm: with 256 particles a wall's points lie about a centimetre
+# apart, and the inflation that keeps the finger from slipping between them also makes it catch corners the
+# real one slides past. Chosen on the training pushes of Zhou et al.'s logs (docs/physics.md, "The particle
+# sample's resolution is what limits it"); a rollout costs about three times as much.
+FINE_SAMPLE: dict[str, Any] = {"n_particles": 1024, "surface_fraction": 0.8, "finger_margin": 0.0007}
+
 TOPPLE_TILT = math.radians(45.0)  # a trial whose object tilts this far from its start has toppled
 COM_BOUND = 0.6  # the centre of mass is searched within this share of the mesh's half extents about its centroid
 METHODS = ("nelder-mead", "compass")  # the first stage's search (fit's ``method``)

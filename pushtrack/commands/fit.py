@@ -22,6 +22,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="where to start and the constants not fitted (default: configs/predictors/physics.yaml); a"
                         " file fitted on the same object is a warm start (with --evaluations 1, kT alone is fitted"
                         " again)")
+    p.add_argument("--resolution", choices=("base", "fine"), default="base",
+                   help="the particle sample fitted with: base, the base configuration's; fine, 1024 particles, 80 %%"
+                        " on the surface, the finger inflated by 0.7 mm (about three times the time per rollout;"
+                        " docs/physics.md)")
     p.add_argument("--evaluations", type=int, default=50, metavar="N",
                    help="objective evaluations of the first stage at most (default: 50: 60 pushes in about 6 minutes"
                         " on 2 cores; more fit better, docs/physics.md)")
@@ -55,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from predictors.formats.trial import trial_dirs
     from predictors.io import atomic_write_text, check_output_files, config_path, read_yaml_mapping
     from predictors.physics import load_physics_config
-    from predictors.physics.fit import fit, fitted_yaml, load_fit_trials, object_name
+    from predictors.physics.fit import FINE_SAMPLE, fit, fitted_yaml, load_fit_trials, object_name
 
     out = Path(args.out)
     for flag, value, least in (("--evaluations", args.evaluations, 1), ("--samples", args.samples, 0),
@@ -66,10 +70,11 @@ def run(args: argparse.Namespace) -> int:
     if jobs < 1:
         raise BadInput("--jobs", f"must be at least 1, got {jobs}")
     base_path = Path(args.physics_config) if args.physics_config else config_path("predictors", "physics.yaml")
-    base = load_physics_config(base_path)
+    sample = FINE_SAMPLE if args.resolution == "fine" else {}
+    base = load_physics_config(base_path, overrides=sample)
     if base.solver != "local":
         raise BadInput(base_path, "fitting needs solver: local (deterministic rollouts)")
-    base_raw = read_yaml_mapping(base_path, what="physics configuration")
+    base_raw = {**read_yaml_mapping(base_path, what="physics configuration"), **sample}
     paths = [p for s in args.sets for p in trial_dirs(s)]
     check_output_files([out], inputs=[base_path, *paths])  # before the fit: not a directory, not one of the inputs
     trials = load_fit_trials(paths)
@@ -81,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
                  kT_passes=args.kt_passes, seed=args.seed, jobs=min(jobs, sum(t.moved for t in trials)),
                  method=args.method, friction_norm=args.fit_friction_norm, validation=args.validation)
     text = fitted_yaml(base_raw, result, object_name=name, sets=args.sets, trials=trials, seed=args.seed,
-                       samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml"))
+                       samples=args.samples, base_source=str(args.physics_config or "configs/predictors/physics.yaml")
+                       + (" with --resolution fine" if sample else ""))
     atomic_write_text(out, text)  # a write error is bad input naming the file
     cfg = result.config
     com = ", ".join(f"{v * 1000:.1f}" for v in cfg.com_offset)
