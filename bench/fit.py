@@ -114,8 +114,7 @@ def main() -> None:
                 run(["fit", str(out / f"train_{world}_{obj}"), "--out", str(fitted), "--evaluations",
                      str(args.evaluations), "--samples", str(args.fit_samples), "--kt-trials", str(args.kt_trials),
                      "--kt-passes", str(args.kt_passes), "--method", args.method, "--jobs", str(args.jobs),
-                     "--validation", str(args.validation), "--seed", "0"]
-                    + ["--resolution", args.resolution])
+                     "--validation", str(args.validation), "--resolution", args.resolution, "--seed", "0"])
         trials = out / f"eval_real_{obj}"
         rows[obj] = {"shipped": evaluate(out, trials, f"{obj}_shipped", "physics", None, args.jobs)}
         if args.resolution == "fine":
@@ -127,8 +126,8 @@ def main() -> None:
         if not args.no_engine:
             rows[obj]["engine"] = evaluate(out, trials, f"{obj}_engine", "engine", None, args.jobs)
     fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
-    names = ("shipped", *(("shipped, fine",) if args.resolution == "fine" else ()), *(f"{w}+fitted" for w in args.worlds),
-             *(() if args.no_engine else ("engine",)))
+    names = ("shipped", *(("shipped, fine",) if args.resolution == "fine" else ()),
+             *(f"{w}+fitted" for w in args.worlds), *(() if args.no_engine else ("engine",)))
     print(f"Real-world check trials (seed 100, {args.eval_trials} per object); physics fitted on {args.train_trials}"
           " trials per object (seed 500) of the real or the virtual world; E_av / E_f (lower is better)\n")
     print("| object | " + " | ".join(names) + " | real+fitted vs shipped (E_av, E_f) | scored |")
