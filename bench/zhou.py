@@ -42,10 +42,7 @@ import numpy as np
 
 from predictors.physics.fit import FINE_SAMPLE
 
-# --fit's default change to each start, `pushtrack fit --resolution fine`'s sample: 1024 particles, 80 % of them
-# on the surface and the finger inflated by 0.7 mm rather than 3, so that the 4.75 mm probe neither slips
-# between the side walls' particles of a 13 mm plate nor catches corners the real one slides past (chosen on
-# the training pushes; docs/physics.md, "The particle sample's resolution is what limits it")
+# --fit's default change to each start: `pushtrack fit --resolution fine`'s particle sample (why: FINE_SAMPLE)
 FIT_VARIANT = " ".join(f"{key}={value}" for key, value in FINE_SAMPLE.items())
 
 
