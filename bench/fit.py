@@ -45,12 +45,12 @@ def shipped_fine(out: Path) -> Path:
     """The shipped constants with ``pushtrack fit --resolution fine``'s particle sample, as a file in ``out``."""
     import yaml
 
-    from predictors.io import atomic_write_text, config_path
+    from predictors.io import atomic_write_text, config_path, read_yaml_mapping
     from predictors.physics.fit import FINE_SAMPLE
 
     path = out / "shipped_fine.yaml"
     if not path.exists():
-        shipped = yaml.safe_load(Path(config_path("predictors", "physics.yaml")).read_text())
+        shipped = read_yaml_mapping(config_path("predictors", "physics.yaml"), what="physics configuration")
         atomic_write_text(path, yaml.safe_dump({**shipped, **FINE_SAMPLE}, sort_keys=False))
     return path
 
